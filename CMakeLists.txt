@@ -1,0 +1,31 @@
+cmake_minimum_required(VERSION 3.25)
+project(craneassist VERSION 0.1.0 LANGUAGES CXX)
+
+# Release by default: the scenario tests run the plant thousands of times faster than
+# real time, and Debug builds of Eigen/OctoMap are an order of magnitude slower.
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+
+add_compile_options(-Wall -Wextra -Wpedantic -Wno-deprecated-copy)
+
+list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
+include(Dependencies)
+
+enable_testing()
+include(GoogleTest)
+
+# Every module's headers are included by path from the repository root:
+#   #include "control/crane/kinematics.hpp"
+set(CRANEASSIST_ROOT ${CMAKE_CURRENT_SOURCE_DIR})
+
+# Modules, in dependency order (a module may only use the ones above it).
+add_subdirectory(control/crane)
+# add_subdirectory(perception)
+add_subdirectory(control/sim)
+add_subdirectory(server)

@@ -1,0 +1,85 @@
+// The crane's collision geometry as sphere sets (DESIGN.md): boom, arm (the fixed outer
+// section plus the exposed telescope, whose sphere count grows with the extension at
+// constant spacing) and gripper (link, rotator and grapple spheres from crane.json).
+// The signed distance of a link is min over its spheres of EDF(center) - radius.
+#pragma once
+
+#include <array>
+#include <cmath>
+
+#include "control/crane/kinematics.hpp"
+#include "control/crane/parameters.hpp"
+
+namespace craneassist::crane {
+
+enum Link : int { kBoomLink, kArmLink, kGripperLink, kLinks };
+inline constexpr std::array<const char*, kLinks> kLinkNames = {"boom", "arm", "gripper"};
+inline constexpr int kMaxSpheresPerLink = 48;
+
+template <class Scalar>
+struct SphereSet {
+  std::array<std::array<Vector3<Scalar>, kMaxSpheresPerLink>, kLinks> center;
+  std::array<std::array<double, kMaxSpheresPerLink>, kLinks> radius{};
+  std::array<int, kLinks> count{};
+};
+
+inline int boomSphereCount(const CraneModel& m) {
+  return static_cast<int>(std::ceil(m.boom_length / m.collision.boom_spacing - 1e-9)) + 1;
+}
+inline int armSphereCount(const CraneModel& m) {
+  return static_cast<int>(std::ceil(m.arm_length / m.collision.arm_spacing - 1e-9)) + 1;
+}
+// Spheres on the exposed telescope: anchored at the tip, one per spacing back to the arm's end.
+inline int telescopeSphereCount(const CraneModel& m, double extension) {
+  if (extension <= 1e-9) return 0;
+  return static_cast<int>(std::ceil(extension / m.collision.telescope_spacing - 1e-9));
+}
+// Checked when the model is loaded (collision_spheres.cpp): every set fits its array.
+void validateSphereCapacity(const CraneModel& m);
+
+namespace detail {
+template <class Scalar>
+double valueOf(const Scalar& s) {
+  if constexpr (std::is_arithmetic_v<Scalar>) return s;
+  else return s.value();
+}
+}  // namespace detail
+
+template <class Scalar>
+SphereSet<Scalar> collisionSpheres(const CraneModel& m, const JointVector<Scalar>& q) {
+  const BodyFrames<Scalar> f = bodyFrames(m, q);
+  SphereSet<Scalar> s;
+  const CollisionModel& c = m.collision;
+  // Boom: evenly from pivot to the arm pivot, spacing at most boom_spacing.
+  const int nb = boomSphereCount(m);
+  for (int k = 0; k < nb; ++k) {
+    const Eigen::Vector3d p(m.boom_length * k / (nb - 1), 0, 0);
+    s.center[kBoomLink][k] = pointInWorld(f, kBoomBody, p);
+    s.radius[kBoomLink][k] = c.boom_radius;
+  }
+  s.count[kBoomLink] = nb;
+  // Arm: the fixed outer section, then the telescope's exposed part.
+  int na = armSphereCount(m);
+  for (int k = 0; k < na; ++k) {
+    const Eigen::Vector3d p(m.arm_length * k / (na - 1), 0, 0);
+    s.center[kArmLink][k] = pointInWorld(f, kArmBody, p);
+    s.radius[kArmLink][k] = c.arm_radius;
+  }
+  const int nt = telescopeSphereCount(m, detail::valueOf(q[kTelescope]));
+  for (int k = 0; k < nt; ++k) {
+    const Eigen::Vector3d p(-c.telescope_spacing * k, 0, 0);
+    s.center[kArmLink][na + k] = pointInWorld(f, kTelescopeBody, p);
+    s.radius[kArmLink][na + k] = c.telescope_radius;
+  }
+  s.count[kArmLink] = na + nt;
+  // Gripper: configured spheres on the link and the grapple.
+  const int ng = static_cast<int>(c.gripper.size());
+  for (int k = 0; k < ng; ++k) {
+    s.center[kGripperLink][k] = pointInWorld(f, c.gripper[k].body, c.gripper[k].center);
+    s.radius[kGripperLink][k] = c.gripper[k].radius;
+  }
+  s.count[kGripperLink] = ng;
+  return s;
+}
+
+}  // namespace craneassist::crane
