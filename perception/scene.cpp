@@ -145,11 +145,15 @@ json toJson(const Scene& scene) {
 // Distances.
 namespace {
 
+// The world vector v in axes turned by `yaw` about z (rotation by -yaw).
+Eigen::Vector3d unturn(double yaw, const Eigen::Vector3d& v) {
+  const double c = std::cos(yaw), s = std::sin(yaw);
+  return {c * v.x() + s * v.y(), -s * v.x() + c * v.y(), v.z()};
+}
+
 // p expressed in the box's own frame (origin at its centre, axes turned by yaw).
 Eigen::Vector3d toBoxFrame(const Box& box, const Eigen::Vector3d& p) {
-  const Eigen::Vector3d d = p - box.center;
-  const double c = std::cos(box.yaw), s = std::sin(box.yaw);
-  return {c * d.x() + s * d.y(), -s * d.x() + c * d.y(), d.z()};
+  return unturn(box.yaw, p - box.center);
 }
 
 }  // namespace
@@ -217,8 +221,7 @@ std::optional<double> entryFromInterval(double enter, double leave) {
 std::optional<double> rayBox(const Box& box, const Eigen::Vector3d& origin,
                              const Eigen::Vector3d& dir) {
   const Eigen::Vector3d o = toBoxFrame(box, origin);
-  const double c = std::cos(box.yaw), s = std::sin(box.yaw);
-  const Eigen::Vector3d d(c * dir.x() + s * dir.y(), -s * dir.x() + c * dir.y(), dir.z());
+  const Eigen::Vector3d d = unturn(box.yaw, dir);
   double enter = -kInf, leave = kInf;
   for (int i = 0; i < 3; ++i) {
     const double half = 0.5 * box.size[i];

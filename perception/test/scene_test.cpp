@@ -62,10 +62,29 @@ std::vector<Vector3d> sampleCylinderSurface(const Cylinder& c, int n_angle, int 
   return samples;
 }
 
-double nearestSample(const std::vector<Vector3d>& samples, const Vector3d& p) {
-  double best = INFINITY;
-  for (const Vector3d& s : samples) best = std::min(best, (p - s).norm());
-  return best;
+// A query point and whether it lies inside the solid, as the test itself knows it.
+struct Probe {
+  Vector3d p;
+  bool inside;
+};
+
+// The nearest surface sample lies at most `sampling_error` farther than the true
+// nearest surface point, and never nearer; its sign comes from the probe.
+template <class SignedDistance>
+void expectMatchesSampledSurface(const std::vector<Probe>& probes,
+                                 const std::vector<Vector3d>& samples, double sampling_error,
+                                 SignedDistance signedDistance) {
+  int inside = 0;
+  for (const Probe& probe : probes) {
+    double nearest = INFINITY;
+    for (const Vector3d& s : samples) nearest = std::min(nearest, (probe.p - s).norm());
+    const double got = signedDistance(probe.p);
+    EXPECT_LE(std::abs(got), nearest + 1e-12) << "at " << probe.p.transpose();
+    EXPECT_NEAR(got, probe.inside ? -nearest : nearest, sampling_error)
+        << "at " << probe.p.transpose();
+    inside += probe.inside;
+  }
+  EXPECT_GT(inside, 3);  // the inside branch was exercised too
 }
 
 TEST(BoxDistance, MatchesHandWorkedPointsOnFaceEdgeCornerAndInside) {
@@ -93,28 +112,17 @@ TEST(BoxDistance, FollowsTheYawAboutWorldZ) {
 
 TEST(BoxDistance, EqualsDistanceToDenselySampledSurfaceOfAYawedBox) {
   const Box box{Vector3d(0.5, -0.3, 1.2), Vector3d(1.0, 0.6, 0.4), 0.7};
-  const double h = 0.01;
-  const auto samples = sampleBoxSurface(box, h);
-  // The nearest sample lies at most half a grid diagonal beyond the true nearest point.
-  const double sampling_error = h / kSqrt2 + 1e-12;
   std::mt19937 rng(7);
   std::uniform_real_distribution<double> u(-1.0, 1.0);
-  int inside = 0;
+  std::vector<Probe> probes;
   for (int n = 0; n < 100; ++n) {
-    const Vector3d p = box.center + Vector3d(u(rng), u(rng), u(rng)).cwiseProduct(box.size);
-    // Inside or not, decided in the box frame by the test's own rotation.
-    const double c = std::cos(box.yaw), s = std::sin(box.yaw);
-    const Vector3d d = p - box.center;
-    const Vector3d local(c * d.x() + s * d.y(), -s * d.x() + c * d.y(), d.z());
-    const bool is_inside = (local.cwiseAbs() - 0.5 * box.size).maxCoeff() < 0;
-    inside += is_inside;
-    const double unsigned_distance = nearestSample(samples, p);
-    const double expected = is_inside ? -unsigned_distance : unsigned_distance;
-    const double got = distanceToBox(box, p);
-    EXPECT_LE(std::abs(got), unsigned_distance + 1e-12) << "at " << p.transpose();
-    EXPECT_NEAR(got, expected, sampling_error) << "at " << p.transpose();
+    // Drawn in the box frame, where inside is plain to see, then placed in the world.
+    const Vector3d local = Vector3d(u(rng), u(rng), u(rng)).cwiseProduct(box.size);
+    probes.push_back({boxToWorld(box, local), (local.cwiseAbs() - 0.5 * box.size).maxCoeff() < 0});
   }
-  EXPECT_GT(inside, 3);  // the sample exercised the inside branch too
+  const double h = 0.01;  // grid spacing: a face point is within h / sqrt 2 of a sample
+  expectMatchesSampledSurface(probes, sampleBoxSurface(box, h), h / kSqrt2 + 1e-12,
+                              [&](const Vector3d& p) { return distanceToBox(box, p); });
 }
 
 TEST(CylinderDistance, MatchesHandWorkedPointsOnSideTopRimAndInside) {
@@ -131,28 +139,21 @@ TEST(CylinderDistance, MatchesHandWorkedPointsOnSideTopRimAndInside) {
 
 TEST(CylinderDistance, EqualsDistanceToDenselySampledSurface) {
   const Cylinder c{Vector3d(-0.4, 0.7, 0.2), 0.3, 0.8};
-  const int n_angle = 360, n_height = 160, n_radius = 60;
-  const auto samples = sampleCylinderSurface(c, n_angle, n_height, n_radius);
-  const double arc = 2 * M_PI * c.radius / n_angle;
-  const double sampling_error =
-      0.5 * std::max(std::hypot(arc, c.height / n_height), std::hypot(arc, c.radius / n_radius)) +
-      1e-12;
   std::mt19937 rng(11);
   std::uniform_real_distribution<double> u(-1.0, 1.0);
-  int inside = 0;
+  std::vector<Probe> probes;
   for (int n = 0; n < 100; ++n) {
-    const Vector3d p = c.base + Vector3d(2 * c.radius * u(rng), 2 * c.radius * u(rng),
-                                         0.5 * c.height + c.height * u(rng));
-    const Vector3d d = p - c.base;
-    const bool is_inside = d.head<2>().norm() < c.radius && d.z() > 0 && d.z() < c.height;
-    inside += is_inside;
-    const double unsigned_distance = nearestSample(samples, p);
-    const double got = distanceToCylinder(c, p);
-    EXPECT_LE(std::abs(got), unsigned_distance + 1e-12) << "at " << p.transpose();
-    EXPECT_NEAR(got, is_inside ? -unsigned_distance : unsigned_distance, sampling_error)
-        << "at " << p.transpose();
+    const Vector3d d(2 * c.radius * u(rng), 2 * c.radius * u(rng), c.height * (0.5 + u(rng)));
+    probes.push_back({c.base + d, d.head<2>().norm() < c.radius && d.z() > 0 && d.z() < c.height});
   }
-  EXPECT_GT(inside, 3);
+  // Grid cells: arc x height on the wall, radial step x arc on the discs.
+  const int n_angle = 360, n_height = 160, n_radius = 60;
+  const double arc = 2 * M_PI * c.radius / n_angle;
+  const double sampling_error =
+      0.5 * std::max(std::hypot(arc, c.height / n_height), std::hypot(arc, c.radius / n_radius));
+  expectMatchesSampledSurface(probes, sampleCylinderSurface(c, n_angle, n_height, n_radius),
+                              sampling_error + 1e-12,
+                              [&](const Vector3d& p) { return distanceToCylinder(c, p); });
 }
 
 Scene twoObstacleScene() {
@@ -163,45 +164,40 @@ Scene twoObstacleScene() {
   return scene;
 }
 
+void expectNearest(const ObstacleDistance& got, double distance, int kind, int index) {
+  EXPECT_NEAR(got.distance, distance, kTol);
+  EXPECT_EQ(got.kind, kind);
+  EXPECT_EQ(got.index, index);
+}
+
 TEST(SceneDistance, IsTheNearestOfGroundAndExistingObstacles) {
   const Scene scene = twoObstacleScene();
   EXPECT_NEAR(distanceToGround(scene, Vector3d(7, 7, 1.5)), 2.0, kTol);
-  const ObstacleDistance near_box = distanceToScene(scene, Vector3d(3.5, 0, 1), 10);
-  EXPECT_NEAR(near_box.distance, 0.5, kTol);
-  EXPECT_EQ(near_box.kind, obstacle_kind::box);
-  EXPECT_EQ(near_box.index, 0);
-  const ObstacleDistance near_cylinder = distanceToScene(scene, Vector3d(0, 3.7, 1), 10);
-  EXPECT_NEAR(near_cylinder.distance, 0.3, kTol);
-  EXPECT_EQ(near_cylinder.kind, obstacle_kind::cylinder);
-  EXPECT_EQ(near_cylinder.index, 0);
-  const ObstacleDistance near_ground = distanceToScene(scene, Vector3d(-3, -3, 0), 10);
-  EXPECT_NEAR(near_ground.distance, 0.5, kTol);
-  EXPECT_EQ(near_ground.kind, obstacle_kind::ground);
-  EXPECT_EQ(near_ground.index, -1);
+  expectNearest(distanceToScene(scene, Vector3d(3.5, 0, 1), 10), 0.5, obstacle_kind::box, 0);
+  expectNearest(distanceToScene(scene, Vector3d(0, 3.7, 1), 10), 0.3, obstacle_kind::cylinder, 0);
+  expectNearest(distanceToScene(scene, Vector3d(-3, -3, 0), 10), 0.5, obstacle_kind::ground, -1);
 }
 
 TEST(SceneDistance, IgnoresObstaclesThatHaveNotAppearedYet) {
   const Scene scene = twoObstacleScene();  // the cylinder appears at t = 3
   const Vector3d p(0, 3.7, 1);
-  EXPECT_EQ(distanceToScene(scene, p, 2.999).kind, obstacle_kind::ground);
-  EXPECT_NEAR(distanceToScene(scene, p, 2.999).distance, 1.5, kTol);
-  EXPECT_EQ(distanceToScene(scene, p, 3.0).kind, obstacle_kind::cylinder);
+  expectNearest(distanceToScene(scene, p, 2.999), 1.5, obstacle_kind::ground, -1);
+  expectNearest(distanceToScene(scene, p, 3.0), 0.3, obstacle_kind::cylinder, 0);
 }
 
-double castOrNan(const Scene& scene, const Vector3d& origin, const Vector3d& dir,
-                 double max_range, double t) {
+// The hit range, NaN for no hit.
+double cast(const Scene& scene, const Vector3d& origin, const Vector3d& dir, double t = 0) {
   double range = NAN;
-  return rayCast(scene, origin, dir, max_range, t, range) ? range : NAN;
+  return rayCast(scene, origin, dir, /*max_range=*/100, t, range) ? range : NAN;
 }
 
 TEST(RayCast, HitsTheGroundStraightDownAndObliquely) {
   Scene scene;
   scene.ground_z = 0.5;
-  EXPECT_NEAR(castOrNan(scene, Vector3d(1, 2, 10.5), Vector3d(0, 0, -1), 100, 0), 10.0, kTol);
-  EXPECT_NEAR(castOrNan(scene, Vector3d(0, 0, 2.5), Vector3d(1, 0, -1).normalized(), 100, 0),
-              2 * kSqrt2, kTol);
-  EXPECT_TRUE(std::isnan(castOrNan(scene, Vector3d(0, 0, 2), Vector3d(1, 0, 0), 100, 0)));
-  EXPECT_TRUE(std::isnan(castOrNan(scene, Vector3d(0, 0, 2), Vector3d(0, 0.6, 0.8), 100, 0)));
+  EXPECT_NEAR(cast(scene, Vector3d(1, 2, 10.5), Vector3d(0, 0, -1)), 10.0, kTol);
+  EXPECT_NEAR(cast(scene, Vector3d(0, 0, 2.5), Vector3d(1, 0, -1).normalized()), 2 * kSqrt2, kTol);
+  EXPECT_TRUE(std::isnan(cast(scene, Vector3d(0, 0, 2), Vector3d(1, 0, 0))));
+  EXPECT_TRUE(std::isnan(cast(scene, Vector3d(0, 0, 2), Vector3d(0, 0.6, 0.8))));
 }
 
 TEST(RayCast, ReportsNoHitBeyondMaxRangeAndLeavesTheRangeUntouched) {
@@ -216,50 +212,47 @@ TEST(RayCast, ReportsNoHitBeyondMaxRangeAndLeavesTheRangeUntouched) {
 TEST(RayCast, HitsTheNearFaceOfAnAxisAlignedBox) {
   Scene scene;
   scene.boxes.push_back(Box{Vector3d(5, 0, 1), Vector3d(2, 2, 2)});
-  EXPECT_NEAR(castOrNan(scene, Vector3d(0, 0, 1), Vector3d(1, 0, 0), 100, 0), 4.0, kTol);
-  EXPECT_NEAR(castOrNan(scene, Vector3d(5, 0, 10), Vector3d(0, 0, -1), 100, 0), 8.0, kTol);
+  EXPECT_NEAR(cast(scene, Vector3d(0, 0, 1), Vector3d(1, 0, 0)), 4.0, kTol);
+  EXPECT_NEAR(cast(scene, Vector3d(5, 0, 10), Vector3d(0, 0, -1)), 8.0, kTol);
   // A ray passing 1 cm beside the box runs on parallel to the ground: no hit.
-  EXPECT_TRUE(std::isnan(castOrNan(scene, Vector3d(0, 1.01, 1), Vector3d(1, 0, 0), 100, 0)));
+  EXPECT_TRUE(std::isnan(cast(scene, Vector3d(0, 1.01, 1), Vector3d(1, 0, 0))));
   // A ray pointing away from the box does not see it behind its origin.
-  EXPECT_TRUE(std::isnan(castOrNan(scene, Vector3d(0, 0, 1), Vector3d(-1, 0, 0), 100, 0)));
+  EXPECT_TRUE(std::isnan(cast(scene, Vector3d(0, 0, 1), Vector3d(-1, 0, 0))));
 }
 
 TEST(RayCast, HitsAYawedBoxOnItsTurnedFaces) {
   // Cube of half extent 1 turned by 45 degrees: its footprint is |dx| + |dy| <= sqrt 2.
   Scene scene;
   scene.boxes.push_back(Box{Vector3d(5, 0, 1), Vector3d(2, 2, 2), M_PI / 4});
-  EXPECT_NEAR(castOrNan(scene, Vector3d(0, 0, 1), Vector3d(1, 0, 0), 100, 0), 5 - kSqrt2, kTol);
-  EXPECT_NEAR(castOrNan(scene, Vector3d(0, 0.5, 1), Vector3d(1, 0, 0), 100, 0),
-              5 - (kSqrt2 - 0.5), kTol);
+  EXPECT_NEAR(cast(scene, Vector3d(0, 0, 1), Vector3d(1, 0, 0)), 5 - kSqrt2, kTol);
+  EXPECT_NEAR(cast(scene, Vector3d(0, 0.5, 1), Vector3d(1, 0, 0)), 5 - (kSqrt2 - 0.5), kTol);
   // At y = 1.2 the unturned box (|dy| <= 1) would be missed; the turned one is hit
   // close to its vertical edge.
-  EXPECT_NEAR(castOrNan(scene, Vector3d(0, 1.2, 1), Vector3d(1, 0, 0), 100, 0),
-              5 - (kSqrt2 - 1.2), kTol);
-  EXPECT_TRUE(std::isnan(castOrNan(scene, Vector3d(0, 1.5, 1), Vector3d(1, 0, 0), 100, 0)));
+  EXPECT_NEAR(cast(scene, Vector3d(0, 1.2, 1), Vector3d(1, 0, 0)), 5 - (kSqrt2 - 1.2), kTol);
+  EXPECT_TRUE(std::isnan(cast(scene, Vector3d(0, 1.5, 1), Vector3d(1, 0, 0))));
 
-  // A 4 x 1 slab turned by +-30 degrees tells the sense of the yaw apart. The ray
-  // y = 0.5 meets the long face |-sin(yaw) dx + cos(yaw) 0.5| = 0.5 at
-  // dx = +-(cos 30 - 1) resp. the other long face at dx = -(1 + cos 30).
+  // A 4 x 1 slab tells the sense of the yaw apart. The ray y = 0.5 enters through a
+  // long face, where |-sin(yaw) dx + cos(yaw) 0.5| = 0.5: turned by +30 degrees at
+  // dx = cos30 - 1, turned by -30 degrees (the other long face) at dx = -(1 + cos30).
   Scene slab;
   slab.boxes.push_back(Box{Vector3d(5, 0, 1), Vector3d(4, 1, 2), M_PI / 6});
   const double cos30 = std::sqrt(3.0) / 2;
-  EXPECT_NEAR(castOrNan(slab, Vector3d(0, 0.5, 1), Vector3d(1, 0, 0), 100, 0), 4 + cos30, kTol);
+  EXPECT_NEAR(cast(slab, Vector3d(0, 0.5, 1), Vector3d(1, 0, 0)), 4 + cos30, kTol);
   slab.boxes[0].yaw = -M_PI / 6;
-  EXPECT_NEAR(castOrNan(slab, Vector3d(0, 0.5, 1), Vector3d(1, 0, 0), 100, 0), 4 - cos30, kTol);
+  EXPECT_NEAR(cast(slab, Vector3d(0, 0.5, 1), Vector3d(1, 0, 0)), 4 - cos30, kTol);
 }
 
 TEST(RayCast, HitsACylinderOnItsSideAndTopAndMissesAboveIt) {
   Scene scene;
   scene.ground_z = -1;
   scene.cylinders.push_back(Cylinder{Vector3d(5, 0, 0), 1.0, 2.0});
-  EXPECT_NEAR(castOrNan(scene, Vector3d(0, 0, 1), Vector3d(1, 0, 0), 100, 0), 4.0, kTol);
+  EXPECT_NEAR(cast(scene, Vector3d(0, 0, 1), Vector3d(1, 0, 0)), 4.0, kTol);
   // Off-centre by 0.6: the wall is met at x = 5 - sqrt(1 - 0.36) = 4.2.
-  EXPECT_NEAR(castOrNan(scene, Vector3d(0, 0.6, 1), Vector3d(1, 0, 0), 100, 0), 4.2, kTol);
-  EXPECT_NEAR(castOrNan(scene, Vector3d(5.3, 0.2, 10), Vector3d(0, 0, -1), 100, 0), 8.0, kTol);
-  EXPECT_TRUE(std::isnan(castOrNan(scene, Vector3d(0, 0, 2.01), Vector3d(1, 0, 0), 100, 0)));
+  EXPECT_NEAR(cast(scene, Vector3d(0, 0.6, 1), Vector3d(1, 0, 0)), 4.2, kTol);
+  EXPECT_NEAR(cast(scene, Vector3d(5.3, 0.2, 10), Vector3d(0, 0, -1)), 8.0, kTol);
+  EXPECT_TRUE(std::isnan(cast(scene, Vector3d(0, 0, 2.01), Vector3d(1, 0, 0))));
   // Diagonally down onto the top disc: from (2, 0, 5) along (1, 0, -1) reaches z = 2 at x = 5.
-  EXPECT_NEAR(castOrNan(scene, Vector3d(2, 0, 5), Vector3d(1, 0, -1).normalized(), 100, 0),
-              3 * kSqrt2, kTol);
+  EXPECT_NEAR(cast(scene, Vector3d(2, 0, 5), Vector3d(1, 0, -1).normalized()), 3 * kSqrt2, kTol);
 }
 
 TEST(RayCast, IgnoresObstaclesThatHaveNotAppearedYet) {
@@ -267,26 +260,26 @@ TEST(RayCast, IgnoresObstaclesThatHaveNotAppearedYet) {
   scene.boxes.push_back(Box{Vector3d(5, 0, 1), Vector3d(2, 2, 2), 0, /*appear_at=*/5.0});
   scene.cylinders.push_back(Cylinder{Vector3d(0, 0, 0), 0.5, 3.0, /*appear_at=*/2.0});
   const Vector3d down(0, 0, -1);
-  EXPECT_NEAR(castOrNan(scene, Vector3d(5, 0, 10), down, 100, 4.9), 10.0, kTol);  // ground
-  EXPECT_NEAR(castOrNan(scene, Vector3d(5, 0, 10), down, 100, 5.0), 8.0, kTol);
-  EXPECT_NEAR(castOrNan(scene, Vector3d(0, 0, 10), down, 100, 1.0), 10.0, kTol);
-  EXPECT_NEAR(castOrNan(scene, Vector3d(0, 0, 10), down, 100, 2.0), 7.0, kTol);
+  EXPECT_NEAR(cast(scene, Vector3d(5, 0, 10), down, 4.9), 10.0, kTol);  // ground
+  EXPECT_NEAR(cast(scene, Vector3d(5, 0, 10), down, 5.0), 8.0, kTol);
+  EXPECT_NEAR(cast(scene, Vector3d(0, 0, 10), down, 1.0), 10.0, kTol);
+  EXPECT_NEAR(cast(scene, Vector3d(0, 0, 10), down, 2.0), 7.0, kTol);
 }
 
 TEST(RayCast, ReturnsTheNearestOfSeveralHitsAndZeroFromInsideASolid) {
   Scene scene;
   scene.boxes.push_back(Box{Vector3d(8, 0, 1), Vector3d(2, 2, 2)});
   scene.cylinders.push_back(Cylinder{Vector3d(4, 0, 0), 0.5, 2.0});
-  EXPECT_NEAR(castOrNan(scene, Vector3d(0, 0, 1), Vector3d(1, 0, 0), 100, 0), 3.5, kTol);
-  EXPECT_NEAR(castOrNan(scene, Vector3d(8, 0, 1), Vector3d(1, 0, 0), 100, 0), 0.0, kTol);
-  EXPECT_NEAR(castOrNan(scene, Vector3d(4, 0, 1), Vector3d(1, 0, 0), 100, 0), 0.0, kTol);
-  EXPECT_NEAR(castOrNan(scene, Vector3d(0, 0, -1), Vector3d(1, 0, 0), 100, 0), 0.0, kTol);
+  EXPECT_NEAR(cast(scene, Vector3d(0, 0, 1), Vector3d(1, 0, 0)), 3.5, kTol);
+  EXPECT_NEAR(cast(scene, Vector3d(8, 0, 1), Vector3d(1, 0, 0)), 0.0, kTol);
+  EXPECT_NEAR(cast(scene, Vector3d(4, 0, 1), Vector3d(1, 0, 0)), 0.0, kTol);
+  EXPECT_NEAR(cast(scene, Vector3d(0, 0, -1), Vector3d(1, 0, 0)), 0.0, kTol);
 }
 
 TEST(RayCast, NormalisesTheDirectionSoRangesAreMetres) {
   Scene scene;
-  EXPECT_NEAR(castOrNan(scene, Vector3d(0, 0, 3), Vector3d(0, 0, -7), 100, 0), 3.0, kTol);
-  EXPECT_TRUE(std::isnan(castOrNan(scene, Vector3d(0, 0, 3), Vector3d::Zero(), 100, 0)));
+  EXPECT_NEAR(cast(scene, Vector3d(0, 0, 3), Vector3d(0, 0, -7)), 3.0, kTol);
+  EXPECT_TRUE(std::isnan(cast(scene, Vector3d(0, 0, 3), Vector3d::Zero())));
 }
 
 TEST(RayCast, HitPointsLieOnTheSurfaceAndTheRayBeforeThemIsFree) {
@@ -316,37 +309,27 @@ TEST(RayCast, HitPointsLieOnTheSurfaceAndTheRayBeforeThemIsFree) {
   EXPECT_GT(hits, 200);  // every ray more than 7 degrees below horizontal hits the ground
 }
 
-TEST(SceneParsing, ReadsAllFieldsAndFillsDefaults) {
-  const json j = json::parse(R"({
-    "ground_z": -0.25,
+TEST(SceneParsing, ReadsAllFieldsFillsDefaultsAndRoundTrips) {
+  const json j = json::parse(R"({"ground_z": -0.25,
     "boxes": [{"center": [4, 1, 1], "size": [0.6, 0.6, 2.0], "yaw": 0.3, "appear_at": 2.5},
-              {"center": [0, 0, 0], "size": [1, 1, 1]}],
+              {"center": [0, 0, 0], "size": [1, 2, 3]}],
     "cylinders": [{"base": [3, -2, 0], "radius": 0.2, "height": 6.0}]})");
   const Scene scene = parseScene(j);
-  EXPECT_EQ(scene.ground_z, -0.25);
   ASSERT_EQ(scene.boxes.size(), 2u);
-  EXPECT_EQ(scene.boxes[0].center, Vector3d(4, 1, 1));
-  EXPECT_EQ(scene.boxes[0].size, Vector3d(0.6, 0.6, 2.0));
-  EXPECT_EQ(scene.boxes[0].yaw, 0.3);
-  EXPECT_EQ(scene.boxes[0].appear_at, 2.5);
-  EXPECT_EQ(scene.boxes[1].yaw, 0);
-  EXPECT_EQ(scene.boxes[1].appear_at, 0);
   ASSERT_EQ(scene.cylinders.size(), 1u);
+  EXPECT_EQ(scene.boxes[0].center, Vector3d(4, 1, 1));
+  EXPECT_EQ(scene.boxes[1].size, Vector3d(1, 2, 3));
   EXPECT_EQ(scene.cylinders[0].base, Vector3d(3, -2, 0));
   EXPECT_EQ(scene.cylinders[0].radius, 0.2);
   EXPECT_EQ(scene.cylinders[0].height, 6.0);
-  EXPECT_EQ(scene.cylinders[0].appear_at, 0);
-
-  const Scene empty = parseScene(json::object());
-  EXPECT_EQ(empty.ground_z, 0);
-  EXPECT_TRUE(empty.boxes.empty() && empty.cylinders.empty());
-}
-
-TEST(SceneParsing, RoundTripsThroughToJson) {
-  Scene scene = twoObstacleScene();
-  scene.boxes[0].yaw = 0.123456789012345;
+  // Everything else, defaults written out, compared through toJson.
+  EXPECT_EQ(toJson(scene), json::parse(R"({"ground_z": -0.25,
+    "boxes": [{"center": [4, 1, 1], "size": [0.6, 0.6, 2.0], "yaw": 0.3, "appear_at": 2.5},
+              {"center": [0, 0, 0], "size": [1, 2, 3], "yaw": 0, "appear_at": 0}],
+    "cylinders": [{"base": [3, -2, 0], "radius": 0.2, "height": 6.0, "appear_at": 0}]})"));
   EXPECT_EQ(toJson(parseScene(toJson(scene))), toJson(scene));
-  EXPECT_EQ(parseScene(toJson(scene)).boxes[0].yaw, scene.boxes[0].yaw);
+  EXPECT_EQ(toJson(parseScene(json::object())),
+            json::parse(R"({"ground_z": 0, "boxes": [], "cylinders": []})"));
 }
 
 std::string sceneError(const json& j, const std::string& path = "scene") {
@@ -359,27 +342,26 @@ std::string sceneError(const json& j, const std::string& path = "scene") {
 }
 
 TEST(SceneParsing, RefusesBadInputNamingTheFieldPath) {
-  const json ok_box = {{"center", {0, 0, 0}}, {"size", {1, 1, 1}}};
-  json bad_size = ok_box;
-  bad_size["size"] = {1, 1, 0};
-  EXPECT_EQ(sceneError({{"boxes", {ok_box, bad_size}}}), "scene.boxes[1].size[2]: must be > 0");
-  json extra = ok_box;
-  extra["colour"] = "red";
-  EXPECT_NE(sceneError({{"boxes", {extra}}}).find("unknown field 'colour' in scene.boxes[0]"),
-            std::string::npos);
-  EXPECT_NE(sceneError({{"groundz", 0}}).find("unknown field 'groundz' in scene"),
-            std::string::npos);
-  json short_center = ok_box;
-  short_center["center"] = {1, 2};
-  EXPECT_EQ(sceneError({{"boxes", {short_center}}}),
+  const json box = {{"center", {0, 0, 0}}, {"size", {1, 1, 1}}};
+  const json cylinder = {{"base", {0, 0, 0}}, {"radius", 1}, {"height", 1}};
+  const auto with = [](json j, const char* key, const json& value) {
+    j[key] = value;
+    return j;
+  };
+  EXPECT_EQ(sceneError({{"boxes", {box, with(box, "size", {1, 1, 0})}}}),
+            "scene.boxes[1].size[2]: must be > 0");
+  EXPECT_EQ(sceneError({{"boxes", {with(box, "center", {1, 2})}}}),
             "scene.boxes[0].center: expected an array of 3 numbers, got an array of 2");
   EXPECT_EQ(sceneError({{"boxes", {{{"size", {1, 1, 1}}}}}}),
             "scene.boxes[0].center: required field is missing");
-  EXPECT_EQ(sceneError({{"cylinders", {{{"base", {0, 0, 0}}, {"radius", "thick"}, {"height", 1}}}}}),
+  EXPECT_EQ(sceneError({{"boxes", {with(box, "colour", "red")}}}),
+            "unknown field 'colour' in scene.boxes[0] (allowed: center, size, yaw, appear_at)");
+  EXPECT_EQ(sceneError({{"groundz", 0}}),
+            "unknown field 'groundz' in scene (allowed: ground_z, boxes, cylinders)");
+  EXPECT_EQ(sceneError({{"cylinders", {with(cylinder, "radius", "wide")}}}),
             "scene.cylinders[0].radius: expected a number, got string");
-  EXPECT_EQ(sceneError({{"cylinders", {{{"base", {0, 0, 0}}, {"radius", 1}, {"height", 1},
-                                        {"appear_at", -1}}}}}),
-            "scene.cylinders[0].appear_at: must be >= 0");
+  EXPECT_EQ(sceneError({{"cylinders", {cylinder, with(cylinder, "appear_at", -1)}}}),
+            "scene.cylinders[1].appear_at: must be >= 0");
   EXPECT_EQ(sceneError({{"cylinders", json::object()}}),
             "scene.cylinders: expected an array, got object");
   EXPECT_EQ(sceneError({{"ground_z", INFINITY}}), "scene.ground_z: must be a finite number");

@@ -1,0 +1,216 @@
+#include "control/sim/scenario_runner.hpp"
+
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <limits>
+
+#include <nlohmann/json.hpp>
+
+#include "control/crane/collision_spheres.hpp"
+#include "control/crane/dynamics.hpp"
+#include "control/crane/hydraulics.hpp"
+#include "control/crane/inverse_kinematics.hpp"
+#include "control/sim/plant.hpp"
+#include "perception/scene.hpp"
+
+namespace craneassist::sim {
+
+using namespace craneassist::crane;
+namespace fs = std::filesystem;
+
+namespace {
+
+constexpr double kControlPeriod = 0.1;    // s, the control loop's rate (10 Hz)
+constexpr double kSettledBand = 0.02;     // rad, DESIGN.md's "at rest" band
+
+void refuseUnlanded(const Scenario& s) {
+  if (s.goal_ee) {
+    throw ScenarioError("scenario.goal: driving to a goal needs the global planner and the MPC, which have not "
+                        "landed yet; remove the goal to run the plant holding its joints");
+  }
+  if (s.mpc) {
+    throw ScenarioError("scenario.controller.mpc: the MPC has not landed yet; set \"mpc\": false to run the plant "
+                        "with its valves neutral (no controller)");
+  }
+  if (s.has_operator) {
+    throw ScenarioError("scenario.operator: joystick modes (manual, assist, tip, auto) have not landed yet");
+  }
+}
+
+JointVectorD startConfiguration(const CraneModel& m, const Scenario& s) {
+  if (s.start.q) {
+    JointVectorD q;
+    for (int i = 0; i < kJoints; ++i) q[i] = (*s.start.q)[i];
+    for (int i = 0; i < kActuated; ++i) {
+      if (q[i] < m.limits[i].min || q[i] > m.limits[i].max) {
+        throw ScenarioError("scenario.start.q[" + std::to_string(i) + "]: " + kJointNames[i] + " = " +
+                            std::to_string(q[i]) + " is outside its limits [" + std::to_string(m.limits[i].min) +
+                            ", " + std::to_string(m.limits[i].max) + "]");
+      }
+    }
+    for (int k = 0; k < kPassive; ++k) {
+      const double v = q[kActuated + k];
+      if (v < m.passive[k].min || v > m.passive[k].max) {
+        throw ScenarioError("scenario.start.q[" + std::to_string(kActuated + k) + "]: sway angle outside the "
+                            "universal joint's stops");
+      }
+    }
+    return q;
+  }
+  const auto& ee = *s.start.ee;
+  JointVectorD seed = JointVectorD::Zero();
+  seed[kBoom] = 0.5 * (m.limits[kBoom].min + m.limits[kBoom].max);
+  seed[kArm] = 0.5 * (m.limits[kArm].min + m.limits[kArm].max);
+  IkOptions options;
+  options.ground_z = s.scene.ground_z;
+  const IkResult r = solveInverseKinematics(m, {ee[0], ee[1], ee[2], ee[3]}, seed, options);
+  if (!r.ok) throw ScenarioError(std::string("scenario.start.ee: ") + toString(r.failure) + ": " + r.message);
+  return r.q;
+}
+
+Eigen::Vector3d disturbanceForce(const Scenario& s, double t) {
+  Eigen::Vector3d f = Eigen::Vector3d::Zero();
+  for (const Disturbance& d : s.disturbances) {
+    if (t >= d.t && t < d.t + d.duration) f += d.force;
+  }
+  return f;
+}
+
+// The true clearance of each link against the scene at time t.
+std::array<double, kLinks> clearances(const CraneModel& m, const perception::Scene& scene, const JointVectorD& q,
+                                      double t) {
+  const SphereSet<double> s = collisionSpheres(m, q);
+  std::array<double, kLinks> out;
+  for (int link = 0; link < kLinks; ++link) {
+    double best = std::numeric_limits<double>::infinity();
+    for (int k = 0; k < s.count[link]; ++k) {
+      best = std::min(best, perception::distanceToScene(scene, s.center[link][k], t).distance - s.radius[link][k]);
+    }
+    out[link] = best;
+  }
+  return out;
+}
+
+class TraceWriter {
+ public:
+  explicit TraceWriter(const std::string& path) {
+    if (path.empty()) return;
+    out_.open(path);
+    if (!out_) throw ScenarioError("--trace: cannot write '" + path + "'");
+    out_ << "t";
+    for (const char* prefix : {"q_", "qd_"}) {
+      for (const char* name : kJointNames) out_ << ',' << prefix << name;
+    }
+    for (int i = 0; i < kActuated; ++i) out_ << ",valve_" << kJointNames[i];
+    out_ << ",force_x,force_y,force_z,sway_pitch_rest,sway_roll_rest,pump_flow\n";
+    out_.precision(9);
+  }
+  bool enabled() const { return out_.is_open(); }
+  void row(double t, const Plant& plant, const Eigen::Vector3d& force, const PassiveVectorD& rest) {
+    out_ << t;
+    const StateVectorD& x = plant.state();
+    for (int i = 0; i < 2 * kJoints; ++i) out_ << ',' << x[i];
+    for (int i = 0; i < kActuated; ++i) out_ << ',' << plant.valvesApplied()[i];
+    out_ << ',' << force.x() << ',' << force.y() << ',' << force.z() << ',' << rest[0] << ',' << rest[1] << ','
+         << plant.pumpFlow() << '\n';
+  }
+
+ private:
+  std::ofstream out_;
+};
+
+}  // namespace
+
+std::string resolveScenarioPath(const std::string& path, const std::string& scenario_file) {
+  const fs::path p(path);
+  if (p.is_absolute() || fs::exists(p)) return p.string();
+  std::error_code ec;
+  fs::path dir = fs::absolute(fs::path(scenario_file), ec).parent_path();
+  for (; !dir.empty(); dir = dir.parent_path()) {
+    if (fs::exists(dir / p)) return (dir / p).string();
+    if (dir == dir.root_path()) break;
+  }
+  throw ScenarioError("'" + path + "' not found (looked relative to the working directory and to the folders above "
+                      "the scenario file)");
+}
+
+ScenarioResult runScenario(const Scenario& s, const RunOptions& options) {
+  const auto wall_start = std::chrono::steady_clock::now();
+  refuseUnlanded(s);
+  const CraneModel model = loadCraneModel(resolveScenarioPath(s.crane_path, options.scenario_file));
+  const JointVectorD q0 = startConfiguration(model, s);
+
+  Plant plant(model, q0);
+  TraceWriter trace(options.trace_csv);
+  ScenarioResult r;
+  r.name = s.name;
+  std::fill(std::begin(r.min_clearance), std::end(r.min_clearance), std::numeric_limits<double>::infinity());
+
+  double last_disturbance_end = 0;
+  for (const Disturbance& d : s.disturbances) last_disturbance_end = std::max(last_disturbance_end, d.t + d.duration);
+  double last_outside = -1;  // last time a sway angle was outside the band, after the disturbances
+  double next_control = 0, next_trace = 0;
+  PassiveVectorD rest = passiveEquilibrium(model, q0.head<kActuated>());
+  ActuatedVectorD rest_for = q0.head<kActuated>();
+
+  const double h = plant.step();
+  while (plant.time() < s.duration - 1e-9) {
+    const double t = plant.time();
+    if (t >= next_control - 1e-9) {
+      // Hold: valves neutral (the controller lands with the MPC issue).
+      plant.commandValves(ActuatedVectorD::Zero());
+      next_control += kControlPeriod;
+    }
+    const Eigen::Vector3d force = disturbanceForce(s, t);
+    plant.setForceOnGripper(force);
+    plant.advance(h);
+
+    const JointVectorD q = plant.q();
+    if ((q.head<kActuated>() - rest_for).cwiseAbs().maxCoeff() > 1e-6) {
+      rest_for = q.head<kActuated>();
+      rest = passiveEquilibrium(model, rest_for);
+    }
+    const double deviation = (q.tail<kPassive>() - rest).cwiseAbs().maxCoeff();
+    r.sway_max_amplitude = std::max(r.sway_max_amplitude, deviation);
+    if (plant.time() >= last_disturbance_end && deviation > kSettledBand) last_outside = plant.time();
+    const auto c = clearances(model, s.scene, q, plant.time());
+    for (int link = 0; link < kLinks; ++link) r.min_clearance[link] = std::min(r.min_clearance[link], c[link]);
+    r.pump_flow_max_ratio = std::max(r.pump_flow_max_ratio, plant.pumpFlow() / model.pump_max_flow);
+    if (trace.enabled() && plant.time() >= next_trace - 1e-9) {
+      trace.row(plant.time(), plant, force, rest);
+      next_trace += options.trace_period;
+    }
+  }
+
+  for (double c : r.min_clearance) r.collided = r.collided || c < 0;
+  r.outcome = r.collided ? "collided" : "timeout";
+  const double settled_at = std::max(last_outside, last_disturbance_end);
+  // Settled only if the band held for a meaningful stretch before the run ended.
+  if (last_outside < s.duration - 2 * kControlPeriod) r.sway_settling_time = settled_at - last_disturbance_end;
+  r.simulated_time = plant.time();
+  r.wall_time = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start).count();
+  return r;
+}
+
+nlohmann::ordered_json toJson(const ScenarioResult& r) {
+  using json = nlohmann::ordered_json;
+  const auto opt = [](const std::optional<double>& v) { return v ? json(*v) : json(nullptr); };
+  json j;
+  j["name"] = r.name;
+  j["outcome"] = r.outcome;
+  j["stop_reason"] = r.stop_reason ? json{{"code", r.stop_reason->code}, {"text", r.stop_reason->text}} : json(nullptr);
+  j["collided"] = r.collided;
+  j["time_to_goal"] = opt(r.time_to_goal);
+  j["final_ee_error"] = opt(r.final_ee_error);
+  j["min_clearance"] = {{"boom", r.min_clearance[0]}, {"arm", r.min_clearance[1]}, {"gripper", r.min_clearance[2]}};
+  j["sway"] = {{"max_amplitude", r.sway_max_amplitude}, {"settling_time", opt(r.sway_settling_time)}};
+  j["pump_flow"] = {{"max_ratio", r.pump_flow_max_ratio}};
+  j["mpc"] = nullptr;  // no MPC in the loop yet
+  j["simulated_time"] = r.simulated_time;
+  j["wall_time"] = r.wall_time;
+  return j;
+}
+
+}  // namespace craneassist::sim

@@ -1,0 +1,55 @@
+// Runs one closed-loop scenario (DESIGN.md's scenario file) in simulated time, faster than
+// real time, and measures the result on the scene's true geometry.
+//
+// What runs today: the plant holding its joints (valves neutral) while the disturbances
+// act; a start given as a gripper pose is solved by the inverse kinematics. Features whose
+// parts have not landed (a goal, the MPC, the operator timeline) are refused before the
+// run with a message that says so, never silently ignored.
+#pragma once
+
+#include <optional>
+#include <string>
+
+#include <nlohmann/json_fwd.hpp>
+
+#include "control/sim/scenario_file.hpp"
+
+namespace craneassist::sim {
+
+struct StopReason {
+  std::string code, text;
+};
+
+struct ScenarioResult {
+  std::string name;
+  std::string outcome;                 // reached | stopped | collided | timeout
+  std::optional<StopReason> stop_reason;
+  bool collided = false;
+  std::optional<double> time_to_goal;  // s
+  std::optional<double> final_ee_error;  // m
+  double min_clearance[3] = {0, 0, 0};   // boom, arm, gripper, m (true geometry)
+  double sway_max_amplitude = 0;         // rad, largest deviation of a sway angle from rest
+  std::optional<double> sway_settling_time;  // s after the last disturbance; empty if never settled
+  double pump_flow_max_ratio = 0;        // actual flow / Q_max
+  double simulated_time = 0;             // s
+  double wall_time = 0;                  // s
+};
+
+struct RunOptions {
+  std::string scenario_file;  // for resolving relative paths (DESIGN.md: repository root)
+  std::string trace_csv;      // empty: no trace
+  double trace_period = 0.01; // s between trace rows
+};
+
+// Resolves a path from a scenario file: as given if absolute or present relative to the
+// working directory, else relative to each folder above the scenario file in turn (the
+// repository root when the scenario sits in deploy/scenarios/). Throws ScenarioError.
+std::string resolveScenarioPath(const std::string& path, const std::string& scenario_file);
+
+// Throws ScenarioError for a feature that has not landed, or crane::ConfigError for a bad
+// crane file.
+ScenarioResult runScenario(const Scenario& scenario, const RunOptions& options);
+
+nlohmann::ordered_json toJson(const ScenarioResult& result);
+
+}  // namespace craneassist::sim

@@ -1,0 +1,93 @@
+// craneassist: the command line. One executable, one subcommand per job (DESIGN.md).
+#include <cstdio>
+#include <fstream>
+#include <iomanip>
+#include <iostream>
+#include <string>
+
+#include <CLI/CLI.hpp>
+#include <nlohmann/json.hpp>
+
+#include "control/crane/parameters.hpp"
+#include "control/sim/scenario_file.hpp"
+#include "control/sim/scenario_runner.hpp"
+#include "server/bench/bench_model.hpp"
+#include "server/paths.hpp"
+
+namespace {
+
+using namespace craneassist;
+
+int runScenarioCommand(const std::string& file, const std::string& trace) {
+  const sim::Scenario scenario = sim::loadScenarioFile(file);
+  sim::RunOptions options;
+  options.scenario_file = file;
+  options.trace_csv = trace;
+  std::fprintf(stderr, "craneassist scenario: running '%s' (%.1f s simulated)\n", scenario.name.c_str(),
+               scenario.duration);
+  const sim::ScenarioResult result = sim::runScenario(scenario, options);
+  std::cout << sim::toJson(result).dump() << std::endl;
+  std::fprintf(stderr, "craneassist scenario: %s in %.2f s wall time (%.0fx real time)\n", result.outcome.c_str(),
+               result.wall_time, result.simulated_time / std::max(result.wall_time, 1e-9));
+  return 0;
+}
+
+void printReport(const bench::Report& report, bool json) {
+  if (json) {
+    nlohmann::json j = nlohmann::json::object();
+    for (const auto& f : report.figures()) j[f.name] = f.value;
+    std::cout << j.dump(2) << std::endl;
+    return;
+  }
+  std::cout << std::left << std::setw(34) << "figure" << std::right << std::setw(14) << "value" << "  what\n";
+  for (const auto& f : report.figures()) {
+    std::cout << std::left << std::setw(34) << f.name << std::right << std::setw(14) << std::setprecision(6)
+              << f.value << "  " << f.note << "\n";
+  }
+}
+
+int runBenchCommand(const std::string& name, bool json, const std::string& crane_file) {
+  const crane::CraneModel model = crane::loadCraneModel(crane_file);
+  bench::Report report;
+  if (name == "model" || name == "all") {
+    if (!json) std::fprintf(stderr, "craneassist bench: model ...\n");
+    report.append(bench::benchModel(model));
+  }
+  printReport(report, json);
+  return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"craneassist: collision-free, sway-damping operator assist for forestry cranes"};
+  app.require_subcommand(1);
+
+  std::string scenario_file, trace_file;
+  CLI::App* scenario = app.add_subcommand(
+      "scenario", "Run one closed-loop scenario in simulation, faster than real time; prints a result JSON");
+  scenario->add_option("file", scenario_file, "Scenario file (.json)")->required()->check(CLI::ExistingFile);
+  scenario->add_option("--trace", trace_file, "Write a CSV of time, q, qd, valve commands and forces");
+
+  std::string bench_name = "all", crane_file = server::findDataFile("config/crane.json");
+  bool bench_json = false;
+  CLI::App* bench = app.add_subcommand("bench", "Run the benchmarks: a human table, or --json for a flat object");
+  bench->add_option("name", bench_name, "Which benchmark")->check(CLI::IsMember({"model", "all"}));
+  bench->add_flag("--json", bench_json, "Print one flat JSON object, figure name -> number");
+  bench->add_option("--crane", crane_file, "Crane description")->check(CLI::ExistingFile);
+
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e);
+  }
+  const std::string command = app.get_subcommands().front()->get_name();
+  try {
+    if (*scenario) return runScenarioCommand(scenario_file, trace_file);
+    if (*bench) return runBenchCommand(bench_name, bench_json, crane_file);
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "craneassist %s: error: %s\n", command.c_str(), e.what());
+    return 2;
+  }
+  return 0;
+}
