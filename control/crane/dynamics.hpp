@@ -118,40 +118,177 @@ JointVector<Scalar> inverseDynamics(const CraneModel& m, const JointVector<Scala
 // Joint-space mass matrix D(q), built column by column from unit accelerations.
 Eigen::Matrix<double, kJoints, kJoints> massMatrix(const CraneModel& m, const JointVectorD& q);
 
+namespace detail {
+
+// Motion of the universal joint's frame base, expressed in the slewing (column) frame:
+// the frame's angular velocity and acceleration (about z, from the slew) and the tip's
+// linear acceleration as seen from the inertial frame, plus g upwards (gravity enters the
+// recursion as a base acceleration). Closed form from the planar boom-arm-telescope chain.
+template <class Scalar>
+struct PivotMotion {
+  Vector3<Scalar> omega, alpha, accel;
+};
+
+template <class Scalar>
+PivotMotion<Scalar> pivotMotion(const CraneModel& m, const JointVector<Scalar>& q, const JointVector<Scalar>& qd,
+                                const ActuatedVector<Scalar>& qdd, bool with_gravity) {
+  using std::cos;
+  using std::sin;
+  using V3 = Vector3<Scalar>;
+  const Scalar t1 = q[kBoom], t12 = q[kBoom] + q[kArm];
+  const Scalar w1 = qd[kBoom], w12 = qd[kBoom] + qd[kArm];
+  const Scalar a1 = qdd[kBoom], a12 = qdd[kBoom] + qdd[kArm];
+  const Scalar len = Scalar(m.arm_length) + q[kTelescope];
+  const Scalar ext_rate = qd[kTelescope], ext_acc = qdd[kTelescope];
+  const Scalar c1 = cos(t1), s1 = sin(t1), c12 = cos(t12), s12 = sin(t12);
+  const Scalar L1(m.boom_length);
+  // Tip position, radial velocity and acceleration in the column frame's x-z plane (the
+  // vertical velocity has no Coriolis term about the vertical slewing axis).
+  const Scalar px = Scalar(m.boom_pivot.x()) + L1 * c1 + len * c12;
+  const Scalar py = Scalar(m.boom_pivot.y());
+  const Scalar pz = Scalar(m.boom_pivot.z()) + L1 * s1 + len * s12;
+  const Scalar vx = -L1 * s1 * w1 + ext_rate * c12 - len * s12 * w12;
+  const Scalar ax = L1 * (-s1 * a1 - c1 * w1 * w1) + ext_acc * c12 - Scalar(2) * ext_rate * w12 * s12 +
+                    len * (-s12 * a12 - c12 * w12 * w12);
+  const Scalar az = L1 * (c1 * a1 - s1 * w1 * w1) + ext_acc * s12 + Scalar(2) * ext_rate * w12 * c12 +
+                    len * (c12 * a12 - s12 * w12 * w12);
+  // The column turns at w about z: add Coriolis, Euler and centripetal terms.
+  const Scalar w = qd[kSlew], dw = qdd[kSlew];
+  PivotMotion<Scalar> out;
+  out.omega = V3(Scalar(0), Scalar(0), w);
+  out.alpha = V3(Scalar(0), Scalar(0), dw);
+  out.accel = V3(ax - dw * py - w * w * px,
+                 Scalar(2) * w * vx + dw * px - w * w * py,
+                 az + (with_gravity ? Scalar(m.gravity) : Scalar(0)));
+  return out;
+}
+
+// Newton-Euler over the pendulum subtree only (cross, link, gripper), from the pivot's
+// motion: the generalised forces of sway_pitch and sway_roll. The sway angles are relative
+// to the slewing frame, which is why the base is that frame (kinematics.hpp).
+template <class Scalar>
+PassiveVector<Scalar> pendulumRnea(const CraneModel& m, const PivotMotion<Scalar>& base, const JointVector<Scalar>& q,
+                                   const JointVector<Scalar>& qd, const Scalar& qdd_rotator,
+                                   const PassiveVector<Scalar>& qdd_passive, const Vector3<Scalar>& force_world) {
+  using V3 = Vector3<Scalar>;
+  using M3 = Matrix3<Scalar>;
+  constexpr int kFirst = kCrossBody, kCount = kBodies - kCrossBody;
+  const Scalar value[kCount] = {q[kSwayPitch], q[kSwayRoll], q[kRotator]};
+  const Scalar rate[kCount] = {qd[kSwayPitch], qd[kSwayRoll], qd[kRotator]};
+  const Scalar acc[kCount] = {qdd_passive[0], qdd_passive[1], qdd_rotator};
+  std::array<M3, kCount> R;
+  std::array<V3, kCount> F, N;
+  V3 w = base.omega, dw = base.alpha, a = base.accel;
+  M3 R_slew_to_body = M3::Identity();
+  for (int k = 0; k < kCount; ++k) {
+    const int i = kFirst + k;
+    R[k] = chainJointRotation(i, value[k]);
+    const V3 r = chainJointTranslation(m, i, Scalar(0));
+    const M3 Rt = R[k].transpose();
+    const V3 z = chainJoints()[i].axis.template cast<Scalar>();
+    const V3 a_origin_parent = a + dw.cross(r) + w.cross(w.cross(r));
+    const V3 w_in = Rt * w;
+    dw = Rt * dw + z * acc[k] + w_in.cross(z * rate[k]);
+    w = w_in + z * rate[k];
+    a = Rt * a_origin_parent;
+    R_slew_to_body = R_slew_to_body * R[k];
+    const RigidBody& body = m.bodies[i];
+    const V3 c = body.com.template cast<Scalar>();
+    const V3 I = body.inertia.template cast<Scalar>();
+    F[k] = Scalar(body.mass) * (a + dw.cross(c) + w.cross(w.cross(c)));
+    N[k] = I.cwiseProduct(dw) + w.cross(I.cwiseProduct(w));
+  }
+  // The pull on the gripper's COM, in the gripper frame (the slewing frame is z-rotated
+  // from the world by q[slew]).
+  using std::cos;
+  using std::sin;
+  const Scalar cs = cos(q[kSlew]), ss = sin(q[kSlew]);
+  const V3 force_slew(cs * force_world.x() + ss * force_world.y(), -ss * force_world.x() + cs * force_world.y(),
+                      force_world.z());
+  const V3 f_ext = R_slew_to_body.transpose() * force_slew;
+  PassiveVector<Scalar> tau;
+  V3 f = V3::Zero(), n = V3::Zero();
+  for (int k = kCount - 1; k >= 0; --k) {
+    const int i = kFirst + k;
+    const V3 c = m.bodies[i].com.template cast<Scalar>();
+    V3 f_i = F[k], n_i = N[k] + c.cross(F[k]);
+    if (i == kGripperBody) {
+      f_i = f_i - f_ext;
+      n_i = n_i - c.cross(f_ext);
+    }
+    if (k + 1 < kCount) {
+      const V3 f_child = R[k + 1] * f;
+      f_i = f_i + f_child;
+      n_i = n_i + R[k + 1] * n + chainJointTranslation(m, i + 1, Scalar(0)).cross(f_child);
+    }
+    f = f_i;
+    n = n_i;
+    if (k < kPassive) tau[k] = n.dot(chainJoints()[i].axis.template cast<Scalar>());
+  }
+  return tau;
+}
+
+}  // namespace detail
+
 // The pendulum's accelerations for given actuated accelerations: the passive rows of the
 // equations of motion solved for qdd_P, with viscous friction on the universal joint's
 // relative rates and an optional force on the gripper's COM (world frame, N).
+// Only the pendulum subtree enters: its pivot's motion comes in closed form from the
+// planar boom-arm-telescope chain (equal to the full chain's rows, see the tests).
+// D_P: the passive rows for unit passive accelerations (at rest, without gravity). It
+// depends on the pendulum's own angles only (rotator and sway).
 template <class Scalar>
-PassiveVector<Scalar> passiveAcceleration(const CraneModel& m, const JointVector<Scalar>& q,
-                                          const JointVector<Scalar>& qd, const ActuatedVector<Scalar>& qdd_actuated,
-                                          const Vector3<Scalar>& force_on_gripper = Vector3<Scalar>::Zero()) {
-  JointVector<Scalar> qdd = JointVector<Scalar>::Zero();
-  qdd.template head<kActuated>() = qdd_actuated;
-  const JointVector<Scalar> qc = chainCoordinates(q);
-  const JointVector<Scalar> qdc = chainCoordinates(qd);
-  // Bias: the passive rows with zero passive acceleration (D_M qdd_A + C_P qd + g_P - F_ext).
-  const JointVector<Scalar> bias =
-      detail::rneaChain(m, qc, qdc, chainCoordinates(qdd), true, force_on_gripper, kCrossBody);
-  // D_P: passive rows for unit passive accelerations, without velocity or gravity.
-  Eigen::Matrix<Scalar, kPassive, kPassive> D;
+Eigen::Matrix<Scalar, kPassive, kPassive> passiveMassBlock(const CraneModel& m, const JointVector<Scalar>& q) {
+  detail::PivotMotion<Scalar> still;
+  still.omega = still.alpha = still.accel = Vector3<Scalar>::Zero();
+  const JointVector<Scalar> zero7 = JointVector<Scalar>::Zero();
   const Vector3<Scalar> no_force = Vector3<Scalar>::Zero();
-  const JointVector<Scalar> zero = JointVector<Scalar>::Zero();
+  Eigen::Matrix<Scalar, kPassive, kPassive> D;
   for (int k = 0; k < kPassive; ++k) {
-    JointVector<Scalar> unit = zero;
-    unit[kCrossBody + k] = Scalar(1);
-    const JointVector<Scalar> col = detail::rneaChain(m, qc, zero, unit, false, no_force, kCrossBody);
-    D(0, k) = col[kCrossBody];
-    D(1, k) = col[kLinkBody];
+    PassiveVector<Scalar> unit = PassiveVector<Scalar>::Zero();
+    unit[k] = Scalar(1);
+    D.col(k) = detail::pendulumRnea(m, still, q, zero7, Scalar(0), unit, no_force);
   }
+  return D;
+}
+
+// Bias of the passive rows: their value at zero passive acceleration
+// (D_M qdd_A + C_P qd + g_P - F_ext).
+template <class Scalar>
+PassiveVector<Scalar> passiveBias(const CraneModel& m, const JointVector<Scalar>& q, const JointVector<Scalar>& qd,
+                                  const ActuatedVector<Scalar>& qdd_actuated,
+                                  const Vector3<Scalar>& force_on_gripper = Vector3<Scalar>::Zero()) {
+  const detail::PivotMotion<Scalar> base = detail::pivotMotion(m, q, qd, qdd_actuated, true);
+  return detail::pendulumRnea(m, base, q, qd, qdd_actuated[kRotator], PassiveVector<Scalar>::Zero().eval(),
+                              force_on_gripper);
+}
+
+// Solves D_P qdd_P = friction - bias in closed form (D_P is symmetric positive definite).
+// Friction acts on the universal joint's relative rates (kinematics.hpp).
+template <class Scalar>
+PassiveVector<Scalar> solvePassive(const CraneModel& m, const Eigen::Matrix<Scalar, kPassive, kPassive>& D,
+                                   const PassiveVector<Scalar>& bias, const JointVector<Scalar>& qd) {
   PassiveVector<Scalar> rhs;
-  rhs[0] = -Scalar(m.passive[0].friction) * qdc[kCrossBody] - bias[kCrossBody];
-  rhs[1] = -Scalar(m.passive[1].friction) * qdc[kLinkBody] - bias[kLinkBody];
-  // 2x2 solve in closed form (D_P is symmetric positive definite).
+  rhs[0] = -Scalar(m.passive[0].friction) * (qd[kSwayPitch] + qd[kBoom] + qd[kArm]) - bias[0];
+  rhs[1] = -Scalar(m.passive[1].friction) * qd[kSwayRoll] - bias[1];
   const Scalar det = D(0, 0) * D(1, 1) - D(0, 1) * D(1, 0);
   PassiveVector<Scalar> qdd_p;
   qdd_p[0] = (D(1, 1) * rhs[0] - D(0, 1) * rhs[1]) / det;
   qdd_p[1] = (D(0, 0) * rhs[1] - D(1, 0) * rhs[0]) / det;
   return qdd_p;
+}
+
+// The pendulum's accelerations for given actuated accelerations: the passive rows of the
+// equations of motion solved for qdd_P, with viscous friction on the universal joint's
+// relative rates and an optional force on the gripper's COM (world frame, N).
+// Only the pendulum subtree enters: its pivot's motion comes in closed form from the
+// planar boom-arm-telescope chain (equal to the full chain's rows, see the tests).
+template <class Scalar>
+PassiveVector<Scalar> passiveAcceleration(const CraneModel& m, const JointVector<Scalar>& q,
+                                          const JointVector<Scalar>& qd, const ActuatedVector<Scalar>& qdd_actuated,
+                                          const Vector3<Scalar>& force_on_gripper = Vector3<Scalar>::Zero()) {
+  return solvePassive<Scalar>(m, passiveMassBlock<Scalar>(m, q), passiveBias<Scalar>(m, q, qd, qdd_actuated, force_on_gripper),
+                              qd);
 }
 
 // Where the gripper hangs at rest for the actuated joints of q (crane still): the passive

@@ -210,3 +210,26 @@ TEST(Pendulum, SlewingAccelerationSwingsTheGripperOutwardAgainstTheMotion) {
 
 }  // namespace
 }  // namespace craneassist::crane
+
+namespace craneassist::crane {
+namespace {
+
+TEST(Dynamics, FastPendulumRowsAgreeWithTheFullChainNewtonEuler) {
+  // passiveAcceleration uses only the pendulum subtree; the full 7-body recursion must see
+  // exactly the friction torques (and the pull) in its passive rows for that acceleration.
+  const CraneModel& m = test::defaultCrane();
+  std::mt19937 rng(41);
+  for (int trial = 0; trial < 50; ++trial) {
+    const JointVectorD q = test::randomConfiguration(m, rng), qd = test::randomVelocity(rng);
+    const ActuatedVectorD qdd_a = test::randomVelocity(rng).head<kActuated>();
+    const Eigen::Vector3d pull(120.0 * trial - 3000, 40, -200);
+    JointVectorD qdd;
+    qdd << qdd_a, passiveAcceleration<double>(m, q, qd, qdd_a, pull);
+    const JointVectorD tau = inverseDynamics<double>(m, q, qd, qdd, pull);
+    EXPECT_NEAR(tau[kSwayPitch], -m.passive[0].friction * (qd[kSwayPitch] + qd[kBoom] + qd[kArm]), 1e-8);
+    EXPECT_NEAR(tau[kSwayRoll], -m.passive[1].friction * qd[kSwayRoll], 1e-8);
+  }
+}
+
+}  // namespace
+}  // namespace craneassist::crane
