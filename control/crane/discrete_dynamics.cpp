@@ -37,7 +37,7 @@ PassiveVectorD passiveWithJacobian(const CraneModel& m, const StateVectorD& x, P
     qd[i] = AD(x[kJoints + i], kDirections, direction(kJoints + i));
   }
   for (int i = 0; i < kActuated; ++i) qdd[i] = AD(x[2 * kJoints + i], zero);
-  const PassiveVector<AD> bias = passiveBias<AD>(m, q, qd, qdd);
+  const PassiveVector<AD> bias = passiveBias<AD>(m, q, qd, qdd, Vector3<AD>::Zero(), false);
 
   JointVector<AD3> q3;
   for (int i = 0; i < kJoints; ++i) q3[i] = AD3(x[i], Eigen::Vector3d::Zero());
@@ -64,7 +64,7 @@ PassiveVectorD passiveWithJacobian(const CraneModel& m, const StateVectorD& x, P
     const ActuatedVectorD unit = ActuatedVectorD::Unit(j);
     const auto pivot = detail::pivotMotion<double>(m, q_value, still, unit, false);
     D_M.col(j) = detail::pendulumRnea<double>(m, pivot, q_value, still, unit[kRotator], PassiveVectorD::Zero(),
-                                              Eigen::Vector3d::Zero());
+                                              Eigen::Vector3d::Zero(), false);
   }
   G.setZero();
   PassiveVectorD value;

@@ -163,67 +163,88 @@ PivotMotion<Scalar> pivotMotion(const CraneModel& m, const JointVector<Scalar>& 
   return out;
 }
 
+// Elementary rotations about a body axis (0 x, 1 y, 2 z) by the angle with cosine c and
+// sine s: R v (child to parent) and R^T v (parent to child), without 3x3 products.
+template <class Scalar>
+Vector3<Scalar> rotateToParent(int axis, const Scalar& c, const Scalar& s, const Vector3<Scalar>& v) {
+  switch (axis) {
+    case 0: return {v.x(), c * v.y() - s * v.z(), s * v.y() + c * v.z()};
+    case 1: return {c * v.x() + s * v.z(), v.y(), c * v.z() - s * v.x()};
+    default: return {c * v.x() - s * v.y(), s * v.x() + c * v.y(), v.z()};
+  }
+}
+template <class Scalar>
+Vector3<Scalar> rotateToChild(int axis, const Scalar& c, const Scalar& s, const Vector3<Scalar>& v) {
+  return rotateToParent<Scalar>(axis, c, Scalar(-s), v);
+}
+
 // Newton-Euler over the pendulum subtree only (cross, link, gripper), from the pivot's
 // motion: the generalised forces of sway_pitch and sway_roll. The sway angles are relative
-// to the slewing frame, which is why the base is that frame (kinematics.hpp).
+// to the slewing frame, which is why the base is that frame (kinematics.hpp). The joints
+// turn about y (cross), x (link) and z (rotator); only the rotator sits at an offset.
 template <class Scalar>
 PassiveVector<Scalar> pendulumRnea(const CraneModel& m, const PivotMotion<Scalar>& base, const JointVector<Scalar>& q,
                                    const JointVector<Scalar>& qd, const Scalar& qdd_rotator,
-                                   const PassiveVector<Scalar>& qdd_passive, const Vector3<Scalar>& force_world) {
+                                   const PassiveVector<Scalar>& qdd_passive, const Vector3<Scalar>& force_world,
+                                   bool with_force = true) {
+  using std::cos;
+  using std::sin;
   using V3 = Vector3<Scalar>;
-  using M3 = Matrix3<Scalar>;
   constexpr int kFirst = kCrossBody, kCount = kBodies - kCrossBody;
+  constexpr int kAxis[kCount] = {1, 0, 2};
   const Scalar value[kCount] = {q[kSwayPitch], q[kSwayRoll], q[kRotator]};
   const Scalar rate[kCount] = {qd[kSwayPitch], qd[kSwayRoll], qd[kRotator]};
   const Scalar acc[kCount] = {qdd_passive[0], qdd_passive[1], qdd_rotator};
-  std::array<M3, kCount> R;
+  const V3 rotator_offset(Scalar(0), Scalar(0), Scalar(-m.rotator_offset));
+  Scalar c[kCount], s[kCount];
   std::array<V3, kCount> F, N;
   V3 w = base.omega, dw = base.alpha, a = base.accel;
-  M3 R_slew_to_body = M3::Identity();
   for (int k = 0; k < kCount; ++k) {
-    const int i = kFirst + k;
-    R[k] = chainJointRotation(i, value[k]);
-    const V3 r = chainJointTranslation(m, i, Scalar(0));
-    const M3 Rt = R[k].transpose();
-    const V3 z = chainJoints()[i].axis.template cast<Scalar>();
-    const V3 a_origin_parent = a + dw.cross(r) + w.cross(w.cross(r));
-    const V3 w_in = Rt * w;
-    dw = Rt * dw + z * acc[k] + w_in.cross(z * rate[k]);
-    w = w_in + z * rate[k];
-    a = Rt * a_origin_parent;
-    R_slew_to_body = R_slew_to_body * R[k];
-    const RigidBody& body = m.bodies[i];
-    const V3 c = body.com.template cast<Scalar>();
+    c[k] = cos(value[k]);
+    s[k] = sin(value[k]);
+    const int ax = kAxis[k];
+    if (k == kCount - 1) a = a + dw.cross(rotator_offset) + w.cross(w.cross(rotator_offset));
+    const V3 w_in = rotateToChild(ax, c[k], s[k], w);
+    dw = rotateToChild(ax, c[k], s[k], dw);
+    a = rotateToChild(ax, c[k], s[k], a);
+    // dw += z acc + w_in x (z rate), z the joint's unit axis.
+    dw[ax] += acc[k];
+    dw[(ax + 1) % 3] += w_in[(ax + 2) % 3] * rate[k];
+    dw[(ax + 2) % 3] -= w_in[(ax + 1) % 3] * rate[k];
+    w = w_in;
+    w[ax] += rate[k];
+    const RigidBody& body = m.bodies[kFirst + k];
+    const V3 com = body.com.template cast<Scalar>();
     const V3 I = body.inertia.template cast<Scalar>();
-    F[k] = Scalar(body.mass) * (a + dw.cross(c) + w.cross(w.cross(c)));
+    F[k] = Scalar(body.mass) * (a + dw.cross(com) + w.cross(w.cross(com)));
     N[k] = I.cwiseProduct(dw) + w.cross(I.cwiseProduct(w));
   }
-  // The pull on the gripper's COM, in the gripper frame (the slewing frame is z-rotated
-  // from the world by q[slew]).
-  using std::cos;
-  using std::sin;
-  const Scalar cs = cos(q[kSlew]), ss = sin(q[kSlew]);
-  const V3 force_slew(cs * force_world.x() + ss * force_world.y(), -ss * force_world.x() + cs * force_world.y(),
-                      force_world.z());
-  const V3 f_ext = R_slew_to_body.transpose() * force_slew;
+  V3 f_ext = V3::Zero();
+  if (with_force) {
+    // The pull on the gripper's COM, into the gripper frame (the slewing frame is the
+    // world turned about z by q[slew]).
+    const Scalar cs = cos(q[kSlew]), ss = sin(q[kSlew]);
+    f_ext = rotateToChild(2, cs, ss, force_world);
+    for (int k = 0; k < kCount; ++k) f_ext = rotateToChild(kAxis[k], c[k], s[k], f_ext);
+  }
   PassiveVector<Scalar> tau;
   V3 f = V3::Zero(), n = V3::Zero();
   for (int k = kCount - 1; k >= 0; --k) {
-    const int i = kFirst + k;
-    const V3 c = m.bodies[i].com.template cast<Scalar>();
-    V3 f_i = F[k], n_i = N[k] + c.cross(F[k]);
-    if (i == kGripperBody) {
+    const V3 com = m.bodies[kFirst + k].com.template cast<Scalar>();
+    V3 f_i = F[k], n_i = N[k] + com.cross(F[k]);
+    if (k == kCount - 1 && with_force) {
       f_i = f_i - f_ext;
-      n_i = n_i - c.cross(f_ext);
+      n_i = n_i - com.cross(f_ext);
     }
     if (k + 1 < kCount) {
-      const V3 f_child = R[k + 1] * f;
+      const V3 f_child = rotateToParent(kAxis[k + 1], c[k + 1], s[k + 1], f);
       f_i = f_i + f_child;
-      n_i = n_i + R[k + 1] * n + chainJointTranslation(m, i + 1, Scalar(0)).cross(f_child);
+      n_i = n_i + rotateToParent(kAxis[k + 1], c[k + 1], s[k + 1], n);
+      if (k + 1 == kCount - 1) n_i = n_i + rotator_offset.cross(f_child);
     }
     f = f_i;
     n = n_i;
-    if (k < kPassive) tau[k] = n.dot(chainJoints()[i].axis.template cast<Scalar>());
+    if (k < kPassive) tau[k] = n[kAxis[k]];
   }
   return tau;
 }
@@ -247,7 +268,7 @@ Eigen::Matrix<Scalar, kPassive, kPassive> passiveMassBlock(const CraneModel& m, 
   for (int k = 0; k < kPassive; ++k) {
     PassiveVector<Scalar> unit = PassiveVector<Scalar>::Zero();
     unit[k] = Scalar(1);
-    D.col(k) = detail::pendulumRnea(m, still, q, zero7, Scalar(0), unit, no_force);
+    D.col(k) = detail::pendulumRnea(m, still, q, zero7, Scalar(0), unit, no_force, false);
   }
   return D;
 }
@@ -257,10 +278,11 @@ Eigen::Matrix<Scalar, kPassive, kPassive> passiveMassBlock(const CraneModel& m, 
 template <class Scalar>
 PassiveVector<Scalar> passiveBias(const CraneModel& m, const JointVector<Scalar>& q, const JointVector<Scalar>& qd,
                                   const ActuatedVector<Scalar>& qdd_actuated,
-                                  const Vector3<Scalar>& force_on_gripper = Vector3<Scalar>::Zero()) {
+                                  const Vector3<Scalar>& force_on_gripper = Vector3<Scalar>::Zero(),
+                                  bool with_force = true) {
   const detail::PivotMotion<Scalar> base = detail::pivotMotion(m, q, qd, qdd_actuated, true);
   return detail::pendulumRnea(m, base, q, qd, qdd_actuated[kRotator], PassiveVector<Scalar>::Zero().eval(),
-                              force_on_gripper);
+                              force_on_gripper, with_force);
 }
 
 // Solves D_P qdd_P = friction - bias in closed form (D_P is symmetric positive definite).

@@ -23,7 +23,7 @@ Report benchModel(const CraneModel& m) {
   Report report;
   const double step_ns = nanosecondsPerCall([&] { doNotOptimize(discreteStep(m, x, u, 0.1)); }, 20000);
   report.add("model_step_ns", step_ns, "one controller-model step of 0.1 s (RK4, 4 dynamics evaluations)");
-  const double jac_ns = nanosecondsPerCall([&] { doNotOptimize(linearisedStep(m, x, u, 0.1)); }, 2000);
+  const double jac_ns = nanosecondsPerCall([&] { doNotOptimize(linearisedStep(m, x, u, 0.1)); }, 2000, 15);
   report.add("model_jacobian_ns", jac_ns, "the same step with d/dx (19x19) and d/du (19x5), AutoDiff");
   const JointVectorD q = x.head<kJoints>(), qd = x.segment<kJoints>(kJoints);
   const ActuatedVectorD qdd = x.tail<kActuated>();
