@@ -1,0 +1,30 @@
+# Cross-module tests: the craneassist command line as a user runs it.
+set(CLI $<TARGET_FILE:craneassist>)
+set(DATA ${CRANEASSIST_ROOT}/tests/data)
+set(SCENARIOS ${CRANEASSIST_ROOT}/deploy/scenarios)
+
+foreach(sub "" scenario bench)
+  set(name cli.help${sub})
+  add_test(NAME ${name} COMMAND ${CLI} ${sub} --help)
+  set_tests_properties(${name} PROPERTIES PASS_REGULAR_EXPRESSION "Usage:|USAGE:|Options:|OPTIONS:")
+endforeach()
+
+add_test(NAME cli.scenario_prints_result_json
+         COMMAND ${CLI} scenario ${SCENARIOS}/sway_free_single_pull.json --trace ${CMAKE_CURRENT_BINARY_DIR}/trace.csv)
+set_tests_properties(cli.scenario_prints_result_json PROPERTIES
+  PASS_REGULAR_EXPRESSION "\"name\":\"sway_free_single_pull\",\"outcome\":\"timeout\"")
+
+add_test(NAME cli.scenario_bad_field_is_named COMMAND ${CLI} scenario ${DATA}/scenario_negative_duration.json)
+set_tests_properties(cli.scenario_bad_field_is_named PROPERTIES
+  PASS_REGULAR_EXPRESSION "error: .*scenario.duration")
+
+add_test(NAME cli.scenario_broken_json_names_the_line COMMAND ${CLI} scenario ${DATA}/scenario_broken_json.json)
+set_tests_properties(cli.scenario_broken_json_names_the_line PROPERTIES
+  PASS_REGULAR_EXPRESSION "error: .*invalid JSON.*line 3")
+
+add_test(NAME cli.scenario_missing_file COMMAND ${CLI} scenario ${DATA}/does_not_exist.json)
+set_tests_properties(cli.scenario_missing_file PROPERTIES WILL_FAIL TRUE)
+
+add_test(NAME cli.bench_model_json COMMAND ${CLI} bench model --json)
+set_tests_properties(cli.bench_model_json PROPERTIES
+  PASS_REGULAR_EXPRESSION "\"model_jacobian_ns\": [0-9.]+")
