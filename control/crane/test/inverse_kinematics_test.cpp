@@ -60,6 +60,7 @@ TEST(InverseKinematics, SolvesThousandRandomReachablePosesToAMillimetreAndATenth
     ASSERT_LT((r.q.tail<kPassive>() - rest).norm(), 1e-9);  // hanging at rest
     ++solved;
   }
+  RecordProperty("solved", solved);
   EXPECT_GE(solved, 995) << solved << " of " << total;
 }
 
