@@ -28,12 +28,13 @@ craneassist_require(octomap_FOUND "OctoMap" liboctomap-dev)
 find_package(dynamicEDT3D QUIET)
 craneassist_require(dynamicEDT3D_FOUND "dynamicEDT3D" libdynamicedt3d-dev)
 
-# Only the PCL components the self-filter and point-cloud I/O use.
-find_package(PCL 1.13 QUIET COMPONENTS common io filters kdtree)
-craneassist_require(PCL_FOUND "PCL 1.13 (common, io, filters, kdtree)" libpcl-dev)
-
 find_package(PkgConfig QUIET)
 craneassist_require(PKG_CONFIG_FOUND "pkg-config" pkg-config)
+
+# Only the PCL components the self-filter and point-cloud I/O use, through pkg-config:
+# Debian's PCLConfig.cmake drags in VTK, whose targets need MPI's CMake targets.
+pkg_check_modules(PCL QUIET IMPORTED_TARGET pcl_common>=1.13 pcl_io>=1.13 pcl_filters>=1.13 pcl_kdtree>=1.13)
+craneassist_require(PCL_FOUND "PCL 1.13 (common, io, filters, kdtree)" libpcl-dev)
 pkg_check_modules(IPOPT QUIET IMPORTED_TARGET ipopt)
 craneassist_require(IPOPT_FOUND "Ipopt (pkg-config ipopt)" coinor-libipopt-dev)
 

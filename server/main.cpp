@@ -11,7 +11,10 @@
 #include "control/crane/parameters.hpp"
 #include "control/sim/scenario_file.hpp"
 #include "control/sim/scenario_runner.hpp"
+#include "perception/perception_config.hpp"
+#include "server/bench/bench_edf.hpp"
 #include "server/bench/bench_model.hpp"
+#include "server/edf_command.hpp"
 #include "server/paths.hpp"
 
 namespace {
@@ -46,12 +49,17 @@ void printReport(const bench::Report& report, bool json) {
   }
 }
 
-int runBenchCommand(const std::string& name, bool json, const std::string& crane_file) {
+int runBenchCommand(const std::string& name, bool json, const std::string& crane_file,
+                    const std::string& perception_file) {
   const crane::CraneModel model = crane::loadCraneModel(crane_file);
   bench::Report report;
   if (name == "model" || name == "all") {
-    if (!json) std::fprintf(stderr, "craneassist bench: model ...\n");
+    std::fprintf(stderr, "craneassist bench: model ...\n");
     report.append(bench::benchModel(model));
+  }
+  if (name == "edf" || name == "all") {
+    std::fprintf(stderr, "craneassist bench: edf (simulated Avia, default volume, moving crane) ...\n");
+    report.append(bench::benchEdf(model, perception::loadPerceptionConfig(perception_file)));
   }
   printReport(report, json);
   return 0;
@@ -70,11 +78,27 @@ int main(int argc, char** argv) {
   scenario->add_option("--trace", trace_file, "Write a CSV of time, q, qd, valve commands and forces");
 
   std::string bench_name = "all", crane_file = server::findDataFile("config/crane.json");
+  std::string perception_file = server::findDataFile("config/perception.json");
   bool bench_json = false;
   CLI::App* bench = app.add_subcommand("bench", "Run the benchmarks: a human table, or --json for a flat object");
-  bench->add_option("name", bench_name, "Which benchmark")->check(CLI::IsMember({"model", "all"}));
+  bench->add_option("name", bench_name, "Which benchmark")->check(CLI::IsMember({"model", "edf", "all"}));
   bench->add_flag("--json", bench_json, "Print one flat JSON object, figure name -> number");
   bench->add_option("--crane", crane_file, "Crane description")->check(CLI::ExistingFile);
+  bench->add_option("--perception", perception_file, "Perception settings")->check(CLI::ExistingFile);
+
+  server::EdfCommand edf_command;
+  CLI::App* edf = app.add_subcommand(
+      "edf", "Build the distance field from occupied points and print one distance (m) a line per query point");
+  edf->add_option("--occupied", edf_command.occupied_file, "Occupied points: x y z a line, or .pcd")
+      ->required()
+      ->check(CLI::ExistingFile);
+  edf->add_option("--resolution", edf_command.resolution, "Voxel size, m")->required();
+  edf->add_option("--query", edf_command.query_file, "Query points, x y z a line; without it a summary is printed")
+      ->check(CLI::ExistingFile);
+  edf->add_option("--max-distance", edf_command.max_distance, "Saturation distance, m (default 3)");
+  edf->add_option("--bounds", edf_command.bounds, "xmin ymin zmin xmax ymax zmax (default: the points' box padded "
+                                                  "by the maximum distance)")
+      ->expected(6);
 
   try {
     app.parse(argc, argv);
@@ -84,7 +108,8 @@ int main(int argc, char** argv) {
   const std::string command = app.get_subcommands().front()->get_name();
   try {
     if (*scenario) return runScenarioCommand(scenario_file, trace_file);
-    if (*bench) return runBenchCommand(bench_name, bench_json, crane_file);
+    if (*bench) return runBenchCommand(bench_name, bench_json, crane_file, perception_file);
+    if (*edf) return server::runEdfCommand(edf_command);
   } catch (const std::exception& e) {
     std::fprintf(stderr, "craneassist %s: error: %s\n", command.c_str(), e.what());
     return 2;

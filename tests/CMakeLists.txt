@@ -28,3 +28,16 @@ set_tests_properties(cli.scenario_missing_file PROPERTIES WILL_FAIL TRUE)
 add_test(NAME cli.bench_model_json COMMAND ${CLI} bench model --json)
 set_tests_properties(cli.bench_model_json PROPERTIES
   PASS_REGULAR_EXPRESSION "\"model_jacobian_ns\": [0-9.]+")
+
+add_test(NAME cli.helpedf COMMAND ${CLI} edf --help)
+set_tests_properties(cli.helpedf PROPERTIES PASS_REGULAR_EXPRESSION "--occupied")
+
+# One occupied cell: the queries sit on cell centres 5 and 10 cells away (exact).
+add_test(NAME cli.edf_prints_one_distance_per_query
+         COMMAND ${CLI} edf --occupied ${DATA}/edf_single_point.txt --resolution 0.1 --query ${DATA}/edf_queries.txt)
+set_tests_properties(cli.edf_prints_one_distance_per_query PROPERTIES
+  PASS_REGULAR_EXPRESSION "^0\\.500000\n1\\.000000\n$")
+
+add_test(NAME cli.edf_bad_line_is_named
+         COMMAND ${CLI} edf --occupied ${DATA}/edf_bad_points.txt --resolution 0.1)
+set_tests_properties(cli.edf_bad_line_is_named PROPERTIES PASS_REGULAR_EXPRESSION "edf_bad_points.txt:2")

@@ -146,7 +146,6 @@ PivotMotion<Scalar> pivotMotion(const CraneModel& m, const JointVector<Scalar>& 
   // vertical velocity has no Coriolis term about the vertical slewing axis).
   const Scalar px = Scalar(m.boom_pivot.x()) + L1 * c1 + len * c12;
   const Scalar py = Scalar(m.boom_pivot.y());
-  const Scalar pz = Scalar(m.boom_pivot.z()) + L1 * s1 + len * s12;
   const Scalar vx = -L1 * s1 * w1 + ext_rate * c12 - len * s12 * w12;
   const Scalar ax = L1 * (-s1 * a1 - c1 * w1 * w1) + ext_acc * c12 - Scalar(2) * ext_rate * w12 * s12 +
                     len * (-s12 * a12 - c12 * w12 * w12);

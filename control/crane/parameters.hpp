@@ -93,6 +93,14 @@ struct PlantMismatch {
   double step = 0.002;               // integrator step, s (<= 0.005)
 };
 
+// A sensor fixed to one of the bodies: position and roll-pitch-yaw (rad, applied as
+// R = Rz(yaw) Ry(pitch) Rx(roll)) in that body's frame; the sensor looks along its +x.
+struct SensorMount {
+  int body = kColumnBody;
+  Eigen::Vector3d position = Eigen::Vector3d::Zero();
+  Eigen::Vector3d rpy = Eigen::Vector3d::Zero();
+};
+
 struct CraneModel {
   std::string name;
   double gravity = 9.81;             // m/s^2
@@ -111,6 +119,7 @@ struct CraneModel {
   std::array<Cylinder, kActuated> cylinders{};
   double pump_max_flow = 0;          // m^3/s
   CollisionModel collision;
+  SensorMount lidar_mount;
   PlantMismatch plant;
 };
 

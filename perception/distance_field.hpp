@@ -1,0 +1,151 @@
+// Incremental Euclidean distance field over a dense, bounded voxel grid, after FIESTA
+// (Han et al., IROS 2019): every voxel remembers its closest obstacle voxel, every
+// obstacle keeps an intrusive list of the voxels it is closest to, and occupancy changes
+// are absorbed by breadth-first waves from FIFO queues instead of a full transform.
+//
+// What a voxel holds after update():
+//   - occupied voxels: distance 0, closest obstacle = itself;
+//   - voxels with an obstacle within max distance: closest = some occupied voxel o, and
+//     distance = |centre(v) - centre(o)| (true Euclidean between cell centres, metres).
+//     The propagation is the usual approximation of FIESTA: o is the nearest obstacle
+//     among those offered by the neighbours, which is nearly always the exact nearest one
+//     (the tests bound the error by 0.5 voxel, RMS 0.05 voxel);
+//   - every other voxel: no closest obstacle (-1) and distance exactly maxDistance().
+//     There is no "unknown" sentinel: distances are always in [0, maxDistance()], so
+//     interpolating next to empty or far space stays meaningful.
+// Voxels outside the grid do not exist: obstacles there are not seen, and waves stop at
+// the border.
+//
+// Usage (perception thread):
+//   DistanceField field(grid, 3.0);
+//   for (const auto& change : octomap_changes) field.setOccupied(change.cell, change.occupied);
+//   field.update();
+//   auto snapshot = std::make_shared<const DistanceFieldSnapshot>(field, ++version, stamp);
+//   // publish `snapshot`; the control loop keeps its std::shared_ptr<const ...> while
+//   // perception keeps updating `field` and builds the next one.
+//
+// Not thread-safe: one thread owns a DistanceField; others read snapshots.
+// After construction nothing allocates except the pending-change buffer when more cells
+// change between two updates than ever before (it keeps its capacity).
+#pragma once
+
+#include "perception/voxel_grid.hpp"
+
+#include <Eigen/Core>
+
+#include <array>
+#include <cstdint>
+#include <string>
+#include <vector>
+#ifndef CA_NB
+#define CA_NB 24
+#endif
+
+namespace craneassist::perception {
+
+struct DistanceFieldUpdate {
+  int inserted = 0;        // cells that became occupied
+  int deleted = 0;         // cells that became free
+  int voxels_touched = 0;  // voxels relinked from deleted obstacles plus queue pops
+  double update_ms = 0;    // wall time of update()
+};
+
+class DistanceField {
+ public:
+  // Neighbourhood of the propagation, see distance_field.cpp for the choice.
+  static constexpr int kNeighbourCount = CA_NB == 33 ? 32 : CA_NB == 27 ? 26 : CA_NB;  // EXPERIMENT
+
+  // Throws std::invalid_argument if !grid.valid(), max_distance <= 0, or max_distance is
+  // more than 2048 cells (the squared-distance table would be unreasonably large).
+  DistanceField(const GridSpec& grid, double max_distance);
+
+  // Requests a change; it takes effect at the next update(). Repeated and cancelling
+  // requests for one cell between two updates are fine (the last one wins, a request that
+  // matches the current state is a no-op). Cells outside the grid are ignored.
+  void setOccupied(const Eigen::Vector3i& cell, bool occupied);
+  void setOccupiedIndex(int64_t index, bool occupied);  // index must be in the grid
+
+  // Applies every pending request: (1) inserts, (2) deletes, (3) breadth-first waves.
+  DistanceFieldUpdate update();
+
+  // State as of the last update() (pending requests are not visible here).
+  bool occupied(int64_t index) const { return (flags_[index] & kOccupied) != 0; }
+  float distance(int64_t index) const { return distance_[index]; }
+  int32_t closestObstacle(int64_t index) const { return closest_[index]; }  // -1 if none
+  const float* distances() const { return distance_.data(); }  // grid index order
+  int64_t pendingChanges() const { return static_cast<int64_t>(changes_.size()); }
+
+  const GridSpec& grid() const { return grid_; }
+  // The saturation value: the requested max distance rounded to float, so that a
+  // saturated voxel holds exactly maxDistance().
+  double maxDistance() const { return max_distance_; }
+  // Memory of the mutable field per voxel: per-voxel arrays, the wave queue, the
+  // change buffers' current capacity and the distance table, divided by cellCount().
+  double bytesPerVoxel() const;
+
+  // Full O(cells) consistency check, for tests: every list's voxels name its obstacle
+  // and the prev/next links agree, every voxel with a closest obstacle is on exactly
+  // that obstacle's list, closest obstacles are occupied and within max distance,
+  // occupied voxels are their own closest obstacle, distances match closest obstacles,
+  // voxels without one hold maxDistance(), and no voxel is left queued.
+  // On failure writes the first problem found to `problem` (if given).
+  bool checkInvariants(std::string* problem = nullptr) const;
+
+ private:
+  struct Cell {
+    int x, y, z;
+  };
+
+  // flags_ bits.
+  static constexpr uint8_t kOccupied = 1;  // occupied as far as the field is concerned
+  static constexpr uint8_t kWanted = 2;    // last requested occupancy
+  static constexpr uint8_t kPending = 4;   // index is in changes_
+  static constexpr uint8_t kQueued = 8;    // index is in the wave queue
+
+  Cell decode(int32_t i) const {
+    const uint32_t u = static_cast<uint32_t>(i);
+    const uint32_t row = u / sx_;  // y + sy * z
+    return {static_cast<int>(u - row * sx_), static_cast<int>(row % sy_),
+            static_cast<int>(row / sy_)};
+  }
+  static int squaredDistance(const Cell& a, const Cell& b) {
+    const int dx = a.x - b.x, dy = a.y - b.y, dz = a.z - b.z;
+    return dx * dx + dy * dy + dz * dz;
+  }
+  bool interior(const Cell& c) const;
+  bool inGrid(int x, int y, int z) const {
+    return static_cast<unsigned>(x) < sx_ && static_cast<unsigned>(y) < sy_ &&
+           static_cast<unsigned>(z) < sz_;
+  }
+
+  void link(int32_t v, int32_t obstacle, int d2);  // v must be on no list
+  void unlink(int32_t v);                           // no-op when v has no closest obstacle
+  void push(int32_t v);                             // no-op when v is already queued
+  int32_t bestNeighbourObstacle(int32_t v, const Cell& c, int32_t current, int& best_d2) const;
+  void relaxNeighbours(int32_t v, const Cell& c);
+
+  GridSpec grid_;
+  double max_distance_;
+  float max_distance_f_;
+  uint32_t sx_, sy_, sz_;
+  int max_d2_;                              // largest squared cell distance within reach
+  std::vector<float> distance_of_d2_;       // d2 -> metres, for 0 <= d2 <= max_d2_
+  std::array<int32_t, kNeighbourCount> neighbour_delta_;  // index offsets of the neighbours
+
+  // Per voxel (cellCount() each).
+  std::vector<int32_t> closest_;    // closest obstacle voxel, -1 if none within reach
+  std::vector<float> distance_;     // metres; 0 on obstacles, max_distance_f_ if none
+  std::vector<int32_t> list_head_;  // first voxel closest to this obstacle, -1 if none
+  std::vector<int32_t> list_prev_;  // neighbours on the list of closest_[v], -1 at the ends
+  std::vector<int32_t> list_next_;
+  std::vector<uint8_t> flags_;
+  std::vector<int32_t> queue_;      // FIFO ring; kQueued keeps each voxel in it at most once
+  int64_t queue_head_ = 0, queue_size_ = 0;
+
+  // Requests since the last update, and their split into real changes.
+  std::vector<int32_t> changes_;
+  std::vector<int32_t> insert_queue_;
+  std::vector<int32_t> delete_queue_;
+};
+
+}  // namespace craneassist::perception

@@ -1,0 +1,69 @@
+// An immutable copy of a distance field's distances: what the MPC and the planner query.
+//
+// Perception builds one after each DistanceField::update() and publishes it as a
+// std::shared_ptr<const DistanceFieldSnapshot>; the control loop keeps the one it holds
+// for a whole cycle while the next is being built, so no reader ever sees a field that is
+// half updated and nobody locks anybody's internals.
+//
+// Queries interpolate trilinearly between cell centres, and the gradient is the analytic
+// gradient of that interpolant (continuous value, piecewise polynomial, the gradient
+// jumps where the interpolation cell changes, i.e. across cell-centre planes). Queries
+// are const, allocate nothing and are safe from any number of threads.
+#pragma once
+
+#include "perception/distance_field.hpp"
+#include "perception/voxel_grid.hpp"
+
+#include <Eigen/Core>
+
+#include <cstdint>
+#include <memory>
+
+namespace craneassist::perception {
+
+class DistanceFieldSnapshot {
+ public:
+  // Copies the field's distances (one memcpy of floats); `version` and `stamp` (seconds,
+  // the time of the data the field was built from) are carried along for the readers.
+  DistanceFieldSnapshot(const DistanceField& field, std::uint64_t version, double stamp);
+
+  std::uint64_t version() const { return version_; }
+  double stamp() const { return stamp_; }
+  const GridSpec& grid() const { return grid_; }
+  double maxDistance() const { return max_distance_; }
+
+  // The cell's distance as copied from the field, metres.
+  float cellDistance(int64_t index) const { return distances_[index]; }
+
+  // Trilinear interpolation of the cell-centre distances at p (world frame, metres).
+  // Points outside the grid, or within half a cell of its border, are first clamped per
+  // axis to the box spanned by the outermost cell centres, so values are always defined,
+  // finite and in [0, maxDistance()]. Along a clamped axis the value does not change, so
+  // that gradient component is 0; an axis with a single cell is always clamped.
+  double distance(const Eigen::Vector3d& p) const;
+  double distance(const Eigen::Vector3d& p, Eigen::Vector3d& gradient) const;
+
+  // Batched: out[i] = distance(points[i], gradients[i]) for 0 <= i < n; `gradients` may
+  // be nullptr when only distances are wanted.
+  void distances(const Eigen::Vector3d* points, int n, double* out,
+                 Eigen::Vector3d* gradients) const;
+
+  // Wall time of the constructor's copy, ms.
+  double copyMilliseconds() const { return copy_ms_; }
+
+ private:
+  template <bool kWithGradient>
+  double interpolate(const Eigen::Vector3d& p, Eigen::Vector3d* gradient) const;
+
+  GridSpec grid_;
+  double max_distance_;
+  std::uint64_t version_;
+  double stamp_;
+  double copy_ms_ = 0;
+  double inv_resolution_;
+  Eigen::Vector3d first_centre_;  // world position of cell (0,0,0)'s centre
+  int64_t stride_y_, stride_z_;
+  std::unique_ptr<float[]> distances_;
+};
+
+}  // namespace craneassist::perception

@@ -1,0 +1,191 @@
+#include "perception/occupancy_map.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include <octomap/OcTree.h>
+
+namespace craneassist::perception {
+
+struct OccupancyMap::Tree {
+  explicit Tree(double resolution) : octree(resolution) {}
+  octomap::OcTree octree;
+};
+
+OccupancyMap::OccupancyMap(const PerceptionConfig& config, const GridSpec& grid, const ReachRegion& reach)
+    : tree_(std::make_unique<Tree>(config.resolution)), config_(config), grid_(grid), reach_(reach),
+      obstacle_(static_cast<std::size_t>(grid.cellCount()), 0),
+      clamped_(static_cast<std::size_t>(grid.cellCount()), 0),
+      free_stamp_(static_cast<std::size_t>(grid.cellCount()), 0),
+      hit_stamp_(static_cast<std::size_t>(grid.cellCount()), 0) {
+  octomap::OcTree& t = tree_->octree;
+  t.setProbHit(config.prob_hit);
+  t.setProbMiss(config.prob_miss);
+  t.setClampingThresMin(config.clamp_min);
+  t.setClampingThresMax(config.clamp_max);
+  t.enableChangeDetection(true);
+  if (config.unknown_policy == UnknownPolicy::kOccupiedWithinReach) {
+    for (std::int64_t i = 0; i < grid.cellCount(); ++i) obstacle_[i] = inReach(i) ? 1 : 0;
+  }
+  changes_.reserve(1 << 16);
+}
+
+OccupancyMap::~OccupancyMap() = default;
+
+bool OccupancyMap::inReach(std::int64_t index) const {
+  const Eigen::Vector3d c = grid_.centerOf(grid_.cellAt(index));
+  return c.head<2>().norm() <= reach_.radius && c.z() <= reach_.z_max;
+}
+
+std::vector<std::int64_t> OccupancyMap::initialObstacles() const {
+  std::vector<std::int64_t> out;
+  for (std::int64_t i = 0; i < grid_.cellCount(); ++i) {
+    if (obstacle_[i]) out.push_back(i);
+  }
+  return out;
+}
+
+void OccupancyMap::traceFree(const Eigen::Vector3d& from, const Eigen::Vector3d& to, bool skip_first) {
+  // Clip the segment from -> to (endpoint towards the sensor) to the grid's box.
+  const Eigen::Vector3d lo = grid_.min_corner;
+  const Eigen::Vector3d hi = grid_.min_corner + grid_.resolution * grid_.size.cast<double>();
+  const Eigen::Vector3d d = to - from;
+  double t0 = 0, t1 = 1;
+  for (int a = 0; a < 3; ++a) {
+    if (std::abs(d[a]) < 1e-12) {
+      if (from[a] < lo[a] || from[a] >= hi[a]) return;
+      continue;
+    }
+    double ta = (lo[a] - from[a]) / d[a], tb = (hi[a] - from[a]) / d[a];
+    if (ta > tb) std::swap(ta, tb);
+    t0 = std::max(t0, ta);
+    t1 = std::min(t1, tb);
+  }
+  if (t0 >= t1) return;
+  const bool clipped_start = t0 > 0;
+  const double eps = 1e-9;
+  const Eigen::Vector3d start = from + d * (t0 + eps);
+  // Amanatides-Woo walk over the grid cells from `start` along d up to t1.
+  Eigen::Vector3i cell = grid_.cellOf(start);
+  const double res = grid_.resolution;
+  Eigen::Vector3i step;
+  Eigen::Vector3d t_max, t_delta;
+  const double length = d.norm() * (t1 - t0);
+  if (length <= 0) return;
+  const Eigen::Vector3d dir = d.normalized();
+  for (int a = 0; a < 3; ++a) {
+    if (dir[a] > 0) {
+      step[a] = 1;
+      t_max[a] = (lo[a] + (cell[a] + 1) * res - start[a]) / dir[a];
+      t_delta[a] = res / dir[a];
+    } else if (dir[a] < 0) {
+      step[a] = -1;
+      t_max[a] = (lo[a] + cell[a] * res - start[a]) / dir[a];
+      t_delta[a] = -res / dir[a];
+    } else {
+      step[a] = 0;
+      t_max[a] = t_delta[a] = std::numeric_limits<double>::infinity();
+    }
+  }
+  bool first = !clipped_start && skip_first;
+  double t = 0;
+  while (t <= length && grid_.contains(cell)) {
+    const std::int64_t index = grid_.index(cell);
+    if (!first && free_stamp_[index] != scan_) {  // each cell once per scan
+      free_stamp_[index] = scan_;
+      free_cells_.push_back(index);
+    }
+    first = false;
+    int a = 0;
+    if (t_max[1] < t_max[a]) a = 1;
+    if (t_max[2] < t_max[a]) a = 2;
+    t = t_max[a];
+    t_max[a] += t_delta[a];
+    cell[a] += step[a];
+  }
+}
+
+void OccupancyMap::update(std::int64_t index, bool hit) {
+  if (clamped_[index] == (hit ? 2 : 1)) return;  // saturated: the update would change nothing
+  octomap::OcTree& t = tree_->octree;
+  const Eigen::Vector3d c = grid_.centerOf(grid_.cellAt(index));
+  const octomap::OcTreeKey key = t.coordToKey(c.x(), c.y(), c.z());
+  const octomap::OcTreeNode* node = t.updateNode(key, hit, /*lazy_eval=*/false);
+  const float log_odds = node->getLogOdds();
+  clamped_[index] = log_odds <= t.getClampingThresMinLog() ? 1 : log_odds >= t.getClampingThresMaxLog() ? 2 : 0;
+}
+
+const std::vector<OccupancyChange>& OccupancyMap::insert(const PointCloud& cloud) {
+  changes_.clear();
+  free_cells_.clear();
+  hit_cells_.clear();
+  if (++scan_ == 0) {  // the stamps wrapped (after 2^32 scans): start them afresh
+    std::fill(free_stamp_.begin(), free_stamp_.end(), 0);
+    std::fill(hit_stamp_.begin(), hit_stamp_.end(), 0);
+    scan_ = 1;
+  }
+  const Eigen::Vector3d origin = cloud.origin;
+  // Hits first, so that their cells are not freed by rays crossing them.
+  for (const Eigen::Vector3f& pf : cloud.points) {
+    const Eigen::Vector3d p = pf.cast<double>();
+    if ((p - origin).norm() > config_.max_range) continue;
+    const Eigen::Vector3i cell = grid_.cellOf(p);
+    if (!grid_.contains(cell)) continue;
+    const std::int64_t index = grid_.index(cell);
+    if (hit_stamp_[index] != scan_) {
+      hit_stamp_[index] = scan_;
+      hit_cells_.push_back(index);
+    }
+  }
+  for (const Eigen::Vector3f& pf : cloud.points) {
+    Eigen::Vector3d p = pf.cast<double>();
+    const double range = (p - origin).norm();
+    const bool beyond = range > config_.max_range;
+    if (beyond) p = origin + (p - origin) * (config_.max_range / range);
+    traceFree(p, origin, /*skip_first=*/!beyond);
+  }
+  octomap::OcTree& t = tree_->octree;
+  for (std::int64_t index : free_cells_) {
+    if (hit_stamp_[index] != scan_) update(index, false);
+  }
+  for (std::int64_t index : hit_cells_) update(index, true);
+
+  const bool unknown_is_obstacle = config_.unknown_policy == UnknownPolicy::kOccupiedWithinReach;
+  for (auto it = t.changedKeysBegin(); it != t.changedKeysEnd(); ++it) {
+    const octomap::point3d c = t.keyToCoord(it->first);
+    const Eigen::Vector3i cell = grid_.cellOf(Eigen::Vector3d(c.x(), c.y(), c.z()));
+    if (!grid_.contains(cell)) continue;
+    const std::int64_t index = grid_.index(cell);
+    const octomap::OcTreeNode* node = t.search(it->first);
+    bool obstacle;
+    if (node) obstacle = t.isNodeOccupied(node);
+    else obstacle = unknown_is_obstacle && inReach(index);
+    if (obstacle != (obstacle_[index] != 0)) {
+      obstacle_[index] = obstacle ? 1 : 0;
+      changes_.push_back({index, obstacle});
+    }
+  }
+  t.resetChangeDetection();
+  return changes_;
+}
+
+CellState OccupancyMap::state(const Eigen::Vector3d& p) const {
+  const octomap::OcTreeNode* node = tree_->octree.search(p.x(), p.y(), p.z());
+  if (!node) return CellState::kUnknown;
+  return tree_->octree.isNodeOccupied(node) ? CellState::kOccupied : CellState::kFree;
+}
+
+std::size_t OccupancyMap::obstacleCount() const {
+  std::size_t n = 0;
+  for (std::uint8_t o : obstacle_) n += o;
+  return n;
+}
+
+std::size_t OccupancyMap::leafCount() const { return tree_->octree.getNumLeafNodes(); }
+
+double OccupancyMap::memoryMegabytes() const {
+  return (static_cast<double>(tree_->octree.memoryUsage()) + static_cast<double>(obstacle_.size())) / (1 << 20);
+}
+
+}  // namespace craneassist::perception

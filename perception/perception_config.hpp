@@ -1,0 +1,39 @@
+// Settings of the perception pipeline (deploy/config/perception.json): the mapped volume,
+// OctoMap's sensor model, the unknown-space policy, the distance field's saturation, the
+// self-filter's inflation and the simulated LiDAR.
+#pragma once
+
+#include <cstdint>
+#include <string>
+
+#include <Eigen/Core>
+#include <nlohmann/json_fwd.hpp>
+
+namespace craneassist::perception {
+
+// How never-observed space enters the distance field.
+enum class UnknownPolicy {
+  kFree,                  // only observed-occupied cells are obstacles
+  kOccupiedWithinReach,   // unobserved cells within the crane's reach are obstacles too
+};
+const char* toString(UnknownPolicy policy);
+
+struct PerceptionConfig {
+  Eigen::Vector3d map_min{-10, -10, -0.5}, map_max{10, 10, 7.5};  // world, m; multiples of the resolution
+  double resolution = 0.1;      // m
+  double max_range = 15.0;      // m, rays are cut here when inserted into OctoMap
+  double prob_hit = 0.7, prob_miss = 0.3, clamp_min = 0.12, clamp_max = 0.8;
+  UnknownPolicy unknown_policy = UnknownPolicy::kFree;
+  double reach_margin = 0.5;    // m beyond the crane's reach for kOccupiedWithinReach
+  double max_distance = 3.0;    // m, the distance field saturates here
+  double self_filter_inflation = 0.1;  // m added to every collision sphere's radius
+  // Simulated Livox Avia.
+  int lidar_points_per_frame = 24000;
+  double lidar_frame_period = 0.1, lidar_range_noise = 0.01, lidar_min_range = 0.1, lidar_max_range = 200.0;
+  std::uint64_t lidar_seed = 1;
+};
+
+PerceptionConfig parsePerceptionConfig(const nlohmann::json& j);   // throws crane::ConfigError naming the field
+PerceptionConfig loadPerceptionConfig(const std::string& path);
+
+}  // namespace craneassist::perception

@@ -1,0 +1,84 @@
+#include "perception/perception_pipeline.hpp"
+
+#include <chrono>
+
+#include "control/crane/types.hpp"
+
+namespace craneassist::perception {
+
+namespace {
+
+double msSince(std::chrono::steady_clock::time_point start) {
+  return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
+}
+
+}  // namespace
+
+LidarMount lidarMount(const crane::SensorMount& mount) {
+  LidarMount out;
+  out.body = mount.body;
+  out.position = mount.position;
+  out.rpy = mount.rpy;
+  return out;
+}
+
+LidarConfig lidarConfig(const PerceptionConfig& c) {
+  LidarConfig out;
+  out.points_per_frame = c.lidar_points_per_frame;
+  out.frame_period = c.lidar_frame_period;
+  out.range_noise = c.lidar_range_noise;
+  out.min_range = c.lidar_min_range;
+  out.max_range = c.lidar_max_range;
+  out.seed = c.lidar_seed;
+  return out;
+}
+
+ReachRegion reachRegion(const crane::CraneModel& m, double margin) {
+  const double gripper_extent = m.rotator_offset - m.tcp.z() + 0.5;  // hanging parts below and around the tip
+  const double reach = m.boom_pivot.head<2>().norm() + m.boom_length + m.arm_length +
+                       m.limits[crane::kTelescope].max + gripper_extent;
+  ReachRegion r;
+  r.radius = reach + margin;
+  r.z_max = m.boom_pivot.z() + m.boom_length + m.arm_length + m.limits[crane::kTelescope].max + margin;
+  return r;
+}
+
+PerceptionPipeline::PerceptionPipeline(const crane::CraneModel& model, const PerceptionConfig& config)
+    : config_(config),
+      grid_(GridSpec::around(config.map_min, config.map_max, config.resolution)),
+      filter_(model, config.self_filter_inflation, config.resolution, config.max_range),
+      occupancy_(config, grid_, reachRegion(model, config.reach_margin)),
+      field_(grid_, config.max_distance) {
+  for (std::int64_t index : occupancy_.initialObstacles()) field_.setOccupiedIndex(index, true);
+  field_.update();
+  publish(0.0, nullptr);
+}
+
+PerceptionStepStats PerceptionPipeline::process(const PointCloud& scan, const crane::JointVectorD& q_measured) {
+  const auto start = std::chrono::steady_clock::now();
+  PerceptionStepStats stats;
+  const PointCloud filtered = filter_.apply(scan, q_measured, &stats.filter);
+
+  auto t = std::chrono::steady_clock::now();
+  const std::vector<OccupancyChange>& changes = occupancy_.insert(filtered);
+  stats.insert_ms = msSince(t);
+  stats.changes = static_cast<int>(changes.size());
+
+  t = std::chrono::steady_clock::now();
+  for (const OccupancyChange& c : changes) field_.setOccupiedIndex(c.index, c.obstacle);
+  stats.edf = field_.update();
+  stats.edf_ms = msSince(t);
+
+  publish(scan.stamp, &stats);
+  stats.total_ms = msSince(start);
+  return stats;
+}
+
+void PerceptionPipeline::publish(double stamp, PerceptionStepStats* stats) {
+  const auto t = std::chrono::steady_clock::now();
+  auto snapshot = std::make_shared<const DistanceFieldSnapshot>(field_, ++version_, stamp);
+  published_.store(std::move(snapshot));
+  if (stats) stats->snapshot_ms = msSince(t);
+}
+
+}  // namespace craneassist::perception

@@ -1,0 +1,68 @@
+// One perception step per scan: self-filter -> OctoMap -> incremental distance field ->
+// an immutable snapshot for the control loop and the planner.
+//
+// Threads: process() runs on the perception thread; snapshot() may be called from any
+// thread at any time and returns the latest published version (an atomic shared_ptr):
+// a reader keeps its version for a whole query batch while the next scan is integrated,
+// and no lock is held across queries.
+#pragma once
+
+#include <atomic>
+#include <cstdint>
+#include <memory>
+
+#include "control/crane/parameters.hpp"
+#include "perception/distance_field.hpp"
+#include "perception/distance_field_snapshot.hpp"
+#include "perception/occupancy_map.hpp"
+#include "perception/perception_config.hpp"
+#include "perception/self_filter.hpp"
+#include "perception/simulated_lidar.hpp"
+
+namespace craneassist::perception {
+
+struct PerceptionStepStats {
+  SelfFilterStats filter;
+  double insert_ms = 0;     // OctoMap insert + change extraction
+  double edf_ms = 0;        // distance field update
+  double snapshot_ms = 0;   // copy into the published snapshot
+  double total_ms = 0;
+  int changes = 0;          // cells whose obstacle state changed
+  DistanceFieldUpdate edf;
+};
+
+// The simulated LiDAR's mount and settings from crane.json and perception.json.
+LidarMount lidarMount(const crane::SensorMount& mount);
+LidarConfig lidarConfig(const PerceptionConfig& config);
+
+// The region within which unknown space counts as occupied under kOccupiedWithinReach.
+ReachRegion reachRegion(const crane::CraneModel& model, double margin);
+
+class PerceptionPipeline {
+ public:
+  PerceptionPipeline(const crane::CraneModel& model, const PerceptionConfig& config);
+
+  PerceptionStepStats process(const PointCloud& scan, const crane::JointVectorD& q_measured);
+
+  std::shared_ptr<const DistanceFieldSnapshot> snapshot() const { return published_.load(); }
+
+  const GridSpec& grid() const { return grid_; }
+  const OccupancyMap& occupancy() const { return occupancy_; }
+  const std::vector<OccupancyChange>& lastChanges() const { return occupancy_.lastChanges(); }
+  const DistanceField& field() const { return field_; }
+  const SelfFilter& selfFilter() const { return filter_; }
+  const PerceptionConfig& config() const { return config_; }
+
+ private:
+  void publish(double stamp, PerceptionStepStats* stats);
+
+  PerceptionConfig config_;
+  GridSpec grid_;
+  SelfFilter filter_;
+  OccupancyMap occupancy_;
+  DistanceField field_;
+  std::uint64_t version_ = 0;
+  std::atomic<std::shared_ptr<const DistanceFieldSnapshot>> published_;
+};
+
+}  // namespace craneassist::perception

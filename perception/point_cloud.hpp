@@ -1,0 +1,22 @@
+// A point cloud as the perception pipeline passes it around: world-frame points of one
+// scan, the sensor position the rays started from (free space lies between `origin` and
+// each point, which the occupancy map needs) and the scan's time.
+//
+// A plain value type on purpose: no PCL here, so that headers which pass clouds around
+// stay cheap to compile. PCL appears only where files are read and written
+// (point_cloud_io.cpp) and in the self-filter's implementation.
+#pragma once
+
+#include <vector>
+
+#include <Eigen/Core>
+
+namespace craneassist::perception {
+
+struct PointCloud {
+  std::vector<Eigen::Vector3f> points;               // world frame, m
+  Eigen::Vector3d origin = Eigen::Vector3d::Zero();  // sensor position, world frame (rays start here)
+  double stamp = 0;                                  // s, time of the scan
+};
+
+}  // namespace craneassist::perception

@@ -1,0 +1,98 @@
+#include "perception/self_filter.hpp"
+
+#include <chrono>
+
+#include <pcl/filters/voxel_grid.h>
+#include <pcl/point_cloud.h>
+#include <pcl/point_types.h>
+
+#include "control/crane/collision_spheres.hpp"
+
+namespace craneassist::perception {
+
+namespace {
+
+double msSince(std::chrono::steady_clock::time_point start) {
+  return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
+}
+
+}  // namespace
+
+SelfFilter::SelfFilter(const crane::CraneModel& model, double inflation, double voxel_size, double max_range)
+    : model_(model), inflation_(inflation), voxel_size_(voxel_size), max_range_(max_range) {}
+
+void SelfFilter::craneMask(const PointCloud& cloud, const crane::JointVectorD& q,
+                           std::vector<std::uint8_t>& kept) const {
+  const crane::SphereSet<double> s = crane::collisionSpheres(model_, q);
+  // Inflated spheres as floats, and their bounding box as a cheap first test.
+  std::vector<Eigen::Vector4f> spheres;  // centre, squared radius
+  Eigen::Vector3f lo = Eigen::Vector3f::Constant(1e30f), hi = Eigen::Vector3f::Constant(-1e30f);
+  for (int link = 0; link < crane::kLinks; ++link) {
+    for (int k = 0; k < s.count[link]; ++k) {
+      const Eigen::Vector3f c = s.center[link][k].cast<float>();
+      const float r = static_cast<float>(s.radius[link][k] + inflation_);
+      spheres.emplace_back(c.x(), c.y(), c.z(), r * r);
+      lo = lo.cwiseMin(c - Eigen::Vector3f::Constant(r));
+      hi = hi.cwiseMax(c + Eigen::Vector3f::Constant(r));
+    }
+  }
+  kept.assign(cloud.points.size(), 1);
+  for (std::size_t i = 0; i < cloud.points.size(); ++i) {
+    const Eigen::Vector3f& p = cloud.points[i];
+    if ((p.array() < lo.array()).any() || (p.array() > hi.array()).any()) continue;
+    for (const Eigen::Vector4f& sphere : spheres) {
+      if ((p - sphere.head<3>()).squaredNorm() <= sphere.w()) {
+        kept[i] = 0;
+        break;
+      }
+    }
+  }
+}
+
+PointCloud SelfFilter::apply(const PointCloud& cloud, const crane::JointVectorD& q, SelfFilterStats* stats) const {
+  auto start = std::chrono::steady_clock::now();
+  std::vector<std::uint8_t> kept;
+  craneMask(cloud, q, kept);
+  PointCloud out;
+  out.origin = cloud.origin;
+  out.stamp = cloud.stamp;
+  // Points beyond the maximum range only clear free space: pull them onto a sphere just
+  // past it, so that the voxel grid thins them out as well (and its indices stay small).
+  pcl::PointCloud<pcl::PointXYZ>::Ptr kept_points(new pcl::PointCloud<pcl::PointXYZ>);
+  kept_points->reserve(cloud.points.size());
+  const Eigen::Vector3f origin = cloud.origin.cast<float>();
+  const float beyond = static_cast<float>(max_range_ * (1.0 + 1e-3) + 1e-3);
+  int removed = 0;
+  for (std::size_t i = 0; i < cloud.points.size(); ++i) {
+    if (!kept[i]) {
+      ++removed;
+      continue;
+    }
+    Eigen::Vector3f p = cloud.points[i];
+    const float range = (p - origin).norm();
+    if (range > max_range_) p = origin + (p - origin) * (beyond / range);
+    kept_points->push_back(pcl::PointXYZ(p.x(), p.y(), p.z()));
+  }
+  const double crane_ms = msSince(start);
+  start = std::chrono::steady_clock::now();
+  if (!kept_points->empty()) {
+    pcl::VoxelGrid<pcl::PointXYZ> grid;
+    const float leaf = static_cast<float>(voxel_size_);
+    grid.setInputCloud(kept_points);
+    grid.setLeafSize(leaf, leaf, leaf);
+    pcl::PointCloud<pcl::PointXYZ> down;
+    grid.filter(down);
+    out.points.reserve(out.points.size() + down.size());
+    for (const pcl::PointXYZ& p : down) out.points.emplace_back(p.x, p.y, p.z);
+  }
+  if (stats) {
+    stats->input = static_cast<int>(cloud.points.size());
+    stats->removed_crane = removed;
+    stats->output = static_cast<int>(out.points.size());
+    stats->crane_ms = crane_ms;
+    stats->voxel_ms = msSince(start);
+  }
+  return out;
+}
+
+}  // namespace craneassist::perception

@@ -1,0 +1,42 @@
+// Removes the crane's own points from a scan (every point inside the inflated collision
+// sphere of any link or of the gripper at the measured joint positions), then voxel-grid
+// downsamples what is left at the map resolution (PCL). PCL stays in the .cpp.
+//
+// Points farther from the sensor than the map's maximum range only clear free space: they
+// are pulled onto a sphere just beyond that range before the voxel grid, which thins them
+// out too and keeps PCL's voxel indices small.
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include "control/crane/parameters.hpp"
+#include "control/crane/types.hpp"
+#include "perception/point_cloud.hpp"
+
+namespace craneassist::perception {
+
+struct SelfFilterStats {
+  int input = 0;          // points in
+  int removed_crane = 0;  // inside the inflated crane
+  int output = 0;         // points out, after the voxel grid
+  double crane_ms = 0, voxel_ms = 0;
+};
+
+class SelfFilter {
+ public:
+  SelfFilter(const crane::CraneModel& model, double inflation, double voxel_size, double max_range);
+
+  // kept[i] = 1 where point i lies outside the inflated crane at q.
+  void craneMask(const PointCloud& cloud, const crane::JointVectorD& q, std::vector<std::uint8_t>& kept) const;
+
+  PointCloud apply(const PointCloud& cloud, const crane::JointVectorD& q, SelfFilterStats* stats = nullptr) const;
+
+  double inflation() const { return inflation_; }
+
+ private:
+  const crane::CraneModel& model_;
+  double inflation_, voxel_size_, max_range_;
+};
+
+}  // namespace craneassist::perception

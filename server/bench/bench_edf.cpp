@@ -1,0 +1,193 @@
+#include "server/bench/bench_edf.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <random>
+#include <vector>
+
+#include <dynamicEDT3D/dynamicEDT3D.h>
+
+#include "perception/exact_edt.hpp"
+#include "perception/perception_pipeline.hpp"
+#include "perception/scene.hpp"
+#include "perception/simulated_lidar.hpp"
+
+namespace craneassist::bench {
+
+using namespace craneassist::perception;
+
+namespace {
+
+double percentile(std::vector<double> v, double p) {
+  if (v.empty()) return 0;
+  std::sort(v.begin(), v.end());
+  const double pos = p * (v.size() - 1);
+  const std::size_t i = static_cast<std::size_t>(pos);
+  const double f = pos - i;
+  return i + 1 < v.size() ? v[i] * (1 - f) + v[i + 1] * f : v[i];
+}
+
+double msSince(std::chrono::steady_clock::time_point start) {
+  return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
+}
+
+// A forwarder's working yard: a truck, a log pile, trees, a pole.
+Scene benchScene() {
+  Scene s;
+  s.ground_z = 0.0;
+  s.boxes.push_back({{5.5, -4.0, 1.3}, {6.0, 2.4, 2.6}, 0.3, 0.0});   // truck with its bunk
+  s.boxes.push_back({{7.0, 1.0, 0.45}, {1.6, 3.0, 0.9}, -0.2, 0.0});  // log pile
+  s.boxes.push_back({{3.5, 5.5, 1.0}, {0.6, 2.0, 2.0}, 0.8, 0.0});    // stump / rock
+  s.cylinders.push_back({{6.0, 3.5, 0.0}, 0.25, 7.0, 0.0});
+  s.cylinders.push_back({{4.0, -0.8, 0.0}, 0.2, 6.0, 0.0});
+  s.cylinders.push_back({{8.0, -1.5, 0.0}, 0.3, 8.0, 0.0});
+  return s;
+}
+
+// The crane sweeping its working area: slew, boom, arm and telescope moving together.
+crane::JointVectorD craneAt(double t) {
+  crane::JointVectorD q;
+  q << 0.45 * std::sin(0.35 * t), 0.55 + 0.2 * std::sin(0.5 * t), -1.6 + 0.35 * std::sin(0.42 * t + 1.0),
+      0.9 + 0.6 * std::sin(0.3 * t), 0.5 * std::sin(0.6 * t), 0.0, 0.0;
+  return q;
+}
+
+struct ErrorStats {
+  double rmse = 0, max = 0;
+};
+
+// Distances in voxels, both sides saturated at `cap` voxels.
+template <class Distance>
+ErrorStats compare(const std::vector<float>& exact, std::int64_t count, double cap, Distance&& ours) {
+  double sum2 = 0, worst = 0;
+  for (std::int64_t i = 0; i < count; ++i) {
+    const double e = std::min<double>(exact[i], cap);
+    const double d = std::min<double>(ours(i), cap);
+    sum2 += (d - e) * (d - e);
+    worst = std::max(worst, std::abs(d - e));
+  }
+  return {std::sqrt(sum2 / count), worst};
+}
+
+}  // namespace
+
+Report benchEdf(const crane::CraneModel& model, const PerceptionConfig& config, int scans) {
+  PerceptionPipeline pipeline(model, config);
+  const GridSpec& grid = pipeline.grid();
+  SimulatedLidar lidar(model, lidarMount(model.lidar_mount), lidarConfig(config));
+  const Scene scene = benchScene();
+
+  // dynamicEDT3D over the same grid, saturated at the same distance (in cells).
+  const int max_cells = static_cast<int>(std::ceil(config.max_distance / config.resolution));
+  DynamicEDT3D reference(max_cells * max_cells);
+  reference.initializeEmpty(grid.size.x(), grid.size.y(), grid.size.z(), true);
+  for (std::int64_t index : pipeline.occupancy().initialObstacles()) {
+    const Eigen::Vector3i c = grid.cellAt(index);
+    reference.occupyCell(c.x(), c.y(), c.z());
+  }
+  reference.update(true);
+
+  std::vector<double> lidar_ms, filter_ms, insert_ms, edf_ms, ref_ms, snapshot_ms, step_ms, changes;
+  long crane_points = 0, crane_survived = 0, obstacle_points_lost = 0;
+  const int warmup = static_cast<int>(std::ceil(1.0 / config.lidar_frame_period));  // the first second maps
+  std::vector<std::uint8_t> kept;
+  for (int k = 0; k < scans; ++k) {
+    const double t = k * config.lidar_frame_period;
+    const crane::JointVectorD q = craneAt(t);
+    auto start = std::chrono::steady_clock::now();
+    const PointCloud cloud = lidar.scan(scene, q, t);
+    const double scan_ms = msSince(start);
+    // Self-filter quality: crane points that survive, obstacle points lost.
+    pipeline.selfFilter().craneMask(cloud, q, kept);
+    const std::vector<std::uint8_t>& hit_crane = lidar.lastHitCrane();
+    for (std::size_t i = 0; i < kept.size(); ++i) {
+      if (hit_crane[i]) {
+        ++crane_points;
+        crane_survived += kept[i];
+      } else {
+        obstacle_points_lost += 1 - kept[i];
+      }
+    }
+    const PerceptionStepStats s = pipeline.process(cloud, q);
+    // The same changes into dynamicEDT3D.
+    start = std::chrono::steady_clock::now();
+    const auto& changed = pipeline.lastChanges();
+    for (const OccupancyChange& c : changed) {
+      const Eigen::Vector3i cell = grid.cellAt(c.index);
+      if (c.obstacle) reference.occupyCell(cell.x(), cell.y(), cell.z());
+      else reference.clearCell(cell.x(), cell.y(), cell.z());
+    }
+    reference.update(true);
+    const double reference_ms = msSince(start);
+    std::fprintf(stderr, "\r  scan %3d/%d: %5zu changes, field %6.2f ms, dynamicEDT3D %7.2f ms", k + 1, scans,
+                 changed.size(), s.edf_ms, reference_ms);
+    if (k < warmup) continue;
+    lidar_ms.push_back(scan_ms);
+    filter_ms.push_back(s.filter.crane_ms + s.filter.voxel_ms);
+    insert_ms.push_back(s.insert_ms);
+    edf_ms.push_back(s.edf_ms);
+    snapshot_ms.push_back(s.snapshot_ms);
+    step_ms.push_back(s.total_ms);
+    ref_ms.push_back(reference_ms);
+    changes.push_back(s.changes);
+  }
+  std::fprintf(stderr, "\n");
+
+  // Accuracy against the exact transform of the final obstacle set.
+  std::vector<std::uint8_t> obstacles(grid.cellCount());
+  for (std::int64_t i = 0; i < grid.cellCount(); ++i) obstacles[i] = pipeline.occupancy().isObstacle(i) ? 1 : 0;
+  const std::vector<float> exact = exactDistanceTransform(grid.size, obstacles);
+  const double cap = config.max_distance / config.resolution;
+  const ErrorStats ours = compare(exact, grid.cellCount(), cap,
+                                  [&](std::int64_t i) { return pipeline.field().distance(i) / config.resolution; });
+  const ErrorStats theirs = compare(exact, grid.cellCount(), cap, [&](std::int64_t i) {
+    const Eigen::Vector3i c = grid.cellAt(i);
+    return static_cast<double>(reference.getDistance(c.x(), c.y(), c.z()));
+  });
+
+  // Queries: distance and gradient at random points in the crane's working volume.
+  const auto snapshot = pipeline.snapshot();
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<double> xy(-9.5, 9.5), z(0.0, 7.0);
+  std::vector<Eigen::Vector3d> points(4096);
+  for (auto& p : points) p = {xy(rng), xy(rng), z(rng)};
+  std::size_t next = 0;
+  Eigen::Vector3d gradient;
+  const double query_ns = nanosecondsPerCall(
+      [&] {
+        doNotOptimize(snapshot->distance(points[next++ & 4095], gradient));
+        doNotOptimize(gradient);
+      },
+      200000);
+
+  Report r;
+  r.add("edf_update_ms_p50", percentile(edf_ms, 0.5), "incremental field update per scan (FIESTA method), median");
+  r.add("edf_update_ms_p95", percentile(edf_ms, 0.95), "... 95th percentile");
+  r.add("dynamicedt3d_update_ms_p50", percentile(ref_ms, 0.5), "dynamicEDT3D fed the same changes, median");
+  r.add("dynamicedt3d_update_ms_p95", percentile(ref_ms, 0.95), "... 95th percentile");
+  r.add("edf_speedup_vs_dynamicedt3d", percentile(ref_ms, 0.5) / std::max(percentile(edf_ms, 0.5), 1e-9),
+        "median update time ratio (target >= 5)");
+  r.add("perception_step_ms_p50", percentile(step_ms, 0.5), "self-filter + OctoMap + field + snapshot, median");
+  r.add("perception_step_ms_p95", percentile(step_ms, 0.95), "... 95th percentile");
+  r.add("self_filter_ms_p50", percentile(filter_ms, 0.5), "crane removal + voxel grid (PCL), median");
+  r.add("octomap_insert_ms_p50", percentile(insert_ms, 0.5), "OctoMap insert + change extraction, median");
+  r.add("snapshot_copy_ms_p50", percentile(snapshot_ms, 0.5), "publishing an immutable snapshot, median");
+  r.add("lidar_scan_ms_p50", percentile(lidar_ms, 0.5), "simulated Avia frame (not part of the step), median");
+  r.add("changes_per_scan_p50", percentile(changes, 0.5), "cells whose obstacle state changed, median");
+  r.add("edf_query_ns", query_ns, "one distance + gradient query (trilinear), random points");
+  r.add("edf_bytes_per_voxel", pipeline.field().bytesPerVoxel(), "the incremental field's memory per voxel");
+  r.add("edf_rmse_voxels", ours.rmse, "error against the exact transform, RMS over all voxels");
+  r.add("edf_max_error_voxels", ours.max, "... worst voxel");
+  r.add("dynamicedt3d_rmse_voxels", theirs.rmse, "dynamicEDT3D against the exact transform, RMS");
+  r.add("dynamicedt3d_max_error_voxels", theirs.max, "... worst voxel");
+  r.add("self_filter_crane_points_survived", static_cast<double>(crane_survived),
+        "crane points that passed the self-filter, all scans (of " + std::to_string(crane_points) + ")");
+  r.add("self_filter_obstacle_points_lost", static_cast<double>(obstacle_points_lost),
+        "non-crane points removed by the inflated crane, all scans");
+  r.add("edf_cells", static_cast<double>(grid.cellCount()), "voxels in the mapped volume");
+  return r;
+}
+
+}  // namespace craneassist::bench
