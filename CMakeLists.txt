@@ -27,6 +27,7 @@ set(CRANEASSIST_ROOT ${CMAKE_CURRENT_SOURCE_DIR})
 # Modules, in dependency order (a module may only use the ones above it).
 add_subdirectory(control/crane)
 add_subdirectory(perception)
+add_subdirectory(planning)
 add_subdirectory(control/sim)
 add_subdirectory(server)
 add_subdirectory(tests)

@@ -2,12 +2,13 @@
 # the incremental distance field and its snapshots. PCL and OctoMap stay inside the .cpp
 # files (compile time); the headers expose Eigen and plain types only.
 add_library(perception_scene scene.cpp)
+
 target_include_directories(perception_scene PUBLIC ${CRANEASSIST_ROOT})
 target_link_libraries(perception_scene PUBLIC Eigen3::Eigen nlohmann_json::nlohmann_json)
 
-add_library(perception_field voxel_grid.cpp distance_field.cpp distance_field_snapshot.cpp exact_edt.cpp)
+add_library(perception_field voxel_grid.cpp distance_field.cpp distance_field_snapshot.cpp exact_edt.cpp scene_raster.cpp)
 target_include_directories(perception_field PUBLIC ${CRANEASSIST_ROOT})
-target_link_libraries(perception_field PUBLIC Eigen3::Eigen)
+target_link_libraries(perception_field PUBLIC Eigen3::Eigen perception_scene)
 
 add_library(perception
   perception_config.cpp

@@ -8,52 +8,27 @@
 namespace craneassist::perception {
 namespace {
 
-struct Offset {
-  int dx, dy, dz;
-};
-
-#if CA_NB == 24
-// The 24-neighbourhood of FIESTA: 6 faces, 12 edges and the 6 two-step face moves; the
-// 8 corners are left out. Why: the propagation hands a voxel only the obstacles its
-// neighbours know, and its error comes from Voronoi boundaries that a wave cannot cross
-// in one step. The two-step moves let a wave jump over a one-voxel-wide region owned by
-// another obstacle (the typical trap near thin walls and between two close obstacles);
-// a corner move is two steps (face + edge) of the same wave anyway. Measured on the test
-// scenes, 24 is more accurate than 26 at a similar cost (see the accuracy test).
-constexpr std::array<Offset, 24> kNeighbours = {{
-    {1, 0, 0},  {-1, 0, 0},  {0, 1, 0},  {0, -1, 0},  {0, 0, 1},  {0, 0, -1},
-    {1, 1, 0},  {1, -1, 0},  {-1, 1, 0}, {-1, -1, 0}, {1, 0, 1},  {1, 0, -1},
-    {-1, 0, 1}, {-1, 0, -1}, {0, 1, 1},  {0, 1, -1},  {0, -1, 1}, {0, -1, -1},
-    {2, 0, 0},  {-2, 0, 0},  {0, 2, 0},  {0, -2, 0},  {0, 0, 2},  {0, 0, -2},
-}};
-constexpr int kReach = 2;  // largest |offset| on one axis
-#elif CA_NB == 32
-constexpr std::array<Offset, 32> kNeighbours = {{
-    {2, 0, 0},  {-2, 0, 0},  {0, 2, 0},  {0, -2, 0},  {0, 0, 2},  {0, 0, -2},
-    {1, 0, 0},  {-1, 0, 0},  {0, 1, 0},  {0, -1, 0},  {0, 0, 1},  {0, 0, -1},
-    {1, 1, 0},  {1, -1, 0},  {-1, 1, 0}, {-1, -1, 0}, {1, 0, 1},  {1, 0, -1},
-    {-1, 0, 1}, {-1, 0, -1}, {0, 1, 1},  {0, 1, -1},  {0, -1, 1}, {0, -1, -1},
-    {1, 1, 1},  {1, 1, -1},  {1, -1, 1}, {1, -1, -1}, {-1, 1, 1}, {-1, 1, -1},
-    {-1, -1, 1}, {-1, -1, -1},
-}};
-constexpr int kReach = 2;
-#else
-constexpr std::array<Offset, 26> kNeighbours = {{
-    {1, 0, 0},  {-1, 0, 0},  {0, 1, 0},  {0, -1, 0},  {0, 0, 1},  {0, 0, -1},
-    {1, 1, 0},  {1, -1, 0},  {-1, 1, 0}, {-1, -1, 0}, {1, 0, 1},  {1, 0, -1},
-    {-1, 0, 1}, {-1, 0, -1}, {0, 1, 1},  {0, 1, -1},  {0, -1, 1}, {0, -1, -1},
-    {1, 1, 1},  {1, 1, -1},  {1, -1, 1}, {1, -1, -1}, {-1, 1, 1}, {-1, 1, -1},
-    {-1, -1, 1}, {-1, -1, -1},
-}};
-constexpr int kReach = 1;
-#endif
-static_assert(kNeighbours.size() == DistanceField::kNeighbourCount);
-
+// The neighbourhood is the 26 voxels of the 3x3x3 block (6 faces, 12 edges, 8 corners).
+// Why not FIESTA's default 24 (faces, edges and the 6 two-step face moves, no corners):
+// a voxel only ever learns obstacles its neighbours know, and without corner moves a
+// voxel whose nearest obstacle sits diagonally at (1,1,1) can be cut off from it when its
+// face and edge neighbours are equidistant to other obstacles (ties are not taken over).
+// It then keeps sqrt(5) instead of sqrt(3) cells, an error of 0.504 voxel, which broke
+// the 0.5-voxel bound in the random-scene tests (about 1 voxel in 60,000 in dense
+// clutter). With the corners the same tests matched the exact transform everywhere, at
+// a similar cost per update on the 200 x 200 x 80 benchmark.
 constexpr int32_t kNone = -1;
 constexpr int kFar = std::numeric_limits<int>::max();
 constexpr double kMaxReachCells = 1024;
 
 }  // namespace
+
+DistanceField::Divisor::Divisor(uint32_t divisor) : d(divisor) {
+  int l = 0;
+  while ((uint64_t{1} << l) < divisor) ++l;
+  shift = 31 + l;
+  m = ((uint64_t{1} << shift) / divisor) + 1;
+}
 
 DistanceField::DistanceField(const GridSpec& grid, double max_distance) : grid_(grid) {
   if (!grid.valid())
@@ -69,24 +44,23 @@ DistanceField::DistanceField(const GridSpec& grid, double max_distance) : grid_(
   sx_ = static_cast<uint32_t>(grid.size.x());
   sy_ = static_cast<uint32_t>(grid.size.y());
   sz_ = static_cast<uint32_t>(grid.size.z());
+  div_x_ = Divisor(sx_);
+  div_y_ = Divisor(sy_);
 
-  // Squared distances in cells are integers, so "within reach" and every comparison of
-  // candidates are exact. The slack keeps 0.3 m / 0.1 m at 9 despite rounding.
+  // Squared distances in cells are integers, so "within reach" is exact. The slack keeps
+  // 0.3 m / 0.1 m at 9 despite 2.9999999999999996.
   max_d2_ = static_cast<int>(std::floor(reach_cells * reach_cells + 1e-9));
   distance_of_d2_.resize(static_cast<size_t>(max_d2_) + 1);
   for (int d2 = 0; d2 <= max_d2_; ++d2)
     distance_of_d2_[d2] = std::min(
         static_cast<float>(std::sqrt(static_cast<double>(d2)) * grid.resolution), max_distance_f_);
-  // relaxNeighbours compares these floats instead of squared distances; that is exact
-  // because the table is strictly increasing up to the reach limit (checked here).
+  // Candidates are compared on these floats; that equals comparing squared distances
+  // because the table is strictly increasing below the reach limit (checked here).
   for (int d2 = 0; d2 + 1 < max_d2_; ++d2)
     if (!(distance_of_d2_[d2] < distance_of_d2_[d2 + 1]))
       throw std::invalid_argument("DistanceField: distance table not strictly increasing");
 
-  for (size_t k = 0; k < kNeighbours.size(); ++k) {
-    const Offset& o = kNeighbours[k];
-    neighbour_delta_[k] = static_cast<int32_t>(o.dx + grid.size.x() * (o.dy + grid.size.y() * o.dz));
-  }
+  plane_ = static_cast<int32_t>(sx_ * sy_);
 
   const size_t n = static_cast<size_t>(grid.cellCount());
   closest_.assign(n, kNone);
@@ -94,17 +68,11 @@ DistanceField::DistanceField(const GridSpec& grid, double max_distance) : grid_(
   list_head_.assign(n, kNone);
   list_prev_.assign(n, kNone);
   list_next_.assign(n, kNone);
-  flags_.assign(n, 0);
-  queue_.resize(n);  // kQueued bounds the ring's content by the cell count
+  flags_.assign(n, Flag{});
+  queue_.resize(n);  // kQueued keeps every voxel in the ring at most once
   changes_.reserve(4096);
   insert_queue_.reserve(4096);
   delete_queue_.reserve(4096);
-}
-
-bool DistanceField::interior(const Cell& c) const {
-  return c.x >= kReach && c.y >= kReach && c.z >= kReach &&
-         c.x < static_cast<int>(sx_) - kReach && c.y < static_cast<int>(sy_) - kReach &&
-         c.z < static_cast<int>(sz_) - kReach;
 }
 
 void DistanceField::setOccupied(const Eigen::Vector3i& cell, bool occupied) {
@@ -113,16 +81,18 @@ void DistanceField::setOccupied(const Eigen::Vector3i& cell, bool occupied) {
 }
 
 void DistanceField::setOccupiedIndex(int64_t index, bool occupied) {
-  uint8_t& f = flags_[index];
-  f = occupied ? (f | kWanted) : (f & ~kWanted);
-  if (!(f & kPending)) {
-    f |= kPending;
+  if (occupied)
+    set(index, kWanted);
+  else
+    clear(index, kWanted);
+  if (!has(index, kPending)) {
+    set(index, kPending);
     changes_.push_back(static_cast<int32_t>(index));
   }
 }
 
-// Invariant kept by link/unlink: v is on list_head_[o]'s list iff closest_[v] == o, and
-// then distance_[v] is the distance of its cell centre to o's.
+// List invariant kept by link/unlink: v is on list_head_[o]'s list iff closest_[v] == o,
+// and then distance_[v] is the distance from v's cell centre to o's.
 void DistanceField::link(int32_t v, int32_t obstacle, int d2) {
   closest_[v] = obstacle;
   distance_[v] = distance_of_d2_[d2];
@@ -137,7 +107,10 @@ void DistanceField::unlink(int32_t v) {
   const int32_t obstacle = closest_[v];
   if (obstacle == kNone) return;
   const int32_t prev = list_prev_[v], next = list_next_[v];
-  if (prev != kNone) list_next_[prev] = next; else list_head_[obstacle] = next;
+  if (prev != kNone)
+    list_next_[prev] = next;
+  else
+    list_head_[obstacle] = next;
   if (next != kNone) list_prev_[next] = prev;
   list_prev_[v] = list_next_[v] = kNone;
   closest_[v] = kNone;
@@ -145,59 +118,117 @@ void DistanceField::unlink(int32_t v) {
 }
 
 void DistanceField::push(int32_t v) {
-  if (flags_[v] & kQueued) return;
-  flags_[v] |= kQueued;
+  if (has(v, kQueued)) return;
+  set(v, kQueued);
   int64_t tail = queue_head_ + queue_size_;
   if (tail >= static_cast<int64_t>(queue_.size())) tail -= static_cast<int64_t>(queue_.size());
   queue_[tail] = v;
   ++queue_size_;
 }
 
-// The nearest obstacle among `current` (at squared distance best_d2, kFar if none) and
-// the still occupied closest obstacles of v's neighbours, within reach. On return
-// best_d2 holds the winner's squared distance in cells.
+// The neighbours of v are the 3x3x3 block around it without v, clipped to the grid:
+// offsets d in [lo, hi] per axis.
+DistanceField::Block DistanceField::blockAround(const Cell& c) const {
+  return {c.x > 0 ? -1 : 0, c.x + 1 < static_cast<int>(sx_) ? 1 : 0,
+          c.y > 0 ? -1 : 0, c.y + 1 < static_cast<int>(sy_) ? 1 : 0,
+          c.z > 0 ? -1 : 0, c.z + 1 < static_cast<int>(sz_) ? 1 : 0};
+}
+
+// The nearest obstacle, within reach, among `current` (kNone for none) and the closest
+// obstacles of v's neighbours; with only_queued, of the queued neighbours only. When a
+// neighbour's obstacle wins, best_d2 receives its squared distance in cells.
 int32_t DistanceField::bestNeighbourObstacle(int32_t v, const Cell& c, int32_t current,
-                                             int& best_d2) const {
+                                             bool only_queued, int& best_d2) const {
   int32_t best = current;
-  int32_t last_seen = kNone;  // neighbours mostly share one obstacle: test it once
-  const bool inside = interior(c);
-  for (size_t k = 0; k < kNeighbours.size(); ++k) {
-    const Offset& o = kNeighbours[k];
-    if (!inside && !inGrid(c.x + o.dx, c.y + o.dy, c.z + o.dz)) continue;
-    const int32_t candidate = closest_[v + neighbour_delta_[k]];
-    if (candidate == kNone || candidate == best || candidate == last_seen) continue;
-    last_seen = candidate;
-    if (!(flags_[candidate] & kOccupied)) continue;  // deleted, its list not yet cleared
-    const int d2 = squaredDistance(c, decode(candidate));
-    if (d2 < best_d2 && d2 <= max_d2_) {
-      best = candidate;
-      best_d2 = d2;
+  best_d2 = kFar;
+  // Beating `current` is tested on distances (exact, see the table) to spare decoding it.
+  const float current_distance =
+      current == kNone ? std::numeric_limits<float>::infinity() : distance_[v];
+  int32_t last_seen = kNone;  // runs of neighbours sharing one obstacle: test it once
+  const Block b = blockAround(c);
+  for (int dz = b.z_lo; dz <= b.z_hi; ++dz)
+    for (int dy = b.y_lo; dy <= b.y_hi; ++dy) {
+      const int32_t row = v + dz * plane_ + dy * static_cast<int32_t>(sx_);
+      for (int dx = b.x_lo; dx <= b.x_hi; ++dx) {
+        const int32_t n = row + dx;
+        if (only_queued && !has(n, kQueued)) continue;
+        const int32_t candidate = closest_[n];
+        if (candidate == kNone || candidate == best || candidate == last_seen) continue;
+        last_seen = candidate;  // (n == v is harmless: its obstacle is `current`)
+        if (!has(candidate, kOccupied)) continue;  // deleted, list not yet worked through
+        const int d2 = squaredDistance(c, decode(candidate));
+        if (d2 < best_d2 && d2 <= max_d2_ && distance_of_d2_[d2] < current_distance) {
+          best = candidate;
+          best_d2 = d2;
+        }
+      }
     }
-  }
   return best;
 }
 
-// Offers v's closest obstacle to each neighbour; a neighbour that gets nearer (or gets
-// its first obstacle) is relinked and queued.
+// Offers v's closest obstacle to each neighbour; one that gets strictly nearer (or gets
+// its first obstacle) is relinked and queued. Squared distances are summed per axis:
+// d2(n) = ex(dx) + ey(dy) + ez(dz) with e the offset of n from the obstacle.
 void DistanceField::relaxNeighbours(int32_t v, const Cell& c) {
   const int32_t obstacle = closest_[v];
   const Cell oc = decode(obstacle);
-  const bool inside = interior(c);
-  for (size_t k = 0; k < kNeighbours.size(); ++k) {
-    const Offset& o = kNeighbours[k];
-    const Cell nc{c.x + o.dx, c.y + o.dy, c.z + o.dz};
-    if (!inside && !inGrid(nc.x, nc.y, nc.z)) continue;
-    const int d2 = squaredDistance(nc, oc);
-    if (d2 > max_d2_) continue;
-    const int32_t n = v + neighbour_delta_[k];
-    const int32_t held = closest_[n];
-    if (held == obstacle) continue;
-    // Strictly nearer only: the table is strictly increasing, so this is d2 < d2(held).
-    if (held != kNone && !(distance_of_d2_[d2] < distance_[n])) continue;
-    unlink(n);
-    link(n, obstacle, d2);
-    push(n);
+  const Block b = blockAround(c);
+  const int ex0 = c.x - oc.x, ey0 = c.y - oc.y, ez0 = c.z - oc.z;
+  for (int dz = b.z_lo; dz <= b.z_hi; ++dz) {
+    const int ez = (ez0 + dz) * (ez0 + dz);
+    for (int dy = b.y_lo; dy <= b.y_hi; ++dy) {
+      const int eyz = ez + (ey0 + dy) * (ey0 + dy);
+      const int32_t row = v + dz * plane_ + dy * static_cast<int32_t>(sx_);
+      for (int dx = b.x_lo; dx <= b.x_hi; ++dx) {
+        const int d2 = eyz + (ex0 + dx) * (ex0 + dx);
+        if (d2 > max_d2_) continue;
+        const int32_t n = row + dx;
+        const int32_t held = closest_[n];
+        if (held == obstacle) continue;  // also skips v itself
+        if (held != kNone && !(distance_of_d2_[d2] < distance_[n])) continue;
+        unlink(n);
+        link(n, obstacle, d2);
+        push(n);
+      }
+    }
   }
+}
+
+// Step (3). Offer invariant, which holds outside update() and for every voxel outside
+// the queue during this loop: for every voxel v and every neighbour w of v that is not
+// queued, closest_[w] is none, beyond v's reach, or no nearer to v than closest_[v].
+// Why it holds: a voxel whose obstacle changes is queued, and when popped offers its
+// obstacle to all neighbours; here a voxel's obstacle only ever gets nearer (so an offer
+// once refused stays refused); step (2) resets voxels but compares all their neighbours.
+// Consequence: the patch only needs to look at queued neighbours.
+void DistanceField::propagate(DistanceFieldUpdate& result) {
+  const int64_t capacity = static_cast<int64_t>(queue_.size());
+  while (queue_size_ > 0) {
+    const int32_t v = queue_[queue_head_];
+    if (++queue_head_ == capacity) queue_head_ = 0;
+    --queue_size_;
+    clear(v, kQueued);
+    ++result.voxels_touched;
+
+    const Cell c = decode(v);
+    const int32_t current = closest_[v];
+    if (current != v) {
+      // Patch: a queued neighbour may already hold a nearer obstacle (after deletions,
+      // or where the waves of two obstacles meet). Adopt it and spread it right away;
+      // FIESTA queues v again instead, which on our scenes let the wave spread worse
+      // obstacles meanwhile and cost about 1.5x the pops for the same result.
+      int d2;
+      const int32_t better = bestNeighbourObstacle(v, c, current, true, d2);
+      if (better != current) {
+        unlink(v);
+        link(v, better, d2);
+      } else if (current == kNone) {
+        continue;  // stale: no obstacle to spread (any later one queues v again)
+      }
+    }
+    relaxNeighbours(v, c);
+  }
+  queue_head_ = 0;
 }
 
 DistanceFieldUpdate DistanceField::update() {
@@ -205,13 +236,12 @@ DistanceFieldUpdate DistanceField::update() {
   DistanceFieldUpdate result;
 
   // Resolve the requests: only cells whose last request differs from the field's state
-  // are real changes.
+  // are changes.
   insert_queue_.clear();
   delete_queue_.clear();
   for (const int32_t v : changes_) {
-    uint8_t& f = flags_[v];
-    f &= ~kPending;
-    const bool wanted = f & kWanted, occupied = f & kOccupied;
+    clear(v, kPending);
+    const bool wanted = has(v, kWanted), occupied = has(v, kOccupied);
     if (wanted && !occupied) insert_queue_.push_back(v);
     if (!wanted && occupied) delete_queue_.push_back(v);
   }
@@ -221,16 +251,17 @@ DistanceFieldUpdate DistanceField::update() {
 
   // (1) A new obstacle is its own closest obstacle, at distance 0.
   for (const int32_t v : insert_queue_) {
-    flags_[v] |= kOccupied;
+    set(v, kOccupied);
     unlink(v);
     link(v, v, 0);
     push(v);
   }
 
   // (2) Every voxel closest to a deleted obstacle starts over from the best obstacle its
-  // neighbours still know. All deleted cells are marked free first so that none of them
-  // is offered as a candidate while the lists are worked through.
-  for (const int32_t o : delete_queue_) flags_[o] &= ~kOccupied;
+  // neighbours know. All deleted cells are marked free first so that none of them is
+  // offered while the lists are worked through; afterwards every closest obstacle in the
+  // grid is occupied again.
+  for (const int32_t o : delete_queue_) clear(o, kOccupied);
   for (const int32_t o : delete_queue_) {
     int32_t v = list_head_[o];
     list_head_[o] = kNone;  // the whole list is detached at once
@@ -239,42 +270,17 @@ DistanceFieldUpdate DistanceField::update() {
       list_prev_[v] = list_next_[v] = kNone;
       closest_[v] = kNone;
       distance_[v] = max_distance_f_;
-      int d2 = kFar;
-      const int32_t best = bestNeighbourObstacle(v, decode(v), kNone, d2);
+      int d2;
+      const int32_t best = bestNeighbourObstacle(v, decode(v), kNone, false, d2);
       if (best != kNone) link(v, best, d2);
-      push(v);  // queued even without an obstacle: it may patch from a neighbour later
+      push(v);  // queued even without an obstacle: it may patch from a neighbour
       ++result.voxels_touched;
       v = next;
     }
   }
 
-  // (3) Breadth-first waves. From here on every closest obstacle is occupied.
-  const int64_t capacity = static_cast<int64_t>(queue_.size());
-  while (queue_size_ > 0) {
-    const int32_t v = queue_[queue_head_];
-    if (++queue_head_ == capacity) queue_head_ = 0;
-    --queue_size_;
-    flags_[v] &= ~kQueued;
-    ++result.voxels_touched;
-
-    const Cell c = decode(v);
-    const int32_t current = closest_[v];
-    if (current != v) {
-      // Patch: a neighbour may know a nearer obstacle than v (after deletions, or where
-      // waves of two obstacles met). Adopt it and queue v again to spread it.
-      int d2 = current == kNone ? kFar : squaredDistance(c, decode(current));
-      const int32_t better = bestNeighbourObstacle(v, c, current, d2);
-      if (better != current) {
-        unlink(v);
-        link(v, better, d2);
-        push(v);
-        continue;
-      }
-      if (current == kNone) continue;  // stale: nothing to spread (yet)
-    }
-    relaxNeighbours(v, c);
-  }
-  queue_head_ = 0;
+  // (3) Breadth-first waves from the queue.
+  propagate(result);
 
   result.update_ms =
       std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
@@ -282,15 +288,16 @@ DistanceFieldUpdate DistanceField::update() {
 }
 
 double DistanceField::bytesPerVoxel() const {
-  const double bytes =
+  const double per_voxel_arrays =
       closest_.capacity() * sizeof(int32_t) + distance_.capacity() * sizeof(float) +
       list_head_.capacity() * sizeof(int32_t) + list_prev_.capacity() * sizeof(int32_t) +
-      list_next_.capacity() * sizeof(int32_t) + flags_.capacity() * sizeof(uint8_t) +
-      queue_.capacity() * sizeof(int32_t) +
+      list_next_.capacity() * sizeof(int32_t) + flags_.capacity() * sizeof(Flag) +
+      queue_.capacity() * sizeof(int32_t);
+  const double buffers =
       (changes_.capacity() + insert_queue_.capacity() + delete_queue_.capacity()) *
           sizeof(int32_t) +
       distance_of_d2_.capacity() * sizeof(float) + sizeof(*this);
-  return bytes / static_cast<double>(grid_.cellCount());
+  return (per_voxel_arrays + buffers) / static_cast<double>(grid_.cellCount());
 }
 
 bool DistanceField::checkInvariants(std::string* problem) const {
@@ -303,12 +310,13 @@ bool DistanceField::checkInvariants(std::string* problem) const {
   int64_t linked = 0;
   for (int64_t v = 0; v < n; ++v) {
     const int32_t o = closest_[v];
-    if (flags_[v] & kQueued) return fail(v, "still marked queued");
+    if (has(v, kQueued)) return fail(v, "still marked queued");
     if (occupied(v) && o != v) return fail(v, "occupied but not its own closest obstacle");
     if (!occupied(v) && list_head_[v] != kNone) return fail(v, "free voxel heads a list");
     if (o == kNone) {
-      if (distance_[v] != max_distance_f_) return fail(v, "no obstacle but distance below max");
-      if (list_prev_[v] != kNone || list_next_[v] != kNone) return fail(v, "unlinked but has links");
+      if (distance_[v] != max_distance_f_) return fail(v, "no obstacle, distance below max");
+      if (list_prev_[v] != kNone || list_next_[v] != kNone)
+        return fail(v, "no obstacle but linked");
       continue;
     }
     ++linked;
@@ -316,18 +324,20 @@ bool DistanceField::checkInvariants(std::string* problem) const {
     if (!occupied(o)) return fail(v, "closest obstacle " + std::to_string(o) + " is free");
     const int d2 = squaredDistance(decode(static_cast<int32_t>(v)), decode(o));
     if (d2 > max_d2_) return fail(v, "closest obstacle beyond max distance");
-    if (distance_[v] != distance_of_d2_[d2]) return fail(v, "distance does not match closest obstacle");
+    if (distance_[v] != distance_of_d2_[d2]) return fail(v, "distance does not match obstacle");
   }
-  // Walk every list: each voxel on obstacle o's list has closest_ == o, links agree,
-  // and together the lists hold exactly the voxels that have a closest obstacle.
+  // Every voxel on obstacle o's list has closest_ == o, the prev links mirror the next
+  // links, and together the lists hold exactly the voxels that have a closest obstacle.
   int64_t listed = 0;
   for (int64_t o = 0; o < n; ++o) {
     int32_t prev = kNone;
     for (int32_t v = list_head_[o]; v != kNone; prev = v, v = list_next_[v]) {
       if (v < 0 || v >= n) return fail(o, "list holds an index out of the grid");
-      if (closest_[v] != o) return fail(v, "on the list of " + std::to_string(o) + " but closest is " + std::to_string(closest_[v]));
+      if (closest_[v] != o)
+        return fail(v, "on the list of " + std::to_string(o) + " but closest is " +
+                           std::to_string(closest_[v]));
       if (list_prev_[v] != prev) return fail(v, "prev link disagrees with the list order");
-      if (++listed > linked) return fail(o, "lists hold more voxels than have an obstacle (cycle?)");
+      if (++listed > linked) return fail(o, "lists hold more voxels than are linked (cycle?)");
     }
   }
   if (listed != linked) return fail(-1, "some voxels with a closest obstacle are on no list");

@@ -33,13 +33,9 @@
 
 #include <Eigen/Core>
 
-#include <array>
 #include <cstdint>
 #include <string>
 #include <vector>
-#ifndef CA_NB
-#define CA_NB 24
-#endif
 
 namespace craneassist::perception {
 
@@ -52,8 +48,9 @@ struct DistanceFieldUpdate {
 
 class DistanceField {
  public:
-  // Neighbourhood of the propagation, see distance_field.cpp for the choice.
-  static constexpr int kNeighbourCount = CA_NB == 33 ? 32 : CA_NB == 27 ? 26 : CA_NB;  // EXPERIMENT
+  // Neighbourhood of the propagation: the 3x3x3 block around a voxel (6 faces, 12 edges,
+  // 8 corners); distance_field.cpp says why.
+  static constexpr int kNeighbourCount = 26;
 
   // Throws std::invalid_argument if !grid.valid(), max_distance <= 0, or max_distance is
   // more than 2048 cells (the squared-distance table would be unreasonably large).
@@ -69,7 +66,7 @@ class DistanceField {
   DistanceFieldUpdate update();
 
   // State as of the last update() (pending requests are not visible here).
-  bool occupied(int64_t index) const { return (flags_[index] & kOccupied) != 0; }
+  bool occupied(int64_t index) const { return has(index, kOccupied); }
   float distance(int64_t index) const { return distance_[index]; }
   int32_t closestObstacle(int64_t index) const { return closest_[index]; }  // -1 if none
   const float* distances() const { return distance_.data(); }  // grid index order
@@ -96,41 +93,61 @@ class DistanceField {
     int x, y, z;
   };
 
-  // flags_ bits.
-  static constexpr uint8_t kOccupied = 1;  // occupied as far as the field is concerned
-  static constexpr uint8_t kWanted = 2;    // last requested occupancy
-  static constexpr uint8_t kPending = 4;   // index is in changes_
-  static constexpr uint8_t kQueued = 8;    // index is in the wave queue
+  // Per-voxel flag bits, one byte. An enum rather than uint8_t so that flag stores are not
+  // char stores, which the compiler must assume alias every other array.
+  enum Flag : uint8_t {
+    kOccupied = 1,  // occupied as far as the field is concerned
+    kWanted = 2,    // last requested occupancy
+    kPending = 4,   // index is in changes_
+    kQueued = 8,    // index is in the wave queue
+  };
+  bool has(int64_t v, Flag f) const { return (flags_[v] & f) != 0; }
+  void set(int64_t v, Flag f) { flags_[v] = static_cast<Flag>(flags_[v] | f); }
+  void clear(int64_t v, Flag f) { flags_[v] = static_cast<Flag>(flags_[v] & ~f); }
+
+  // Division by a run-time constant as a multiply and a shift (Granlund & Montgomery):
+  // with l = ceil(log2 d) and m = floor(2^(31+l) / d) + 1, (n * m) >> (31 + l) equals
+  // n / d for every 0 <= n < 2^31, and n * m < 2^64. Indices are below 2^31.
+  struct Divisor {
+    uint32_t d = 1;
+    uint64_t m = uint64_t{1} << 31;
+    int shift = 31;
+    explicit Divisor(uint32_t divisor = 1);
+    uint32_t divide(uint32_t n) const { return static_cast<uint32_t>((n * m) >> shift); }
+  };
 
   Cell decode(int32_t i) const {
     const uint32_t u = static_cast<uint32_t>(i);
-    const uint32_t row = u / sx_;  // y + sy * z
-    return {static_cast<int>(u - row * sx_), static_cast<int>(row % sy_),
-            static_cast<int>(row / sy_)};
+    const uint32_t row = div_x_.divide(u);  // y + sy * z
+    const uint32_t z = div_y_.divide(row);
+    return {static_cast<int>(u - row * sx_), static_cast<int>(row - z * sy_),
+            static_cast<int>(z)};
   }
   static int squaredDistance(const Cell& a, const Cell& b) {
     const int dx = a.x - b.x, dy = a.y - b.y, dz = a.z - b.z;
     return dx * dx + dy * dy + dz * dz;
   }
-  bool interior(const Cell& c) const;
-  bool inGrid(int x, int y, int z) const {
-    return static_cast<unsigned>(x) < sx_ && static_cast<unsigned>(y) < sy_ &&
-           static_cast<unsigned>(z) < sz_;
-  }
+  struct Block {  // neighbour offsets per axis, clipped to the grid
+    int x_lo, x_hi, y_lo, y_hi, z_lo, z_hi;
+  };
+  Block blockAround(const Cell& c) const;
 
   void link(int32_t v, int32_t obstacle, int d2);  // v must be on no list
   void unlink(int32_t v);                           // no-op when v has no closest obstacle
   void push(int32_t v);                             // no-op when v is already queued
-  int32_t bestNeighbourObstacle(int32_t v, const Cell& c, int32_t current, int& best_d2) const;
+  int32_t bestNeighbourObstacle(int32_t v, const Cell& c, int32_t current, bool only_queued,
+                                int& best_d2) const;
   void relaxNeighbours(int32_t v, const Cell& c);
+  void propagate(DistanceFieldUpdate& result);
 
   GridSpec grid_;
   double max_distance_;
   float max_distance_f_;
   uint32_t sx_, sy_, sz_;
+  Divisor div_x_, div_y_;
   int max_d2_;                              // largest squared cell distance within reach
   std::vector<float> distance_of_d2_;       // d2 -> metres, for 0 <= d2 <= max_d2_
-  std::array<int32_t, kNeighbourCount> neighbour_delta_;  // index offsets of the neighbours
+  int32_t plane_;                           // index offset of one z step
 
   // Per voxel (cellCount() each).
   std::vector<int32_t> closest_;    // closest obstacle voxel, -1 if none within reach
@@ -138,7 +155,7 @@ class DistanceField {
   std::vector<int32_t> list_head_;  // first voxel closest to this obstacle, -1 if none
   std::vector<int32_t> list_prev_;  // neighbours on the list of closest_[v], -1 at the ends
   std::vector<int32_t> list_next_;
-  std::vector<uint8_t> flags_;
+  std::vector<Flag> flags_;
   std::vector<int32_t> queue_;      // FIFO ring; kQueued keeps each voxel in it at most once
   int64_t queue_head_ = 0, queue_size_ = 0;
 

@@ -14,7 +14,9 @@
 #include "perception/perception_config.hpp"
 #include "server/bench/bench_edf.hpp"
 #include "server/bench/bench_model.hpp"
+#include "server/bench/bench_plan.hpp"
 #include "server/edf_command.hpp"
+#include "server/plan_command.hpp"
 #include "server/paths.hpp"
 
 namespace {
@@ -61,6 +63,11 @@ int runBenchCommand(const std::string& name, bool json, const std::string& crane
     std::fprintf(stderr, "craneassist bench: edf (simulated Avia, default volume, moving crane) ...\n");
     report.append(bench::benchEdf(model, perception::loadPerceptionConfig(perception_file)));
   }
+  if (name == "plan" || name == "all") {
+    std::fprintf(stderr, "craneassist bench: plan (PFRC-VP-STO and OMPL on the shipped yards) ...\n");
+    report.append(bench::benchPlan(model, perception::loadPerceptionConfig(perception_file),
+                                   server::findDataFile("scenes")));
+  }
   printReport(report, json);
   return 0;
 }
@@ -81,7 +88,7 @@ int main(int argc, char** argv) {
   std::string perception_file = server::findDataFile("config/perception.json");
   bool bench_json = false;
   CLI::App* bench = app.add_subcommand("bench", "Run the benchmarks: a human table, or --json for a flat object");
-  bench->add_option("name", bench_name, "Which benchmark")->check(CLI::IsMember({"model", "edf", "all"}));
+  bench->add_option("name", bench_name, "Which benchmark")->check(CLI::IsMember({"model", "edf", "plan", "all"}));
   bench->add_flag("--json", bench_json, "Print one flat JSON object, figure name -> number");
   bench->add_option("--crane", crane_file, "Crane description")->check(CLI::ExistingFile);
   bench->add_option("--perception", perception_file, "Perception settings")->check(CLI::ExistingFile);
@@ -100,6 +107,21 @@ int main(int argc, char** argv) {
                                                   "by the maximum distance)")
       ->expected(6);
 
+  server::PlanCommand plan_command;
+  plan_command.crane_file = server::findDataFile("config/crane.json");
+  plan_command.perception_file = server::findDataFile("config/perception.json");
+  CLI::App* plan = app.add_subcommand("plan", "Plan a collision-free, near time-optimal reference to a gripper pose "
+                                              "(PFRC-VP-STO) on a scene's distance field; prints JSON");
+  plan->add_option("--scene", plan_command.scene_file, "Scene file (ground_z, boxes, cylinders)")
+      ->required()
+      ->check(CLI::ExistingFile);
+  plan->add_option("--start", plan_command.start, "Start joints \"q1 ... q7\" (rad, telescope in m)")->required();
+  plan->add_option("--goal", plan_command.goal, "Gripper pose \"x y z yaw\" (m, rad)")->required();
+  plan->add_option("--time-budget", plan_command.time_budget, "Planning time budget, s (default 1)");
+  plan->add_option("--seed", plan_command.seed, "Random seed (default 1)");
+  plan->add_option("--crane", plan_command.crane_file, "Crane description")->check(CLI::ExistingFile);
+  plan->add_option("--perception", plan_command.perception_file, "Map settings")->check(CLI::ExistingFile);
+
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -110,6 +132,7 @@ int main(int argc, char** argv) {
     if (*scenario) return runScenarioCommand(scenario_file, trace_file);
     if (*bench) return runBenchCommand(bench_name, bench_json, crane_file, perception_file);
     if (*edf) return server::runEdfCommand(edf_command);
+    if (*plan) return server::runPlanCommand(plan_command);
   } catch (const std::exception& e) {
     std::fprintf(stderr, "craneassist %s: error: %s\n", command.c_str(), e.what());
     return 2;

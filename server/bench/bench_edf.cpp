@@ -121,8 +121,10 @@ Report benchEdf(const crane::CraneModel& model, const PerceptionConfig& config, 
     }
     reference.update(true);
     const double reference_ms = msSince(start);
-    std::fprintf(stderr, "\r  scan %3d/%d: %5zu changes, field %6.2f ms, dynamicEDT3D %7.2f ms", k + 1, scans,
-                 changed.size(), s.edf_ms, reference_ms);
+    if ((k + 1) % 10 == 0 || k == 0) {
+      std::fprintf(stderr, "  scan %3d/%d: %5zu changes, field %6.2f ms, dynamicEDT3D %7.2f ms\n", k + 1, scans,
+                   changed.size(), s.edf_ms, reference_ms);
+    }
     if (k < warmup) continue;
     lidar_ms.push_back(scan_ms);
     filter_ms.push_back(s.filter.crane_ms + s.filter.voxel_ms);
@@ -133,7 +135,6 @@ Report benchEdf(const crane::CraneModel& model, const PerceptionConfig& config, 
     ref_ms.push_back(reference_ms);
     changes.push_back(s.changes);
   }
-  std::fprintf(stderr, "\n");
 
   // Accuracy against the exact transform of the final obstacle set.
   std::vector<std::uint8_t> obstacles(grid.cellCount());

@@ -1,0 +1,19 @@
+# planning: reference splines, CMA-ES, PFRC-VP-STO, and the OMPL baseline it is measured
+# against. OMPL's headers stay in ompl_baseline.cpp.
+add_library(planning cubic_spline.cpp via_point_spline.cpp cmaes.cpp vpsto_planner.cpp)
+target_link_libraries(planning PUBLIC crane_model perception_field perception_scene nlohmann_json::nlohmann_json)
+
+add_library(planning_ompl ompl_baseline.cpp)
+target_link_libraries(planning_ompl PUBLIC planning)
+target_include_directories(planning_ompl PRIVATE ${OMPL_INCLUDE_DIRS})
+target_link_libraries(planning_ompl PRIVATE ${OMPL_LIBRARIES})
+
+add_executable(planning_test
+  test/cubic_spline_test.cpp
+  test/via_point_spline_test.cpp
+  test/cmaes_test.cpp
+  test/planner_test.cpp
+)
+target_link_libraries(planning_test PRIVATE planning planning_ompl GTest::gtest_main)
+target_compile_definitions(planning_test PRIVATE CRANEASSIST_SOURCE_DIR="${CRANEASSIST_ROOT}")
+gtest_discover_tests(planning_test DISCOVERY_TIMEOUT 120)

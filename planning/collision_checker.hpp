@@ -1,0 +1,60 @@
+// Clearance of the crane's links for the planner: min over a link's spheres of
+// distance(centre) - radius, against any source of distances. The planner runs on the
+// perception's distance-field snapshot; tests verify plans on the scene's exact geometry.
+#pragma once
+
+#include <array>
+#include <memory>
+
+#include "control/crane/collision_spheres.hpp"
+#include "control/crane/parameters.hpp"
+#include "perception/distance_field_snapshot.hpp"
+#include "perception/scene.hpp"
+
+namespace craneassist::planning {
+
+// Distance (m) from a point to the nearest obstacle.
+class DistanceSource {
+ public:
+  virtual ~DistanceSource() = default;
+  virtual double distance(const Eigen::Vector3d& point) const = 0;
+};
+
+// The perception's field (what the planner sees in operation).
+class SnapshotDistance final : public DistanceSource {
+ public:
+  explicit SnapshotDistance(std::shared_ptr<const perception::DistanceFieldSnapshot> snapshot)
+      : snapshot_(std::move(snapshot)) {}
+  double distance(const Eigen::Vector3d& p) const override { return snapshot_->distance(p); }
+
+ private:
+  std::shared_ptr<const perception::DistanceFieldSnapshot> snapshot_;
+};
+
+// The scene's true geometry at time t (ground and the obstacles that exist then).
+class SceneDistance final : public DistanceSource {
+ public:
+  SceneDistance(perception::Scene scene, double t) : scene_(std::move(scene)), t_(t) {}
+  double distance(const Eigen::Vector3d& p) const override {
+    return perception::distanceToScene(scene_, p, t_).distance;
+  }
+
+ private:
+  perception::Scene scene_;
+  double t_;
+};
+
+using LinkClearance = std::array<double, crane::kLinks>;  // boom, arm, gripper (m)
+
+inline LinkClearance linkClearance(const crane::CraneModel& m, const DistanceSource& d, const crane::JointVectorD& q) {
+  const crane::SphereSet<double> s = crane::collisionSpheres(m, q);
+  LinkClearance out;
+  for (int link = 0; link < crane::kLinks; ++link) {
+    double best = 1e9;
+    for (int k = 0; k < s.count[link]; ++k) best = std::min(best, d.distance(s.center[link][k]) - s.radius[link][k]);
+    out[link] = best;
+  }
+  return out;
+}
+
+}  // namespace craneassist::planning

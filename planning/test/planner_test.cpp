@@ -1,0 +1,155 @@
+#include "planning/vpsto_planner.hpp"
+
+#include <chrono>
+#include <cmath>
+
+#include <gtest/gtest.h>
+
+#include "control/crane/hydraulics.hpp"
+#include "control/crane/kinematics.hpp"
+#include "perception/scene_raster.hpp"
+#include "planning/ompl_baseline.hpp"
+#include "planning/via_point_spline.hpp"
+
+namespace craneassist::planning {
+namespace {
+
+const crane::CraneModel& defaultCrane() {
+  static const crane::CraneModel m =
+      crane::loadCraneModel(std::string(CRANEASSIST_SOURCE_DIR) + "/deploy/config/crane.json");
+  return m;
+}
+
+perception::GridSpec defaultGrid() {
+  return perception::GridSpec::around({-10, -10, -0.5}, {10, 10, 7.5}, 0.1);
+}
+
+crane::JointVectorD startPose() {
+  crane::JointVectorD q;
+  q << 0.0, 0.6, -1.6, 0.5, 0.0, 0.0, 0.0;
+  return q;
+}
+
+// Limits checked from the spline's positions alone: central differences on a fine grid.
+void expectWithinLimits(const crane::CraneModel& m, const CubicSpline& s) {
+  const double h = 1e-3;
+  double worst_v = 0, worst_a = 0, worst_q = 0;
+  for (double t = h; t < s.duration() - h; t += 0.01) {
+    const JointVector5 a = s.position(t - h), b = s.position(t), c = s.position(t + h);
+    const JointVector5 v = (c - a) / (2 * h), acc = (c - 2 * b + a) / (h * h);
+    for (int j = 0; j < crane::kActuated; ++j) {
+      worst_v = std::max(worst_v, std::abs(v[j]) / m.limits[j].max_velocity);
+      worst_a = std::max(worst_a, std::abs(acc[j]) / m.limits[j].max_acceleration);
+    }
+    crane::ActuatedVectorD qa = b, qd = v;
+    worst_q = std::max(worst_q, crane::pumpFlow<double>(m, qa, qd) / m.pump_max_flow);
+  }
+  EXPECT_LE(worst_v, 1.0 + 1e-3);
+  EXPECT_LE(worst_a, 1.0 + 1e-2);  // second differences carry O(h^2) error
+  EXPECT_LE(worst_q, 1.0 + 1e-3);
+}
+
+double exactClearance(const crane::CraneModel& m, const perception::Scene& scene, const CubicSpline& s) {
+  const SceneDistance exact(scene, 0.0);
+  double worst = 1e9;
+  for (double t = 0; t <= s.duration(); t += 0.01) {
+    crane::JointVectorD q = crane::JointVectorD::Zero();
+    q.head<crane::kActuated>() = s.position(t);
+    const LinkClearance c = linkClearance(m, exact, q);
+    worst = std::min(worst, *std::min_element(c.begin(), c.end()));
+  }
+  return worst;
+}
+
+TEST(Planner, FreeSpaceMoveIsWithinFifteenPercentOfTheTimeOptimalStraightLineBound) {
+  const crane::CraneModel& m = defaultCrane();
+  const perception::Scene open;
+  const SnapshotDistance field(perception::sceneSnapshot(open, defaultGrid(), 3.0, 0));
+  crane::JointVectorD goal = startPose();
+  goal[crane::kSlew] = 1.2;
+  goal[crane::kRotator] = 0.8;
+  goal[crane::kBoom] = 0.75;
+  const PlanResult r = planToConfiguration(m, field, startPose(), goal);
+  ASSERT_TRUE(r.ok) << r.message;
+  JointVector5 v, a;
+  for (int j = 0; j < crane::kActuated; ++j) {
+    v[j] = m.limits[j].max_velocity;
+    a[j] = m.limits[j].max_acceleration;
+  }
+  const double bound = straightLineMinimumDuration(startPose().head<5>(), goal.head<5>(), v, a);
+  EXPECT_GE(r.duration, bound * (1 - 1e-6));
+  EXPECT_LE(r.duration, 1.15 * bound) << "bound " << bound;
+  expectWithinLimits(m, r.reference);
+}
+
+TEST(Planner, GoalBehindAWallIsReachedOverItCollisionFreeOnTheExactGeometry) {
+  const crane::CraneModel& m = defaultCrane();
+  perception::Scene scene;
+  scene.boxes.push_back({{4.8, 2.6, 1.4}, {0.5, 2.4, 2.8}, 0.55, 0.0});  // a wall across the way
+  const SnapshotDistance field(perception::sceneSnapshot(scene, defaultGrid(), 3.0, 0));
+  PlannerOptions options;
+  const PlanResult r = planToPose(m, field, startPose(), {3.8, 5.2, 1.2, 0.0}, options);
+  ASSERT_TRUE(r.ok) << r.message;
+  expectWithinLimits(m, r.reference);
+  EXPECT_GE(exactClearance(m, scene, r.reference), options.clearance - 0.03);
+  // The goal was really reached (the reference ends at the IK target).
+  crane::JointVectorD end = r.goal;
+  end.head<crane::kActuated>() = r.reference.position(r.duration);
+  const crane::GripperPose g = crane::gripperPose(m, end);
+  EXPECT_NEAR(g.x, 3.8, 1e-3);
+  EXPECT_NEAR(g.y, 5.2, 1e-3);
+  EXPECT_NEAR(g.z, 1.2, 1e-3);
+}
+
+TEST(Planner, GoalOutOfReachFailsFastWithGoalUnreachable) {
+  const crane::CraneModel& m = defaultCrane();
+  const SnapshotDistance field(perception::sceneSnapshot({}, defaultGrid(), 3.0, 0));
+  const auto t0 = std::chrono::steady_clock::now();
+  const PlanResult r = planToPose(m, field, startPose(), {13.0, 0.0, 1.5, 0.0});
+  EXPECT_FALSE(r.ok);
+  EXPECT_EQ(r.error, PlanError::kGoalUnreachable);
+  EXPECT_STREQ(toString(r.error), "goal_unreachable");
+  EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(), 0.1);
+}
+
+TEST(Planner, GoalInsideAnObstacleFailsFastWithNoCollisionFreePath) {
+  const crane::CraneModel& m = defaultCrane();
+  perception::Scene scene;
+  scene.boxes.push_back({{6.0, 0.0, 1.0}, {1.2, 1.2, 2.0}, 0.0, 0.0});
+  const SnapshotDistance field(perception::sceneSnapshot(scene, defaultGrid(), 3.0, 0));
+  const auto t0 = std::chrono::steady_clock::now();
+  const PlanResult r = planToPose(m, field, startPose(), {6.0, 0.0, 1.5, 0.0});
+  EXPECT_FALSE(r.ok);
+  EXPECT_EQ(r.error, PlanError::kNoCollisionFreePath) << r.message;
+  EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(), 0.1);
+}
+
+TEST(Planner, SameSeedGivesTheSameTrajectory) {
+  const crane::CraneModel& m = defaultCrane();
+  perception::Scene scene;
+  scene.boxes.push_back({{5.0, 1.8, 2.0}, {0.8, 1.2, 4.0}, 0.3, 0.0});
+  const SnapshotDistance field(perception::sceneSnapshot(scene, defaultGrid(), 3.0, 0));
+  PlannerOptions options;
+  options.time_budget = 30;  // stop by convergence, not by the clock, so that runs are comparable
+  const PlanResult a = planToPose(m, field, startPose(), {5.5, 3.5, 1.5, 0.0}, options);
+  const PlanResult b = planToPose(m, field, startPose(), {5.5, 3.5, 1.5, 0.0}, options);
+  ASSERT_TRUE(a.ok && b.ok);
+  EXPECT_EQ(a.duration, b.duration);
+  EXPECT_EQ(a.reference.toJson().dump(), b.reference.toJson().dump());
+}
+
+TEST(OmplBaseline, FindsAPathAroundTheSameObstacleWithinTheSameLimits) {
+  const crane::CraneModel& m = defaultCrane();
+  perception::Scene scene;
+  scene.boxes.push_back({{5.0, 1.8, 2.0}, {0.8, 1.2, 4.0}, 0.3, 0.0});
+  const SnapshotDistance field(perception::sceneSnapshot(scene, defaultGrid(), 3.0, 0));
+  crane::JointVectorD goal = startPose();
+  goal[crane::kSlew] = 0.9;
+  const PlanResult r = planWithOmpl(m, field, startPose(), goal);
+  ASSERT_TRUE(r.ok) << r.message;
+  expectWithinLimits(m, r.reference);
+  EXPECT_GE(r.min_clearance, 0.0);
+}
+
+}  // namespace
+}  // namespace craneassist::planning

@@ -1,0 +1,316 @@
+#include "planning/vpsto_planner.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <limits>
+
+#include "control/crane/hydraulics.hpp"
+#include "control/crane/inverse_kinematics.hpp"
+#include "planning/cmaes.hpp"
+#include "planning/via_point_spline.hpp"
+
+namespace craneassist::planning {
+
+using crane::kActuated;
+using crane::kLinks;
+
+const char* toString(PlanError e) {
+  switch (e) {
+    case PlanError::kNone: return "none";
+    case PlanError::kGoalUnreachable: return "goal_unreachable";
+    case PlanError::kNoCollisionFreePath: return "no_collision_free_path";
+  }
+  return "unknown";
+}
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double secondsSince(Clock::time_point start) {
+  return std::chrono::duration<double>(Clock::now() - start).count();
+}
+
+crane::JointVectorD hanging(const JointVector5& q_actuated) {
+  crane::JointVectorD q = crane::JointVectorD::Zero();
+  q.head<kActuated>() = q_actuated;
+  return q;
+}
+
+struct Limits {
+  JointVector5 velocity, acceleration, lower, upper;
+  explicit Limits(const crane::CraneModel& m) {
+    for (int i = 0; i < kActuated; ++i) {
+      velocity[i] = m.limits[i].max_velocity;
+      acceleration[i] = m.limits[i].max_acceleration;
+      lower[i] = m.limits[i].min;
+      upper[i] = m.limits[i].max;
+    }
+  }
+};
+
+// Pump flow per unit path speed at one point: Q^ = sum_l A_l(sign d'_l) |d'_l|, d'_l the
+// stroke's derivative along the normalised path.
+double flowPerPathSpeed(const crane::CraneModel& m, const JointVector5& q, const JointVector5& dq_ds) {
+  crane::ActuatedVectorD qa = q, qd = dq_ds;
+  return crane::pumpFlow<double>(m, qa, qd);
+}
+
+// Cost of one candidate: duration + weighted collision and joint-limit penalties.
+class Evaluator {
+ public:
+  Evaluator(const crane::CraneModel& m, const DistanceSource& d, const ViaPointBasis& basis, const JointVector5& start,
+            const JointVector5& goal, const PlannerOptions& o, const std::array<double, kLinks>& threshold)
+      : m_(m), d_(d), basis_(basis), start_(start), goal_(goal), o_(o), limits_(m), threshold_(threshold) {}
+
+  struct Result {
+    double duration = 0, collision = 0, joint_limits = 0, cost = 0;
+    bool feasible() const { return collision == 0 && joint_limits == 0; }
+  };
+
+  Result evaluate(const std::vector<JointVector5>& via) const {
+    const Eigen::MatrixXd W = basis_.weights(start_, via, goal_);
+    const Eigen::MatrixXd P = basis_.position() * W;
+    const Eigen::MatrixXd V = basis_.velocity() * W;
+    const Eigen::MatrixXd A = basis_.acceleration() * W;
+    Result r;
+    r.duration = minimumDuration(V, A, limits_.velocity, limits_.acceleration);
+    for (int k = 0; k < P.rows(); ++k) {
+      const JointVector5 q = P.row(k).transpose();
+      r.duration = std::max(r.duration, flowPerPathSpeed(m_, q, V.row(k).transpose()) / m_.pump_max_flow);
+      for (int j = 0; j < kActuated; ++j) {
+        const double over = std::max(0.0, q[j] - limits_.upper[j]) + std::max(0.0, limits_.lower[j] - q[j]);
+        r.joint_limits += o_.joint_limit_weight * over * over;
+      }
+      const LinkClearance c = linkClearance(m_, d_, hanging(q));
+      for (int link = 0; link < kLinks; ++link) {
+        const double short_of = std::max(0.0, threshold_[link] - c[link]);
+        r.collision += o_.collision_weights[link] * short_of * short_of;
+      }
+    }
+    r.cost = r.duration + r.collision + r.joint_limits;
+    return r;
+  }
+
+ private:
+  const crane::CraneModel& m_;
+  const DistanceSource& d_;
+  const ViaPointBasis& basis_;
+  JointVector5 start_, goal_;
+  const PlannerOptions& o_;
+  Limits limits_;
+  std::array<double, kLinks> threshold_;
+};
+
+// The via-points of a whitened CMA-ES sample: mean + L x per joint.
+std::vector<JointVector5> viaOf(const Eigen::VectorXd& x, const std::vector<JointVector5>& mean,
+                                const Eigen::MatrixXd& L) {
+  const int n = static_cast<int>(mean.size());
+  std::vector<JointVector5> via = mean;
+  for (int j = 0; j < kActuated; ++j) {
+    const Eigen::VectorXd offset = L * x.segment(j * n, n);
+    for (int i = 0; i < n; ++i) via[i][j] += offset[i];
+  }
+  return via;
+}
+
+PlanResult failure(PlanError e, std::string message, Clock::time_point start) {
+  PlanResult r;
+  r.error = e;
+  r.message = std::move(message);
+  r.planning_time = secondsSince(start);
+  return r;
+}
+
+double minRadius(const crane::CraneModel& m) {
+  double r = std::min({m.collision.boom_radius, m.collision.arm_radius, m.collision.telescope_radius});
+  for (const auto& s : m.collision.gripper) r = std::min(r, s.radius);
+  return r;
+}
+
+}  // namespace
+
+TrajectoryCheck checkTrajectory(const crane::CraneModel& m, const DistanceSource& d, const CubicSpline& reference,
+                                double sample_fraction) {
+  const Limits limits(m);
+  const double step_limit = sample_fraction * minRadius(m);
+  // Sampling: refine until no sphere moves more than the allowed step between samples.
+  int n = std::max(50, static_cast<int>(std::ceil(reference.duration() / 0.02)));
+  for (int attempt = 0; attempt < 4; ++attempt) {
+    double worst_step = 0;
+    crane::SphereSet<double> previous = crane::collisionSpheres(m, hanging(reference.position(0)));
+    for (int k = 1; k <= n; ++k) {
+      const crane::SphereSet<double> s = crane::collisionSpheres(m, hanging(reference.position(reference.duration() * k / n)));
+      for (int link = 0; link < kLinks; ++link) {
+        for (int i = 0; i < std::min(s.count[link], previous.count[link]); ++i) {
+          worst_step = std::max(worst_step, (s.center[link][i] - previous.center[link][i]).norm());
+        }
+      }
+      previous = s;
+    }
+    if (worst_step <= step_limit) break;
+    n = static_cast<int>(std::ceil(n * worst_step / step_limit)) + 1;
+  }
+  TrajectoryCheck c;
+  c.samples = n + 1;
+  for (int k = 0; k <= n; ++k) {
+    const SplineSample s = reference.evaluate(reference.duration() * k / n);
+    for (int j = 0; j < kActuated; ++j) {
+      c.velocity_ratio = std::max(c.velocity_ratio, std::abs(s.velocity[j]) / limits.velocity[j]);
+      c.acceleration_ratio = std::max(c.acceleration_ratio, std::abs(s.acceleration[j]) / limits.acceleration[j]);
+    }
+    c.flow_ratio = std::max(c.flow_ratio, flowPerPathSpeed(m, s.position, s.velocity) / m.pump_max_flow);
+    const LinkClearance cl = linkClearance(m, d, hanging(s.position));
+    c.min_clearance = std::min(c.min_clearance, *std::min_element(cl.begin(), cl.end()));
+  }
+  return c;
+}
+
+PlanResult planToPose(const crane::CraneModel& m, const DistanceSource& d, const crane::JointVectorD& start,
+                      const crane::GripperPose& goal, const PlannerOptions& o) {
+  const Clock::time_point t0 = Clock::now();
+  crane::IkOptions ik;
+  ik.ground_z = o.ground_z;
+  const crane::IkResult target = crane::solveInverseKinematics(m, goal, start, ik);
+  if (!target.ok) {
+    return failure(PlanError::kGoalUnreachable,
+                   std::string("no configuration reaches the pose (") + crane::toString(target.failure) + "): " +
+                       target.message,
+                   t0);
+  }
+  // The IK answer nearest to the start may put the boom or arm into an obstacle while
+  // another member of the redundant family (another telescope extension) is clear:
+  // try the family before giving up on the pose.
+  crane::JointVectorD goal_q = target.q;
+  const auto collides = [&](const crane::JointVectorD& q) {
+    const LinkClearance c = linkClearance(m, d, hanging(q.head<kActuated>()));
+    return *std::min_element(c.begin(), c.end()) < 0;
+  };
+  if (collides(goal_q)) {
+    double best_distance = std::numeric_limits<double>::infinity();
+    const crane::JointLimits& tele = m.limits[crane::kTelescope];
+    for (int k = 0; k <= 8; ++k) {
+      crane::JointVectorD seed = start;
+      seed[crane::kTelescope] = tele.min + (tele.max - tele.min) * k / 8.0;
+      const crane::IkResult alt = crane::solveInverseKinematics(m, goal, seed, ik);
+      if (!alt.ok || collides(alt.q)) continue;
+      const double distance = (alt.q - start).head<kActuated>().norm();
+      if (distance < best_distance) {
+        best_distance = distance;
+        goal_q = alt.q;
+      }
+    }
+  }
+  PlanResult r = planToConfiguration(m, d, start, goal_q, o);
+  r.planning_time = secondsSince(t0);
+  return r;
+}
+
+PlanResult planToConfiguration(const crane::CraneModel& m, const DistanceSource& d, const crane::JointVectorD& start,
+                               const crane::JointVectorD& goal, const PlannerOptions& o) {
+  const Clock::time_point t0 = Clock::now();
+  const JointVector5 qs = start.head<kActuated>(), qg = goal.head<kActuated>();
+  // Clearance demanded of each link: the configured one, relaxed where the start or the
+  // goal themselves sit closer (a gripper lowered onto a log pile must be allowed there).
+  const LinkClearance at_start = linkClearance(m, d, hanging(qs));
+  const LinkClearance at_goal = linkClearance(m, d, hanging(qg));
+  std::array<double, kLinks> threshold;
+  for (int link = 0; link < kLinks; ++link) {
+    if (at_goal[link] < 0) {
+      return failure(PlanError::kNoCollisionFreePath,
+                     std::string("the goal configuration is in collision: the ") + crane::kLinkNames[link] +
+                         " would be " + std::to_string(-at_goal[link]) + " m inside an obstacle",
+                     t0);
+    }
+    threshold[link] = std::min({o.clearance, at_start[link] - 1e-3, at_goal[link] - 1e-3});
+  }
+
+  const ViaPointBasis basis(o.via_points, o.evaluation_points);
+  const std::vector<JointVector5> mean = basis.minimumAccelerationVia(qs, qg);
+  const Eigen::MatrixXd L = basis.viaPriorCholesky();
+  const Evaluator evaluator(m, d, basis, qs, qg, o, threshold);
+
+  CmaesOptions cma;
+  cma.population = o.population;
+  cma.sigma = o.sigma;
+  cma.seed = o.seed;
+  cma.max_iterations = o.max_iterations;
+  Cmaes search(Eigen::VectorXd::Zero(o.via_points * kActuated), cma);
+
+  PlanResult r;
+  std::vector<JointVector5> best_via;
+  double best_duration = std::numeric_limits<double>::infinity(), best_cost = best_duration;
+  Evaluator::Result best_infeasible;
+  // The straight joint-space move first: often already the answer in open space.
+  {
+    const Evaluator::Result e = evaluator.evaluate(mean);
+    ++r.evaluations;
+    best_cost = e.cost;
+    best_infeasible = e;
+    if (e.feasible()) {
+      best_duration = e.duration;
+      best_via = mean;
+    }
+  }
+  int stalled = 0;
+  std::vector<double> costs(o.population);
+  while (secondsSince(t0) < o.time_budget && !search.converged()) {
+    const std::vector<Eigen::VectorXd>& samples = search.ask();
+    const double before = best_duration;
+    for (std::size_t i = 0; i < samples.size(); ++i) {
+      const std::vector<JointVector5> via = viaOf(samples[i], mean, L);
+      const Evaluator::Result e = evaluator.evaluate(via);
+      ++r.evaluations;
+      costs[i] = e.cost;
+      if (e.feasible() && e.duration < best_duration) {
+        best_duration = e.duration;
+        best_via = via;
+      }
+      if (e.cost < best_cost) {
+        best_cost = e.cost;
+        best_infeasible = e;
+      }
+    }
+    search.tell(costs);
+    ++r.iterations;
+    // Once a collision-free plan exists, stop when it no longer improves.
+    stalled = best_duration < before - 1e-3 * before ? 0 : stalled + 1;
+    if (std::isfinite(best_duration) && stalled >= 15) break;
+  }
+  r.goal = goal;
+  if (best_via.empty()) {
+    r.error = PlanError::kNoCollisionFreePath;
+    r.message = "no collision-free path found within " + std::to_string(o.time_budget) +
+                " s (best candidate: collision penalty " + std::to_string(best_infeasible.collision) + ")";
+    r.planning_time = secondsSince(t0);
+    return r;
+  }
+  // The spline between evaluation points may exceed a limit slightly: check densely and
+  // stretch the duration (velocity scales with 1/T, acceleration with 1/T^2).
+  double duration = best_duration;
+  CubicSpline reference = basis.toSpline(qs, best_via, qg, duration);
+  TrajectoryCheck check = checkTrajectory(m, d, reference, o.sample_fraction);
+  const double stretch =
+      std::max({1.0, check.velocity_ratio, std::sqrt(check.acceleration_ratio), check.flow_ratio});
+  if (stretch > 1.0) {
+    duration *= stretch * (1 + 1e-9);
+    reference = basis.toSpline(qs, best_via, qg, duration);
+    check = checkTrajectory(m, d, reference, o.sample_fraction);
+  }
+  r.min_clearance = check.min_clearance;
+  if (check.min_clearance < 0) {
+    r.error = PlanError::kNoCollisionFreePath;
+    r.message = "the best plan touches an obstacle between its samples (clearance " +
+                std::to_string(check.min_clearance) + " m)";
+    r.planning_time = secondsSince(t0);
+    return r;
+  }
+  r.ok = true;
+  r.reference = std::move(reference);
+  r.duration = duration;
+  r.planning_time = secondsSince(t0);
+  return r;
+}
+
+}  // namespace craneassist::planning

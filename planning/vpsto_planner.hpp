@@ -1,0 +1,80 @@
+// PFRC-VP-STO (ecker:2025, after VP-STO by Jankowski et al.): a near time-optimal global
+// plan in the five actuated joints from the current configuration to the IK target of a 4D
+// gripper pose, respecting joint velocity and acceleration limits and the pump's flow
+// limit, kept clear of obstacles on a distance source (the EDF snapshot in operation).
+//
+// The trajectory is the minimum-acceleration cubic spline through `via_points` via-points
+// in normalised time with zero boundary velocities; its duration T is the smallest that
+// meets every limit at the evaluation points (the pump limit acts like a velocity limit:
+// Q = Q^(s) / T). CMA-ES searches the via-points, whitened by the spline's prior
+// covariance, minimising T + collision cost + joint-limit cost; the collision weights
+// decrease outward along the chain (boom, arm, gripper). Anytime: the best collision-free
+// candidate so far is returned when the time budget runs out.
+//
+// The gripper hangs straight along the plan (the sway is the MPC's business).
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <string>
+
+#include "control/crane/parameters.hpp"
+#include "control/crane/types.hpp"
+#include "planning/collision_checker.hpp"
+#include "planning/cubic_spline.hpp"
+
+namespace craneassist::planning {
+
+enum class PlanError { kNone, kGoalUnreachable, kNoCollisionFreePath };
+const char* toString(PlanError e);  // goal_unreachable, no_collision_free_path (DESIGN.md)
+
+struct PlannerOptions {
+  int via_points = 6;
+  int population = 50;
+  double sigma = 1.0;
+  std::uint64_t seed = 1;
+  double time_budget = 1.0;        // s of planning, anytime
+  int max_iterations = 300;
+  int evaluation_points = 48;      // along the spline during the search
+  double clearance = 0.15;         // m every sphere must keep on the distance source
+  std::array<double, crane::kLinks> collision_weights{1e5, 1e4, 1e3};  // boom, arm, gripper
+  double joint_limit_weight = 1e4;
+  double sample_fraction = 0.5;    // final check: no sphere moves more than this fraction of its radius between samples
+  double ground_z = 0.0;           // for the inverse kinematics
+};
+
+struct PlanResult {
+  bool ok = false;
+  PlanError error = PlanError::kNone;
+  std::string message;
+  CubicSpline reference;           // actuated joints over time
+  crane::JointVectorD goal = crane::JointVectorD::Zero();  // IK target, hanging at rest
+  double duration = 0;             // s
+  double planning_time = 0;        // s
+  double min_clearance = 0;        // m, on the distance source, along the whole plan
+  int iterations = 0, evaluations = 0;
+};
+
+// Plans from `start` (the gripper's sway is ignored) to the gripper pose. The target is the
+// IK solution nearest to the start; when that one collides, the nearest collision-free
+// member of the redundant family (other telescope extensions) is taken.
+PlanResult planToPose(const crane::CraneModel& model, const DistanceSource& distances, const crane::JointVectorD& start,
+                      const crane::GripperPose& goal, const PlannerOptions& options = {});
+
+// Plans to an actuated-joint target (the re-planning entry point uses the same target).
+PlanResult planToConfiguration(const crane::CraneModel& model, const DistanceSource& distances,
+                               const crane::JointVectorD& start, const crane::JointVectorD& goal,
+                               const PlannerOptions& options = {});
+
+// Independent checks of a finished reference, sampled densely (used by tests and OMPL's
+// baseline too): worst ratio of |velocity| / limit, |acceleration| / limit and pump flow /
+// Q_max over all joints and samples, and the smallest clearance.
+struct TrajectoryCheck {
+  double velocity_ratio = 0, acceleration_ratio = 0, flow_ratio = 0;
+  double min_clearance = 1e9;
+  int samples = 0;
+};
+TrajectoryCheck checkTrajectory(const crane::CraneModel& model, const DistanceSource& distances,
+                                const CubicSpline& reference, double sample_fraction = 0.5);
+
+}  // namespace craneassist::planning

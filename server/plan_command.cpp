@@ -1,0 +1,98 @@
+#include "server/plan_command.hpp"
+
+#include <cstdio>
+#include <fstream>
+#include <sstream>
+#include <stdexcept>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "control/crane/parameters.hpp"
+#include "perception/perception_config.hpp"
+#include "perception/scene_raster.hpp"
+#include "planning/vpsto_planner.hpp"
+
+namespace craneassist::server {
+
+namespace {
+
+std::vector<double> numbers(const std::string& text, std::size_t expected, const std::string& what) {
+  std::istringstream in(text);
+  std::vector<double> out;
+  std::string word;
+  while (in >> word) {
+    std::size_t used = 0;
+    double v = 0;
+    try {
+      v = std::stod(word, &used);
+    } catch (const std::exception&) {
+      used = 0;
+    }
+    if (used != word.size() || !std::isfinite(v)) throw std::invalid_argument(what + ": '" + word + "' is not a number");
+    out.push_back(v);
+  }
+  if (out.size() != expected) {
+    throw std::invalid_argument(what + ": expected " + std::to_string(expected) + " numbers, got " +
+                                std::to_string(out.size()));
+  }
+  return out;
+}
+
+perception::Scene loadScene(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw std::invalid_argument(path + ": cannot open the scene file");
+  nlohmann::json j;
+  try {
+    j = nlohmann::json::parse(in);
+  } catch (const nlohmann::json::parse_error& e) {
+    throw std::invalid_argument(path + ": invalid JSON: " + e.what());
+  }
+  try {
+    return perception::parseScene(j);
+  } catch (const perception::SceneError& e) {
+    throw std::invalid_argument(path + ": " + e.what());
+  }
+}
+
+}  // namespace
+
+int runPlanCommand(const PlanCommand& c) {
+  const std::vector<double> start = numbers(c.start, crane::kJoints, "--start");
+  const std::vector<double> goal = numbers(c.goal, 4, "--goal");
+  const crane::CraneModel model = crane::loadCraneModel(c.crane_file);
+  const perception::PerceptionConfig config = perception::loadPerceptionConfig(c.perception_file);
+  const perception::Scene scene = loadScene(c.scene_file);
+  crane::JointVectorD q;
+  for (int i = 0; i < crane::kJoints; ++i) q[i] = start[i];
+  for (int i = 0; i < crane::kActuated; ++i) {
+    if (q[i] < model.limits[i].min || q[i] > model.limits[i].max) {
+      throw std::invalid_argument(std::string("--start: ") + crane::kJointNames[i] + " is outside its limits");
+    }
+  }
+  const auto grid = perception::GridSpec::around(config.map_min, config.map_max, config.resolution);
+  const planning::SnapshotDistance field(perception::sceneSnapshot(scene, grid, config.max_distance, 0.0));
+  planning::PlannerOptions options;
+  options.time_budget = c.time_budget;
+  options.seed = c.seed;
+  options.ground_z = scene.ground_z;
+  const planning::PlanResult r =
+      planning::planToPose(model, field, q, {goal[0], goal[1], goal[2], goal[3]}, options);
+  nlohmann::ordered_json out;
+  out["ok"] = r.ok;
+  if (r.ok) {
+    out["duration"] = r.duration;
+    out["planning_time"] = r.planning_time;
+    out["min_clearance"] = r.min_clearance;
+    out["iterations"] = r.iterations;
+    out["goal_q"] = std::vector<double>(r.goal.data(), r.goal.data() + crane::kJoints);
+    out["reference"] = r.reference.toJson();
+  } else {
+    out["error"] = {{"code", planning::toString(r.error)}, {"message", r.message}};
+    out["planning_time"] = r.planning_time;
+  }
+  std::printf("%s\n", out.dump().c_str());
+  return 0;
+}
+
+}  // namespace craneassist::server
