@@ -1,5 +1,6 @@
 #include "perception/distance_field.hpp"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <limits>
@@ -15,15 +16,15 @@ namespace {
 // face and edge neighbours are equidistant to other obstacles (ties are not taken over).
 // It then keeps sqrt(5) instead of sqrt(3) cells, an error of 0.504 voxel, which broke
 // the 0.5-voxel bound in the random-scene tests (about 1 voxel in 60,000 in dense
-// clutter). With the corners the same tests matched the exact transform everywhere, at
-// a similar cost per update on the 200 x 200 x 80 benchmark.
+// clutter). With the corners the same tests matched the exact transform everywhere, for
+// 5-25 % more time per update than 24 on the 200 x 200 x 80 benchmark.
 constexpr int32_t kNone = -1;
 constexpr int kFar = std::numeric_limits<int>::max();
 constexpr double kMaxReachCells = 1024;
 
 }  // namespace
 
-DistanceField::Divisor::Divisor(uint32_t divisor) : d(divisor) {
+DistanceField::Divisor::Divisor(uint32_t divisor) {
   int l = 0;
   while ((uint64_t{1} << l) < divisor) ++l;
   shift = 31 + l;
@@ -216,7 +217,7 @@ void DistanceField::propagate(DistanceFieldUpdate& result) {
       // Patch: a queued neighbour may already hold a nearer obstacle (after deletions,
       // or where the waves of two obstacles meet). Adopt it and spread it right away;
       // FIESTA queues v again instead, which on our scenes let the wave spread worse
-      // obstacles meanwhile and cost about 1.5x the pops for the same result.
+      // obstacles meanwhile and cost 1.15-1.6x the pops for the same distances.
       int d2;
       const int32_t better = bestNeighbourObstacle(v, c, current, true, d2);
       if (better != current) {

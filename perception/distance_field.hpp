@@ -7,9 +7,9 @@
 //   - occupied voxels: distance 0, closest obstacle = itself;
 //   - voxels with an obstacle within max distance: closest = some occupied voxel o, and
 //     distance = |centre(v) - centre(o)| (true Euclidean between cell centres, metres).
-//     The propagation is the usual approximation of FIESTA: o is the nearest obstacle
-//     among those offered by the neighbours, which is nearly always the exact nearest one
-//     (the tests bound the error by 0.5 voxel, RMS 0.05 voxel);
+//     The propagation is FIESTA's approximation: o is the nearest obstacle among those
+//     the neighbours offer, which is nearly always the exact nearest one (the tests
+//     bound the error by 0.5 voxel, RMS 0.05 voxel; on their scenes it was exact);
 //   - every other voxel: no closest obstacle (-1) and distance exactly maxDistance().
 //     There is no "unknown" sentinel: distances are always in [0, maxDistance()], so
 //     interpolating next to empty or far space stays meaningful.
@@ -25,8 +25,9 @@
 //   // perception keeps updating `field` and builds the next one.
 //
 // Not thread-safe: one thread owns a DistanceField; others read snapshots.
-// After construction nothing allocates except the pending-change buffer when more cells
-// change between two updates than ever before (it keeps its capacity).
+// After construction nothing allocates, except that the change buffers (requests, insert
+// and delete queues) grow when more cells change between two updates than ever before;
+// they keep their capacity. The wave queue is a preallocated ring of cellCount() entries.
 #pragma once
 
 #include "perception/voxel_grid.hpp"
@@ -53,7 +54,8 @@ class DistanceField {
   static constexpr int kNeighbourCount = 26;
 
   // Throws std::invalid_argument if !grid.valid(), max_distance <= 0, or max_distance is
-  // more than 2048 cells (the squared-distance table would be unreasonably large).
+  // more than 1024 cells (beyond that float distances of neighbouring squared distances
+  // start to coincide, and the squared-distance table grows large).
   DistanceField(const GridSpec& grid, double max_distance);
 
   // Requests a change; it takes effect at the next update(). Repeated and cancelling
@@ -109,7 +111,6 @@ class DistanceField {
   // with l = ceil(log2 d) and m = floor(2^(31+l) / d) + 1, (n * m) >> (31 + l) equals
   // n / d for every 0 <= n < 2^31, and n * m < 2^64. Indices are below 2^31.
   struct Divisor {
-    uint32_t d = 1;
     uint64_t m = uint64_t{1} << 31;
     int shift = 31;
     explicit Divisor(uint32_t divisor = 1);

@@ -15,9 +15,10 @@
 namespace craneassist::perception {
 
 struct GridSpec {
-  Eigen::Vector3d min_corner = Eigen::Vector3d::Zero();  // world position of cell (0,0,0)'s lower corner
-  double resolution = 0.1;                                // edge length of a cell, m
-  Eigen::Vector3i size = Eigen::Vector3i::Zero();         // cells along x, y, z
+  // World position of the lower corner of cell (0,0,0), m.
+  Eigen::Vector3d min_corner = Eigen::Vector3d::Zero();
+  double resolution = 0.1;                         // edge length of a cell, m
+  Eigen::Vector3i size = Eigen::Vector3i::Zero();  // cells along x, y, z
 
   int64_t cellCount() const {
     return int64_t{size.x()} * int64_t{size.y()} * int64_t{size.z()};

@@ -83,6 +83,7 @@ class Evaluator {
         const double over = std::max(0.0, q[j] - limits_.upper[j]) + std::max(0.0, limits_.lower[j] - q[j]);
         r.joint_limits += o_.joint_limit_weight * over * over;
       }
+      if (k % o_.collision_stride != 0 && k != P.rows() - 1) continue;
       const LinkClearance c = linkClearance(m_, d_, hanging(q));
       for (int link = 0; link < kLinks; ++link) {
         const double short_of = std::max(0.0, threshold_[link] - c[link]);
@@ -113,6 +114,25 @@ std::vector<JointVector5> viaOf(const Eigen::VectorXd& x, const std::vector<Join
     for (int i = 0; i < n; ++i) via[i][j] += offset[i];
   }
   return via;
+}
+
+// Where each CMA-ES run starts, in whitened coordinates: the straight joint-space move,
+// then the same move folded in mid-way (boom up, arm folded, telescope in: the crane
+// pulls in to pass a tall obstacle in its way), then the straight move again with other
+// samples.
+Eigen::VectorXd initialSample(int run, const ViaPointBasis& basis, const Eigen::MatrixXd& L,
+                              const crane::CraneModel& m) {
+  const int n = basis.viaCount();
+  Eigen::VectorXd x = Eigen::VectorXd::Zero(n * kActuated);
+  if (run % 3 != 1) return x;
+  const JointVector5 lift(0.0, 0.35, -0.6, -0.5 * (m.limits[crane::kTelescope].max - m.limits[crane::kTelescope].min),
+                          0.0);
+  for (int j = 0; j < kActuated; ++j) {
+    Eigen::VectorXd bump(n);
+    for (int i = 0; i < n; ++i) bump[i] = lift[j] * std::sin(M_PI * basis.knotPoints()[i + 1]);
+    x.segment(j * n, n) = L.triangularView<Eigen::Lower>().solve(bump);
+  }
+  return x;
 }
 
 PlanResult failure(PlanError e, std::string message, Clock::time_point start) {
@@ -231,16 +251,10 @@ PlanResult planToConfiguration(const crane::CraneModel& m, const DistanceSource&
   const Eigen::MatrixXd L = basis.viaPriorCholesky();
   const Evaluator evaluator(m, d, basis, qs, qg, o, threshold);
 
-  CmaesOptions cma;
-  cma.population = o.population;
-  cma.sigma = o.sigma;
-  cma.seed = o.seed;
-  cma.max_iterations = o.max_iterations;
-  Cmaes search(Eigen::VectorXd::Zero(o.via_points * kActuated), cma);
-
   PlanResult r;
   std::vector<JointVector5> best_via;
-  double best_duration = std::numeric_limits<double>::infinity(), best_cost = best_duration;
+  double best_duration = std::numeric_limits<double>::infinity();
+  double best_cost = best_duration;
   Evaluator::Result best_infeasible;
   // The straight joint-space move first: often already the answer in open space.
   {
@@ -253,30 +267,51 @@ PlanResult planToConfiguration(const crane::CraneModel& m, const DistanceSource&
       best_via = mean;
     }
   }
-  int stalled = 0;
+  // CMA-ES runs (see initialSample); a run ends when it converges or stalls and the next
+  // one starts elsewhere with another seed: restarts against local minima such as the long
+  // way round an obstacle, while the budget lasts.
   std::vector<double> costs(o.population);
-  while (secondsSince(t0) < o.time_budget && !search.converged()) {
-    const std::vector<Eigen::VectorXd>& samples = search.ask();
-    const double before = best_duration;
-    for (std::size_t i = 0; i < samples.size(); ++i) {
-      const std::vector<JointVector5> via = viaOf(samples[i], mean, L);
-      const Evaluator::Result e = evaluator.evaluate(via);
-      ++r.evaluations;
-      costs[i] = e.cost;
-      if (e.feasible() && e.duration < best_duration) {
-        best_duration = e.duration;
-        best_via = via;
+  for (int run = 0; run <= o.restarts && secondsSince(t0) < o.time_budget; ++run) {
+    CmaesOptions cma;
+    cma.population = o.population;
+    cma.sigma = o.sigma * (run < 2 ? 1.0 : 1.5);
+    cma.seed = o.seed + 7919 * run;
+    cma.max_iterations = o.max_iterations;
+    Cmaes search(initialSample(run, basis, L, m), cma);
+    double run_best_duration = std::numeric_limits<double>::infinity();
+    double run_best_cost = run_best_duration;
+    int stalled = 0;
+    while (secondsSince(t0) < o.time_budget && !search.converged()) {
+      const std::vector<Eigen::VectorXd>& samples = search.ask();
+      const double before = run_best_duration, cost_before = run_best_cost;
+      for (std::size_t i = 0; i < samples.size(); ++i) {
+        const std::vector<JointVector5> via = viaOf(samples[i], mean, L);
+        const Evaluator::Result e = evaluator.evaluate(via);
+        ++r.evaluations;
+        costs[i] = e.cost;
+        if (e.feasible()) {
+          run_best_duration = std::min(run_best_duration, e.duration);
+          if (e.duration < best_duration) {
+            best_duration = e.duration;
+            best_via = via;
+          }
+        }
+        run_best_cost = std::min(run_best_cost, e.cost);
+        if (e.cost < best_cost) {
+          best_cost = e.cost;
+          best_infeasible = e;
+        }
       }
-      if (e.cost < best_cost) {
-        best_cost = e.cost;
-        best_infeasible = e;
-      }
+      search.tell(costs);
+      ++r.iterations;
+      // Once this run has a collision-free plan, it ends when neither that nor its best
+      // cost (penalties included: it may still be crossing an obstacle towards a faster
+      // corridor) improves by `stall_gain` for `stall_iterations` iterations.
+      const bool improved =
+          run_best_duration < before * (1 - o.stall_gain) || run_best_cost < cost_before * (1 - o.stall_gain);
+      stalled = improved ? 0 : stalled + 1;
+      if (std::isfinite(run_best_duration) && stalled >= o.stall_iterations) break;
     }
-    search.tell(costs);
-    ++r.iterations;
-    // Once a collision-free plan exists, stop when it no longer improves.
-    stalled = best_duration < before - 1e-3 * before ? 0 : stalled + 1;
-    if (std::isfinite(best_duration) && stalled >= 15) break;
   }
   r.goal = goal;
   if (best_via.empty()) {

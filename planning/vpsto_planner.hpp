@@ -34,8 +34,12 @@ struct PlannerOptions {
   double sigma = 1.0;
   std::uint64_t seed = 1;
   double time_budget = 1.0;        // s of planning, anytime
-  int max_iterations = 300;
-  int evaluation_points = 48;      // along the spline during the search
+  int max_iterations = 300;        // per CMA-ES run
+  int restarts = 2;                // further runs with other seeds after a run stalls
+  int stall_iterations = 15;       // a run ends after this many iterations without
+  double stall_gain = 0.003;       // ... this relative gain
+  int evaluation_points = 40;      // along the spline during the search (limits)
+  int collision_stride = 2;        // clearance at every n-th of them (the result is checked densely)
   double clearance = 0.15;         // m every sphere must keep on the distance source
   std::array<double, crane::kLinks> collision_weights{1e5, 1e4, 1e3};  // boom, arm, gripper
   double joint_limit_weight = 1e4;

@@ -85,6 +85,7 @@ int runPlanCommand(const PlanCommand& c) {
     out["planning_time"] = r.planning_time;
     out["min_clearance"] = r.min_clearance;
     out["iterations"] = r.iterations;
+    out["evaluations"] = r.evaluations;
     out["goal_q"] = std::vector<double>(r.goal.data(), r.goal.data() + crane::kJoints);
     out["reference"] = r.reference.toJson();
   } else {

@@ -41,3 +41,22 @@ set_tests_properties(cli.edf_prints_one_distance_per_query PROPERTIES
 add_test(NAME cli.edf_bad_line_is_named
          COMMAND ${CLI} edf --occupied ${DATA}/edf_bad_points.txt --resolution 0.1)
 set_tests_properties(cli.edf_bad_line_is_named PROPERTIES PASS_REGULAR_EXPRESSION "edf_bad_points.txt:2")
+
+add_test(NAME cli.helpplan COMMAND ${CLI} plan --help)
+set_tests_properties(cli.helpplan PROPERTIES PASS_REGULAR_EXPRESSION "--goal")
+
+add_test(NAME cli.plan_prints_a_reference
+         COMMAND ${CLI} plan --scene ${CRANEASSIST_ROOT}/deploy/scenes/yard_tall_obstacle.json
+                 --start "0 0.6 -1.6 0.5 0 0 0" --goal "4.5 4.0 1.5 0.0")
+set_tests_properties(cli.plan_prints_a_reference PROPERTIES
+  PASS_REGULAR_EXPRESSION "^\\{\"ok\":true,\"duration\":[0-9.]+,\"planning_time\":[0-9.e-]+,\"min_clearance\":[0-9.]+.*\"reference\":\\{")
+
+add_test(NAME cli.plan_out_of_reach_is_goal_unreachable
+         COMMAND ${CLI} plan --scene ${CRANEASSIST_ROOT}/deploy/scenes/yard_open.json
+                 --start "0 0.6 -1.6 0.5 0 0 0" --goal "14 0 1.5 0")
+set_tests_properties(cli.plan_out_of_reach_is_goal_unreachable PROPERTIES
+  PASS_REGULAR_EXPRESSION "\"ok\":false,\"error\":\\{\"code\":\"goal_unreachable\"")
+
+add_test(NAME cli.plan_bad_start_is_named
+         COMMAND ${CLI} plan --scene ${CRANEASSIST_ROOT}/deploy/scenes/yard_open.json --start "0 0.6 x" --goal "5 0 1 0")
+set_tests_properties(cli.plan_bad_start_is_named PROPERTIES PASS_REGULAR_EXPRESSION "error: --start: 'x' is not a number")

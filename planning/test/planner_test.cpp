@@ -1,6 +1,8 @@
 #include "planning/vpsto_planner.hpp"
 
+#include <array>
 #include <chrono>
+#include <vector>
 #include <cmath>
 
 #include <gtest/gtest.h>
@@ -61,25 +63,29 @@ double exactClearance(const crane::CraneModel& m, const perception::Scene& scene
   return worst;
 }
 
-TEST(Planner, FreeSpaceMoveIsWithinFifteenPercentOfTheTimeOptimalStraightLineBound) {
+TEST(Planner, FreeSpaceMovesAreWithinFifteenPercentOfTheTimeOptimalStraightLineBound) {
+  // The bound: every joint on the same synchronised bang-coast-bang profile at its limits
+  // (below it a limit must be violated). Moves where the pump does not bind.
   const crane::CraneModel& m = defaultCrane();
-  const perception::Scene open;
-  const SnapshotDistance field(perception::sceneSnapshot(open, defaultGrid(), 3.0, 0));
-  crane::JointVectorD goal = startPose();
-  goal[crane::kSlew] = 1.2;
-  goal[crane::kRotator] = 0.8;
-  goal[crane::kBoom] = 0.75;
-  const PlanResult r = planToConfiguration(m, field, startPose(), goal);
-  ASSERT_TRUE(r.ok) << r.message;
+  const SnapshotDistance field(perception::sceneSnapshot({}, defaultGrid(), 3.0, 0));
   JointVector5 v, a;
   for (int j = 0; j < crane::kActuated; ++j) {
     v[j] = m.limits[j].max_velocity;
     a[j] = m.limits[j].max_acceleration;
   }
-  const double bound = straightLineMinimumDuration(startPose().head<5>(), goal.head<5>(), v, a);
-  EXPECT_GE(r.duration, bound * (1 - 1e-6));
-  EXPECT_LE(r.duration, 1.15 * bound) << "bound " << bound;
-  expectWithinLimits(m, r.reference);
+  const std::vector<std::array<double, 5>> moves = {
+      {1.2, 0.75, -1.6, 0.5, 0.8}, {-2.0, 0.8, -1.5, 0.4, -1.0}, {0.6, 0.9, -1.3, 0.7, 2.0}};
+  for (const auto& move : moves) {
+    crane::JointVectorD goal = startPose();
+    for (int j = 0; j < crane::kActuated; ++j) goal[j] = move[j];
+    const PlanResult r = planToConfiguration(m, field, startPose(), goal);
+    ASSERT_TRUE(r.ok) << r.message;
+    const double bound = straightLineMinimumDuration(startPose().head<5>(), goal.head<5>(), v, a);
+    EXPECT_GE(r.duration, bound * (1 - 1e-6));
+    EXPECT_LE(r.duration, 1.15 * bound) << "bound " << bound;
+    RecordProperty("duration_over_bound_slew_" + std::to_string(move[0]), std::to_string(r.duration / bound));
+    expectWithinLimits(m, r.reference);
+  }
 }
 
 TEST(Planner, GoalBehindAWallIsReachedOverItCollisionFreeOnTheExactGeometry) {
