@@ -21,6 +21,8 @@ namespace {
 constexpr int32_t kNone = -1;
 constexpr int kFar = std::numeric_limits<int>::max();
 constexpr double kMaxReachCells = 1024;
+// How many queue entries ahead the neighbourhood of a voxel is prefetched.
+constexpr int64_t kPrefetchAhead = 16;
 
 }  // namespace
 
@@ -64,12 +66,10 @@ DistanceField::DistanceField(const GridSpec& grid, double max_distance) : grid_(
   plane_ = static_cast<int32_t>(sx_ * sy_);
 
   const size_t n = static_cast<size_t>(grid.cellCount());
-  closest_.assign(n, kNone);
+  node_.assign(n, Node{kNone, kNoD2});
   distance_.assign(n, max_distance_f_);
   list_head_.assign(n, kNone);
-  list_prev_.assign(n, kNone);
-  list_next_.assign(n, kNone);
-  flags_.assign(n, Flag{});
+  links_.assign(n, Links{kNone, kNone});
   queue_.resize(n);  // kQueued keeps every voxel in the ring at most once
   changes_.reserve(4096);
   insert_queue_.reserve(4096);
@@ -92,29 +92,33 @@ void DistanceField::setOccupiedIndex(int64_t index, bool occupied) {
   }
 }
 
-// List invariant kept by link/unlink: v is on list_head_[o]'s list iff closest_[v] == o,
-// and then distance_[v] is the distance from v's cell centre to o's.
+// List invariant kept by link/unlink: v is on list_head_[o]'s list iff closest of v is o,
+// and then distance_[v] is the distance from v's cell centre to o's and d2Of(v) its
+// squared distance in cells.
 void DistanceField::link(int32_t v, int32_t obstacle, int d2) {
-  closest_[v] = obstacle;
+  Node& node = node_[v];
+  node.closest = obstacle;
+  node.meta = (node.meta & ~kD2Mask) | static_cast<uint32_t>(d2);
   distance_[v] = distance_of_d2_[d2];
   const int32_t first = list_head_[obstacle];
-  list_prev_[v] = kNone;
-  list_next_[v] = first;
-  if (first != kNone) list_prev_[first] = v;
+  links_[v] = Links{kNone, first};
+  if (first != kNone) links_[first].prev = v;
   list_head_[obstacle] = v;
 }
 
 void DistanceField::unlink(int32_t v) {
-  const int32_t obstacle = closest_[v];
+  Node& node = node_[v];
+  const int32_t obstacle = node.closest;
   if (obstacle == kNone) return;
-  const int32_t prev = list_prev_[v], next = list_next_[v];
-  if (prev != kNone)
-    list_next_[prev] = next;
+  const Links l = links_[v];
+  if (l.prev != kNone)
+    links_[l.prev].next = l.next;
   else
-    list_head_[obstacle] = next;
-  if (next != kNone) list_prev_[next] = prev;
-  list_prev_[v] = list_next_[v] = kNone;
-  closest_[v] = kNone;
+    list_head_[obstacle] = l.next;
+  if (l.next != kNone) links_[l.next].prev = l.prev;
+  links_[v] = Links{kNone, kNone};
+  node.closest = kNone;
+  node.meta |= kNoD2;
   distance_[v] = max_distance_f_;
 }
 
@@ -127,6 +131,21 @@ void DistanceField::push(int32_t v) {
   ++queue_size_;
 }
 
+// Hints the cache lines of the hot records of v's 3x3x3 block (9 rows of 3 records).
+// Addresses are computed as integers: near the border some rows lie outside the array,
+// which a prefetch may name but a pointer may not.
+void DistanceField::prefetchBlock(int32_t v) const {
+  const uintptr_t base = reinterpret_cast<uintptr_t>(node_.data());
+  const intptr_t sx = static_cast<intptr_t>(sx_), plane = plane_;
+  for (intptr_t dz = -1; dz <= 1; ++dz)
+    for (intptr_t dy = -1; dy <= 1; ++dy) {
+      const uintptr_t row =
+          base + static_cast<uintptr_t>((v + dz * plane + dy * sx) * intptr_t{sizeof(Node)});
+      __builtin_prefetch(reinterpret_cast<const void*>(row - sizeof(Node)));
+      __builtin_prefetch(reinterpret_cast<const void*>(row + sizeof(Node)));
+    }
+}
+
 // The neighbours of v are the 3x3x3 block around it without v, clipped to the grid:
 // offsets d in [lo, hi] per axis.
 DistanceField::Block DistanceField::blockAround(const Cell& c) const {
@@ -136,29 +155,34 @@ DistanceField::Block DistanceField::blockAround(const Cell& c) const {
 }
 
 // The nearest obstacle, within reach, among `current` (kNone for none) and the closest
-// obstacles of v's neighbours; with only_queued, of the queued neighbours only. When a
+// obstacles of v's neighbours; with kOnlyQueued, of the queued neighbours only. When a
 // neighbour's obstacle wins, best_d2 receives its squared distance in cells.
+// kInterior: v is not on the grid's border, so the whole 3x3x3 block exists.
+template <bool kInterior, bool kOnlyQueued>
 int32_t DistanceField::bestNeighbourObstacle(int32_t v, const Cell& c, int32_t current,
-                                             bool only_queued, int& best_d2) const {
+                                             int& best_d2) const {
   int32_t best = current;
   best_d2 = kFar;
-  // Beating `current` is tested on distances (exact, see the table) to spare decoding it.
-  const float current_distance =
-      current == kNone ? std::numeric_limits<float>::infinity() : distance_[v];
+  // Beating `current` is tested on squared distances (the stored one, to spare decoding
+  // it); the distance table is strictly increasing, so this orders as distances do.
+  const int current_d2 = current == kNone ? kFar : static_cast<int>(d2Of(v));
+  const int limit_d2 = std::min(current_d2 - 1, max_d2_);  // a winner needs d2 <= limit
   int32_t last_seen = kNone;  // runs of neighbours sharing one obstacle: test it once
-  const Block b = blockAround(c);
+  const Block b = kInterior ? Block{-1, 1, -1, 1, -1, 1} : blockAround(c);
+  const Node* nodes = node_.data();
+  const int32_t sx = static_cast<int32_t>(sx_);
   for (int dz = b.z_lo; dz <= b.z_hi; ++dz)
     for (int dy = b.y_lo; dy <= b.y_hi; ++dy) {
-      const int32_t row = v + dz * plane_ + dy * static_cast<int32_t>(sx_);
+      const int32_t row = v + dz * plane_ + dy * sx;
       for (int dx = b.x_lo; dx <= b.x_hi; ++dx) {
-        const int32_t n = row + dx;
-        if (only_queued && !has(n, kQueued)) continue;
-        const int32_t candidate = closest_[n];
+        const Node& nn = nodes[row + dx];
+        if (kOnlyQueued && !(nn.meta & kQueued)) continue;
+        const int32_t candidate = nn.closest;
         if (candidate == kNone || candidate == best || candidate == last_seen) continue;
         last_seen = candidate;  // (n == v is harmless: its obstacle is `current`)
-        if (!has(candidate, kOccupied)) continue;  // deleted, list not yet worked through
+        if (!(nodes[candidate].meta & kOccupied)) continue;  // deleted, list not yet worked through
         const int d2 = squaredDistance(c, decode(candidate));
-        if (d2 < best_d2 && d2 <= max_d2_ && distance_of_d2_[d2] < current_distance) {
+        if (d2 < best_d2 && d2 <= limit_d2) {
           best = candidate;
           best_d2 = d2;
         }
@@ -167,26 +191,35 @@ int32_t DistanceField::bestNeighbourObstacle(int32_t v, const Cell& c, int32_t c
   return best;
 }
 
+template <bool kOnlyQueued>
+int32_t DistanceField::bestNeighbour(int32_t v, const Cell& c, int32_t current,
+                                     int& best_d2) const {
+  return interior(c) ? bestNeighbourObstacle<true, kOnlyQueued>(v, c, current, best_d2)
+                     : bestNeighbourObstacle<false, kOnlyQueued>(v, c, current, best_d2);
+}
+
 // Offers v's closest obstacle to each neighbour; one that gets strictly nearer (or gets
 // its first obstacle) is relinked and queued. Squared distances are summed per axis:
-// d2(n) = ex(dx) + ey(dy) + ez(dz) with e the offset of n from the obstacle.
+// d2(n) = ex(dx) + ey(dy) + ez(dz) with e the offset of n from the obstacle. A voxel
+// without obstacle holds kNoD2, above every reachable d2, and one that already holds this
+// obstacle holds exactly the offered d2, so one comparison decides.
+template <bool kInterior>
 void DistanceField::relaxNeighbours(int32_t v, const Cell& c) {
-  const int32_t obstacle = closest_[v];
+  const int32_t obstacle = node_[v].closest;
   const Cell oc = decode(obstacle);
-  const Block b = blockAround(c);
+  const Block b = kInterior ? Block{-1, 1, -1, 1, -1, 1} : blockAround(c);
   const int ex0 = c.x - oc.x, ey0 = c.y - oc.y, ez0 = c.z - oc.z;
+  const int32_t sx = static_cast<int32_t>(sx_);
   for (int dz = b.z_lo; dz <= b.z_hi; ++dz) {
     const int ez = (ez0 + dz) * (ez0 + dz);
     for (int dy = b.y_lo; dy <= b.y_hi; ++dy) {
       const int eyz = ez + (ey0 + dy) * (ey0 + dy);
-      const int32_t row = v + dz * plane_ + dy * static_cast<int32_t>(sx_);
+      const int32_t row = v + dz * plane_ + dy * sx;
       for (int dx = b.x_lo; dx <= b.x_hi; ++dx) {
         const int d2 = eyz + (ex0 + dx) * (ex0 + dx);
         if (d2 > max_d2_) continue;
         const int32_t n = row + dx;
-        const int32_t held = closest_[n];
-        if (held == obstacle) continue;  // also skips v itself
-        if (held != kNone && !(distance_of_d2_[d2] < distance_[n])) continue;
+        if (!(static_cast<uint32_t>(d2) < d2Of(n))) continue;  // also skips v itself
         unlink(n);
         link(n, obstacle, d2);
         push(n);
@@ -197,7 +230,7 @@ void DistanceField::relaxNeighbours(int32_t v, const Cell& c) {
 
 // Step (3). Offer invariant, which holds outside update() and for every voxel outside
 // the queue during this loop: for every voxel v and every neighbour w of v that is not
-// queued, closest_[w] is none, beyond v's reach, or no nearer to v than closest_[v].
+// queued, closest(w) is none, beyond v's reach, or no nearer to v than closest(v).
 // Why it holds: a voxel whose obstacle changes is queued, and when popped offers its
 // obstacle to all neighbours; here a voxel's obstacle only ever gets nearer (so an offer
 // once refused stays refused); step (2) resets voxels but compares all their neighbours.
@@ -205,6 +238,11 @@ void DistanceField::relaxNeighbours(int32_t v, const Cell& c) {
 void DistanceField::propagate(DistanceFieldUpdate& result) {
   const int64_t capacity = static_cast<int64_t>(queue_.size());
   while (queue_size_ > 0) {
+    if (queue_size_ > kPrefetchAhead) {
+      int64_t ahead = queue_head_ + kPrefetchAhead;
+      if (ahead >= capacity) ahead -= capacity;
+      prefetchBlock(queue_[ahead]);
+    }
     const int32_t v = queue_[queue_head_];
     if (++queue_head_ == capacity) queue_head_ = 0;
     --queue_size_;
@@ -212,14 +250,14 @@ void DistanceField::propagate(DistanceFieldUpdate& result) {
     ++result.voxels_touched;
 
     const Cell c = decode(v);
-    const int32_t current = closest_[v];
+    const int32_t current = node_[v].closest;
     if (current != v) {
       // Patch: a queued neighbour may already hold a nearer obstacle (after deletions,
       // or where the waves of two obstacles meet). Adopt it and spread it right away;
       // FIESTA queues v again instead, which on our scenes let the wave spread worse
       // obstacles meanwhile and cost 1.15-1.6x the pops for the same distances.
       int d2;
-      const int32_t better = bestNeighbourObstacle(v, c, current, true, d2);
+      const int32_t better = bestNeighbour<true>(v, c, current, d2);
       if (better != current) {
         unlink(v);
         link(v, better, d2);
@@ -227,7 +265,10 @@ void DistanceField::propagate(DistanceFieldUpdate& result) {
         continue;  // stale: no obstacle to spread (any later one queues v again)
       }
     }
-    relaxNeighbours(v, c);
+    if (interior(c))
+      relaxNeighbours<true>(v, c);
+    else
+      relaxNeighbours<false>(v, c);
   }
   queue_head_ = 0;
 }
@@ -263,21 +304,33 @@ DistanceFieldUpdate DistanceField::update() {
   // offered while the lists are worked through; afterwards every closest obstacle in the
   // grid is occupied again.
   for (const int32_t o : delete_queue_) clear(o, kOccupied);
+  // First every list is detached and its voxels reset and queued (queued even without
+  // an obstacle: they may patch from a neighbour), then they are relinked in that order.
+  // Resetting them all first changes nothing: a voxel still on a deleted obstacle's list
+  // is never offered (its obstacle is free), a reset one offers nothing either. Walking
+  // the voxels from the queue lets their neighbourhoods be prefetched ahead.
+  const int64_t reset_begin = queue_size_;  // the ring starts at 0 in every update()
   for (const int32_t o : delete_queue_) {
     int32_t v = list_head_[o];
     list_head_[o] = kNone;  // the whole list is detached at once
     while (v != kNone) {
-      const int32_t next = list_next_[v];
-      list_prev_[v] = list_next_[v] = kNone;
-      closest_[v] = kNone;
+      const int32_t next = links_[v].next;
+      links_[v] = Links{kNone, kNone};
+      node_[v].closest = kNone;
+      node_[v].meta |= kNoD2;
       distance_[v] = max_distance_f_;
-      int d2;
-      const int32_t best = bestNeighbourObstacle(v, decode(v), kNone, false, d2);
-      if (best != kNone) link(v, best, d2);
-      push(v);  // queued even without an obstacle: it may patch from a neighbour
-      ++result.voxels_touched;
+      push(v);
       v = next;
     }
+  }
+  const int64_t reset_end = queue_size_;
+  for (int64_t i = reset_begin; i < reset_end; ++i) {
+    if (i + kPrefetchAhead < reset_end) prefetchBlock(queue_[i + kPrefetchAhead]);
+    const int32_t v = queue_[i];
+    int d2;
+    const int32_t best = bestNeighbour<false>(v, decode(v), kNone, d2);
+    if (best != kNone) link(v, best, d2);
+    ++result.voxels_touched;
   }
 
   // (3) Breadth-first waves from the queue.
@@ -290,9 +343,8 @@ DistanceFieldUpdate DistanceField::update() {
 
 double DistanceField::bytesPerVoxel() const {
   const double per_voxel_arrays =
-      closest_.capacity() * sizeof(int32_t) + distance_.capacity() * sizeof(float) +
-      list_head_.capacity() * sizeof(int32_t) + list_prev_.capacity() * sizeof(int32_t) +
-      list_next_.capacity() * sizeof(int32_t) + flags_.capacity() * sizeof(Flag) +
+      node_.capacity() * sizeof(Node) + distance_.capacity() * sizeof(float) +
+      list_head_.capacity() * sizeof(int32_t) + links_.capacity() * sizeof(Links) +
       queue_.capacity() * sizeof(int32_t);
   const double buffers =
       (changes_.capacity() + insert_queue_.capacity() + delete_queue_.capacity()) *
@@ -310,13 +362,14 @@ bool DistanceField::checkInvariants(std::string* problem) const {
   if (queue_size_ != 0) return fail(-1, "wave queue not empty");
   int64_t linked = 0;
   for (int64_t v = 0; v < n; ++v) {
-    const int32_t o = closest_[v];
+    const int32_t o = node_[v].closest;
     if (has(v, kQueued)) return fail(v, "still marked queued");
     if (occupied(v) && o != v) return fail(v, "occupied but not its own closest obstacle");
     if (!occupied(v) && list_head_[v] != kNone) return fail(v, "free voxel heads a list");
     if (o == kNone) {
       if (distance_[v] != max_distance_f_) return fail(v, "no obstacle, distance below max");
-      if (list_prev_[v] != kNone || list_next_[v] != kNone)
+      if (d2Of(v) != kNoD2) return fail(v, "no obstacle but a squared distance");
+      if (links_[v].prev != kNone || links_[v].next != kNone)
         return fail(v, "no obstacle but linked");
       continue;
     }
@@ -326,18 +379,20 @@ bool DistanceField::checkInvariants(std::string* problem) const {
     const int d2 = squaredDistance(decode(static_cast<int32_t>(v)), decode(o));
     if (d2 > max_d2_) return fail(v, "closest obstacle beyond max distance");
     if (distance_[v] != distance_of_d2_[d2]) return fail(v, "distance does not match obstacle");
+    if (d2Of(v) != static_cast<uint32_t>(d2))
+      return fail(v, "squared distance does not match obstacle");
   }
-  // Every voxel on obstacle o's list has closest_ == o, the prev links mirror the next
+  // Every voxel on obstacle o's list has closest == o, the prev links mirror the next
   // links, and together the lists hold exactly the voxels that have a closest obstacle.
   int64_t listed = 0;
   for (int64_t o = 0; o < n; ++o) {
     int32_t prev = kNone;
-    for (int32_t v = list_head_[o]; v != kNone; prev = v, v = list_next_[v]) {
+    for (int32_t v = list_head_[o]; v != kNone; prev = v, v = links_[v].next) {
       if (v < 0 || v >= n) return fail(o, "list holds an index out of the grid");
-      if (closest_[v] != o)
+      if (node_[v].closest != o)
         return fail(v, "on the list of " + std::to_string(o) + " but closest is " +
-                           std::to_string(closest_[v]));
-      if (list_prev_[v] != prev) return fail(v, "prev link disagrees with the list order");
+                           std::to_string(node_[v].closest));
+      if (links_[v].prev != prev) return fail(v, "prev link disagrees with the list order");
       if (++listed > linked) return fail(o, "lists hold more voxels than are linked (cycle?)");
     }
   }

@@ -70,7 +70,7 @@ class DistanceField {
   // State as of the last update() (pending requests are not visible here).
   bool occupied(int64_t index) const { return has(index, kOccupied); }
   float distance(int64_t index) const { return distance_[index]; }
-  int32_t closestObstacle(int64_t index) const { return closest_[index]; }  // -1 if none
+  int32_t closestObstacle(int64_t index) const { return node_[index].closest; }  // -1 if none
   const float* distances() const { return distance_.data(); }  // grid index order
   int64_t pendingChanges() const { return static_cast<int64_t>(changes_.size()); }
 
@@ -95,17 +95,30 @@ class DistanceField {
     int x, y, z;
   };
 
-  // Per-voxel flag bits, one byte. An enum rather than uint8_t so that flag stores are not
-  // char stores, which the compiler must assume alias every other array.
-  enum Flag : uint8_t {
-    kOccupied = 1,  // occupied as far as the field is concerned
-    kWanted = 2,    // last requested occupancy
-    kPending = 4,   // index is in changes_
-    kQueued = 8,    // index is in the wave queue
+  // Per-voxel flag bits, kept in the top byte of Node::meta.
+  enum Flag : uint32_t {
+    kOccupied = 1u << 24,  // occupied as far as the field is concerned
+    kWanted = 2u << 24,    // last requested occupancy
+    kPending = 4u << 24,   // index is in changes_
+    kQueued = 8u << 24,    // index is in the wave queue
   };
-  bool has(int64_t v, Flag f) const { return (flags_[v] & f) != 0; }
-  void set(int64_t v, Flag f) { flags_[v] = static_cast<Flag>(flags_[v] | f); }
-  void clear(int64_t v, Flag f) { flags_[v] = static_cast<Flag>(flags_[v] & ~f); }
+  // The hot per-voxel record, read for every neighbour visit: the closest obstacle and,
+  // in one word, the squared cell distance to it (low 24 bits, kNoD2 if none) and the
+  // flags. Squared distances are at most 1024^2 < 2^24.
+  struct Node {
+    int32_t closest;
+    uint32_t meta;
+  };
+  static constexpr uint32_t kD2Mask = (1u << 24) - 1;
+  static constexpr uint32_t kNoD2 = kD2Mask;
+  // Intrusive list links of a voxel on the list of its closest obstacle.
+  struct Links {
+    int32_t prev, next;
+  };
+  bool has(int64_t v, Flag f) const { return (node_[v].meta & f) != 0; }
+  void set(int64_t v, Flag f) { node_[v].meta |= f; }
+  void clear(int64_t v, Flag f) { node_[v].meta &= ~static_cast<uint32_t>(f); }
+  uint32_t d2Of(int64_t v) const { return node_[v].meta & kD2Mask; }
 
   // Division by a run-time constant as a multiply and a shift (Granlund & Montgomery):
   // with l = ceil(log2 d) and m = floor(2^(31+l) / d) + 1, (n * m) >> (31 + l) equals
@@ -136,9 +149,17 @@ class DistanceField {
   void link(int32_t v, int32_t obstacle, int d2);  // v must be on no list
   void unlink(int32_t v);                           // no-op when v has no closest obstacle
   void push(int32_t v);                             // no-op when v is already queued
-  int32_t bestNeighbourObstacle(int32_t v, const Cell& c, int32_t current, bool only_queued,
-                                int& best_d2) const;
+  template <bool kInterior, bool kOnlyQueued>
+  int32_t bestNeighbourObstacle(int32_t v, const Cell& c, int32_t current, int& best_d2) const;
+  template <bool kOnlyQueued>
+  int32_t bestNeighbour(int32_t v, const Cell& c, int32_t current, int& best_d2) const;
+  template <bool kInterior>
   void relaxNeighbours(int32_t v, const Cell& c);
+  bool interior(const Cell& c) const {
+    return static_cast<uint32_t>(c.x - 1) < sx_ - 2 && static_cast<uint32_t>(c.y - 1) < sy_ - 2 &&
+           static_cast<uint32_t>(c.z - 1) < sz_ - 2;
+  }
+  void prefetchBlock(int32_t v) const;
   void propagate(DistanceFieldUpdate& result);
 
   GridSpec grid_;
@@ -151,12 +172,10 @@ class DistanceField {
   int32_t plane_;                           // index offset of one z step
 
   // Per voxel (cellCount() each).
-  std::vector<int32_t> closest_;    // closest obstacle voxel, -1 if none within reach
+  std::vector<Node> node_;          // closest obstacle, squared distance, flags
   std::vector<float> distance_;     // metres; 0 on obstacles, max_distance_f_ if none
   std::vector<int32_t> list_head_;  // first voxel closest to this obstacle, -1 if none
-  std::vector<int32_t> list_prev_;  // neighbours on the list of closest_[v], -1 at the ends
-  std::vector<int32_t> list_next_;
-  std::vector<Flag> flags_;
+  std::vector<Links> links_;        // neighbours on the list of closest of v, -1 at the ends
   std::vector<int32_t> queue_;      // FIFO ring; kQueued keeps each voxel in it at most once
   int64_t queue_head_ = 0, queue_size_ = 0;
 
