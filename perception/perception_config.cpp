@@ -1,7 +1,6 @@
 #include "perception/perception_config.hpp"
 
 #include <cmath>
-#include <fstream>
 
 #include "control/crane/json_reader.hpp"
 
@@ -88,14 +87,7 @@ PerceptionConfig parsePerceptionConfig(const nlohmann::json& j) {
 }
 
 PerceptionConfig loadPerceptionConfig(const std::string& path) {
-  std::ifstream in(path);
-  if (!in) throw crane::ConfigError(path + ": cannot open the perception file");
-  nlohmann::json j;
-  try {
-    j = nlohmann::json::parse(in);
-  } catch (const nlohmann::json::parse_error& e) {
-    throw crane::ConfigError(path + ": invalid JSON: " + e.what());
-  }
+  const nlohmann::json j = config::readJsonFile(path, "perception");
   try {
     return parsePerceptionConfig(j);
   } catch (const crane::ConfigError& e) {

@@ -8,6 +8,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "control/crane/json_reader.hpp"
 #include "control/crane/parameters.hpp"
 #include "perception/perception_config.hpp"
 #include "perception/scene_raster.hpp"
@@ -40,14 +41,7 @@ std::vector<double> numbers(const std::string& text, std::size_t expected, const
 }
 
 perception::Scene loadScene(const std::string& path) {
-  std::ifstream in(path);
-  if (!in) throw std::invalid_argument(path + ": cannot open the scene file");
-  nlohmann::json j;
-  try {
-    j = nlohmann::json::parse(in);
-  } catch (const nlohmann::json::parse_error& e) {
-    throw std::invalid_argument(path + ": invalid JSON: " + e.what());
-  }
+  const nlohmann::json j = config::readJsonFile(path, "scene");
   try {
     return perception::parseScene(j);
   } catch (const perception::SceneError& e) {

@@ -4,6 +4,7 @@
 
 #include <cmath>
 #include <exception>
+#include <fstream>
 #include <set>
 #include <sstream>
 #include <string>
@@ -17,6 +18,17 @@ namespace craneassist::config {
 
 using crane::ConfigError;
 using nlohmann::json;
+
+// Reads and parses a JSON file; errors name the file (and the line for bad JSON).
+inline json readJsonFile(const std::string& path, const std::string& what) {
+  std::ifstream in(path);
+  if (!in) throw ConfigError(path + ": cannot open the " + what + " file");
+  try {
+    return json::parse(in);
+  } catch (const json::parse_error& e) {
+    throw ConfigError(path + ": invalid JSON: " + e.what());
+  }
+}
 
 [[noreturn]] inline void fail(const std::string& path, const std::string& problem) {
   throw ConfigError(path + ": " + problem);

@@ -1,7 +1,6 @@
 #include "control/crane/parameters.hpp"
 
 #include <cmath>
-#include <fstream>
 #include <set>
 #include <sstream>
 
@@ -242,14 +241,7 @@ CraneModel parseCraneModel(const nlohmann::json& j) {
 }
 
 CraneModel loadCraneModel(const std::string& path) {
-  std::ifstream in(path);
-  if (!in) throw ConfigError(path + ": cannot open the crane file");
-  nlohmann::json j;
-  try {
-    j = nlohmann::json::parse(in);
-  } catch (const nlohmann::json::parse_error& e) {
-    throw ConfigError(path + ": invalid JSON: " + e.what());
-  }
+  const nlohmann::json j = config::readJsonFile(path, "crane");
   try {
     return parseCraneModel(j);
   } catch (const ConfigError& e) {
