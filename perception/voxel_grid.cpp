@@ -37,7 +37,9 @@ Eigen::Vector3d GridSpec::centerOf(const Eigen::Vector3i& c) const {
 bool GridSpec::valid() const {
   if (!(resolution > 0) || !std::isfinite(resolution) || !min_corner.allFinite()) return false;
   if (size.x() <= 0 || size.y() <= 0 || size.z() <= 0) return false;
-  return cellCount() < int64_t{std::numeric_limits<int32_t>::max()};
+  // The product in floating point first: three sizes up to 2^31 would overflow int64.
+  const double cells = double(size.x()) * double(size.y()) * double(size.z());
+  return cells < double(std::numeric_limits<int32_t>::max());
 }
 
 GridSpec GridSpec::around(const Eigen::Vector3d& min, const Eigen::Vector3d& max,
@@ -55,6 +57,7 @@ GridSpec GridSpec::around(const Eigen::Vector3d& min, const Eigen::Vector3d& max
     if (cells > 1e9) throw std::invalid_argument("GridSpec::around: box too large");
     grid.size[a] = std::max(1, static_cast<int>(cells));
   }
+  if (!grid.valid()) throw std::invalid_argument("GridSpec::around: more cells than a 32-bit index holds");
   return grid;
 }
 

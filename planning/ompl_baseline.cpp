@@ -111,6 +111,7 @@ PlanResult planWithOmpl(const crane::CraneModel& m, const DistanceSource& d, con
     if (knots.size() < 2) {
       r.error = PlanError::kNoCollisionFreePath;
       r.message = "OMPL returned a degenerate path";
+      r.planning_time = elapsed();
       return r;
     }
     CubicSpline spline = CubicSpline::interpolate(times, knots, JointVector5::Zero(), JointVector5::Zero());
@@ -119,7 +120,11 @@ PlanResult planWithOmpl(const crane::CraneModel& m, const DistanceSource& d, con
     for (double& ti : times) ti *= stretch * (1 + 1e-9);
     spline = CubicSpline::interpolate(times, knots, JointVector5::Zero(), JointVector5::Zero());
     c = checkTrajectory(m, d, spline, o.sample_fraction);
-    if (c.min_clearance >= 0) {
+    bool touches = false;
+    for (int link = 0; link < crane::kLinks; ++link) {
+      touches = touches || c.link_clearance[link] < std::min(0.0, threshold[link]);
+    }
+    if (!touches) {
       r.ok = true;
       r.reference = std::move(spline);
       r.duration = r.reference.duration();

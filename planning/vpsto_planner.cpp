@@ -62,7 +62,11 @@ class Evaluator {
  public:
   Evaluator(const crane::CraneModel& m, const DistanceSource& d, const ViaPointBasis& basis, const JointVector5& start,
             const JointVector5& goal, const PlannerOptions& o, const std::array<double, kLinks>& threshold)
-      : m_(m), d_(d), basis_(basis), start_(start), goal_(goal), o_(o), limits_(m), threshold_(threshold) {}
+      : m_(m), d_(d), basis_(basis), start_(start), goal_(goal), o_(o), limits_(m), threshold_(threshold) {
+    // A start or goal marginally outside a limit (noise at an end stop) widens it there.
+    limits_.lower = limits_.lower.cwiseMin(start).cwiseMin(goal);
+    limits_.upper = limits_.upper.cwiseMax(start).cwiseMax(goal);
+  }
 
   struct Result {
     double duration = 0, collision = 0, joint_limits = 0, cost = 0;
@@ -182,6 +186,7 @@ TrajectoryCheck checkTrajectory(const crane::CraneModel& m, const DistanceSource
     }
     c.flow_ratio = std::max(c.flow_ratio, flowPerPathSpeed(m, s.position, s.velocity) / m.pump_max_flow);
     const LinkClearance cl = linkClearance(m, d, hanging(s.position));
+    for (int link = 0; link < kLinks; ++link) c.link_clearance[link] = std::min(c.link_clearance[link], cl[link]);
     c.min_clearance = std::min(c.min_clearance, *std::min_element(cl.begin(), cl.end()));
   }
   return c;
@@ -246,6 +251,16 @@ PlanResult planToConfiguration(const crane::CraneModel& m, const DistanceSource&
     threshold[link] = std::min({o.clearance, at_start[link] - 1e-3, at_goal[link] - 1e-3});
   }
 
+  if ((qg - qs).cwiseAbs().maxCoeff() < 1e-6) {  // already there: a reference that holds
+    PlanResult hold;
+    hold.ok = true;
+    hold.goal = goal;
+    hold.duration = 0.1;
+    hold.reference = CubicSpline::interpolate({0.0, hold.duration}, {qs, qs}, JointVector5::Zero(), JointVector5::Zero());
+    hold.min_clearance = *std::min_element(at_start.begin(), at_start.end());
+    hold.planning_time = secondsSince(t0);
+    return hold;
+  }
   const ViaPointBasis basis(o.via_points, o.evaluation_points);
   const std::vector<JointVector5> mean = basis.minimumAccelerationVia(qs, qg);
   const Eigen::MatrixXd L = basis.viaPriorCholesky();
@@ -334,7 +349,9 @@ PlanResult planToConfiguration(const crane::CraneModel& m, const DistanceSource&
     check = checkTrajectory(m, d, reference, o.sample_fraction);
   }
   r.min_clearance = check.min_clearance;
-  if (check.min_clearance < 0) {
+  bool touches = false;  // beyond what the start (or goal) itself already has
+  for (int link = 0; link < kLinks; ++link) touches = touches || check.link_clearance[link] < std::min(0.0, threshold[link]);
+  if (touches) {
     r.error = PlanError::kNoCollisionFreePath;
     r.message = "the best plan touches an obstacle between its samples (clearance " +
                 std::to_string(check.min_clearance) + " m)";

@@ -66,6 +66,9 @@ PlanResult planToPose(const crane::CraneModel& model, const DistanceSource& dist
                       const crane::GripperPose& goal, const PlannerOptions& options = {});
 
 // Plans to an actuated-joint target (the re-planning entry point uses the same target).
+// A start marginally outside a joint limit (measurement noise at an end stop) or closer
+// to an obstacle than the required clearance (a gripper resting on a log pile) is
+// accepted: the limits and clearances demanded are relaxed to what the start has.
 PlanResult planToConfiguration(const crane::CraneModel& model, const DistanceSource& distances,
                                const crane::JointVectorD& start, const crane::JointVectorD& goal,
                                const PlannerOptions& options = {});
@@ -76,6 +79,7 @@ PlanResult planToConfiguration(const crane::CraneModel& model, const DistanceSou
 struct TrajectoryCheck {
   double velocity_ratio = 0, acceleration_ratio = 0, flow_ratio = 0;
   double min_clearance = 1e9;
+  LinkClearance link_clearance{1e9, 1e9, 1e9};  // per link (boom, arm, gripper)
   int samples = 0;
 };
 TrajectoryCheck checkTrajectory(const crane::CraneModel& model, const DistanceSource& distances,

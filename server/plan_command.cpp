@@ -52,6 +52,7 @@ perception::Scene loadScene(const std::string& path) {
 }  // namespace
 
 int runPlanCommand(const PlanCommand& c) {
+  if (!(c.time_budget > 0) || c.time_budget > 600) throw std::invalid_argument("--time-budget must be in (0, 600] s");
   const std::vector<double> start = numbers(c.start, crane::kJoints, "--start");
   const std::vector<double> goal = numbers(c.goal, 4, "--goal");
   const crane::CraneModel model = crane::loadCraneModel(c.crane_file);

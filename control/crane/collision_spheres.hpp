@@ -5,6 +5,7 @@
 #pragma once
 
 #include <array>
+#include <algorithm>
 #include <cmath>
 
 #include "control/crane/kinematics.hpp"
@@ -31,7 +32,10 @@ inline int armSphereCount(const CraneModel& m) {
 }
 // Spheres on the exposed telescope: anchored at the tip, one per spacing back to the arm's end.
 inline int telescopeSphereCount(const CraneModel& m, double extension) {
-  if (extension <= 1e-9) return 0;
+  // A measured or iterated extension outside the stroke is clamped to it (never more
+  // spheres than the capacity validated at load time; NaN counts as retracted).
+  extension = std::min(extension, m.limits[kTelescope].max);
+  if (!(extension > 1e-9)) return 0;
   return static_cast<int>(std::ceil(extension / m.collision.telescope_spacing - 1e-9));
 }
 // Checked when the model is loaded (collision_spheres.cpp): every set fits its array.

@@ -139,11 +139,13 @@ IkResult failure(IkFailure f, std::string message) {
 
 }  // namespace
 
-IkResult solveInverseKinematics(const CraneModel& m, const GripperPose& target, const JointVectorD& seed,
+IkResult solveInverseKinematics(const CraneModel& m, const GripperPose& target_in, const JointVectorD& seed,
                                 const IkOptions& opt) {
-  if (!std::isfinite(target.x) || !std::isfinite(target.y) || !std::isfinite(target.z) || !std::isfinite(target.yaw)) {
+  if (!std::isfinite(target_in.x) || !std::isfinite(target_in.y) || !std::isfinite(target_in.z) ||
+      !std::isfinite(target_in.yaw)) {
     return failure(IkFailure::kOutOfReach, "the target pose is not a finite number");
   }
+  const GripperPose target{target_in.x, target_in.y, target_in.z, wrapAngle(target_in.yaw)};
   const Eigen::Vector3d goal(target.x, target.y, target.z);
   JointVectorD q = seed;
   q[kSwayPitch] = q[kSwayRoll] = 0;

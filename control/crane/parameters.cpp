@@ -95,6 +95,8 @@ Actuator readActuator(Reader& parent, const std::string& name) {
   Reader r(parent.at(name), parent.pathOf(name));
   Actuator a;
   a.omega = r.positive("omega");
+  // The controller's RK4 step (0.1 s) must stay inside RK4's stability region for this pole.
+  if (a.omega * 0.1 > 2.5) fail(r.pathOf("omega"), "must be at most 25 rad/s (RK4 at the 0.1 s control step)");
   a.damping = r.positive("damping");
   a.valve = readValve(r, "valve");
   return a;
@@ -230,7 +232,7 @@ CraneModel parseCraneModel(const nlohmann::json& j) {
     const double first = cylinderLever(m, l, lim.min);
     for (int k = 0; k <= 200; ++k) {
       const double lever = cylinderLever(m, l, lim.min + (lim.max - lim.min) * k / 200.0);
-      if (std::abs(lever) < 1e-3 || lever * first < 0) {
+      if (!std::isfinite(lever) || std::abs(lever) < 1e-3 || lever * first < 0) {
         fail(std::string("crane.hydraulics.cylinders.") + kJointNames[l],
              "the pins give a stroke that is not monotone over the joint range (lever " + Reader::fmt(lever) +
                  " m/rad)");

@@ -64,8 +64,9 @@ double exactClearance(const crane::CraneModel& m, const perception::Scene& scene
 }
 
 TEST(Planner, FreeSpaceMovesAreWithinFifteenPercentOfTheTimeOptimalStraightLineBound) {
-  // The bound: every joint on the same synchronised bang-coast-bang profile at its limits
-  // (below it a limit must be violated). Moves where the pump does not bind.
+  // The bound: every joint on the same synchronised bang-coast-bang profile at its limits;
+  // below the largest single-joint minimum time a limit must be violated. Moves where the
+  // pump does not bind.
   const crane::CraneModel& m = defaultCrane();
   const SnapshotDistance field(perception::sceneSnapshot({}, defaultGrid(), 3.0, 0));
   JointVector5 v, a;
@@ -81,7 +82,14 @@ TEST(Planner, FreeSpaceMovesAreWithinFifteenPercentOfTheTimeOptimalStraightLineB
     const PlanResult r = planToConfiguration(m, field, startPose(), goal);
     ASSERT_TRUE(r.ok) << r.message;
     const double bound = straightLineMinimumDuration(startPose().head<5>(), goal.head<5>(), v, a);
-    EXPECT_GE(r.duration, bound * (1 - 1e-6));
+    // A true lower bound for any path: each joint's own rest-to-rest minimum time.
+    double lower = 0;
+    for (int j = 0; j < crane::kActuated; ++j) {
+      JointVector5 only = startPose().head<5>();
+      only[j] = goal[j];
+      lower = std::max(lower, straightLineMinimumDuration(startPose().head<5>(), only, v, a));
+    }
+    EXPECT_GE(r.duration, lower * (1 - 1e-6));
     EXPECT_LE(r.duration, 1.15 * bound) << "bound " << bound;
     RecordProperty("duration_over_bound_slew_" + std::to_string(move[0]), std::to_string(r.duration / bound));
     expectWithinLimits(m, r.reference);
@@ -142,6 +150,28 @@ TEST(Planner, SameSeedGivesTheSameTrajectory) {
   ASSERT_TRUE(a.ok && b.ok);
   EXPECT_EQ(a.duration, b.duration);
   EXPECT_EQ(a.reference.toJson().dump(), b.reference.toJson().dump());
+}
+
+TEST(Planner, StartsMarginallyOutsideALimitOrInContactOrAtTheGoalArePlanned) {
+  const crane::CraneModel& m = defaultCrane();
+  const SnapshotDistance open(perception::sceneSnapshot({}, defaultGrid(), 3.0, 0));
+  crane::JointVectorD start = startPose();
+  start[crane::kTelescope] = -0.0005;  // noise at the end stop
+  const PlanResult noisy = planToPose(m, open, start, {5.0, 3.0, 1.5, 0.0});
+  EXPECT_TRUE(noisy.ok) << noisy.message;
+  // The gripper resting on a log pile: leave it, even though the start is in contact.
+  const crane::GripperPose rest = crane::gripperPose(m, startPose());
+  perception::Scene pile;
+  pile.boxes.push_back({{rest.x, rest.y, 0.25}, {1.2, 2.0, 0.5}, 0.0, 0.0});
+  const SnapshotDistance piled(perception::sceneSnapshot(pile, defaultGrid(), 3.0, 0));
+  const PlanResult lifted = planToPose(m, piled, startPose(), {5.0, 3.0, 1.8, 0.0});
+  EXPECT_TRUE(lifted.ok) << lifted.message;
+  // Already at the goal: a reference that holds, at once.
+  crane::JointVectorD here = startPose();
+  const PlanResult hold = planToConfiguration(m, open, here, here);
+  ASSERT_TRUE(hold.ok);
+  EXPECT_LT(hold.planning_time, 0.05);
+  EXPECT_EQ(hold.reference.position(0.05), here.head<5>());
 }
 
 TEST(OmplBaseline, FindsAPathAroundTheSameObstacleWithinTheSameLimits) {

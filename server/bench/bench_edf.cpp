@@ -56,19 +56,25 @@ crane::JointVectorD craneAt(double t) {
 
 struct ErrorStats {
   double rmse = 0, max = 0;
+  double rmse_unsaturated = 0;  // over the voxels whose exact distance is below the cap
 };
 
 // Distances in voxels, both sides saturated at `cap` voxels.
 template <class Distance>
 ErrorStats compare(const std::vector<float>& exact, std::int64_t count, double cap, Distance&& ours) {
-  double sum2 = 0, worst = 0;
+  double sum2 = 0, worst = 0, sum2_near = 0;
+  std::int64_t near = 0;
   for (std::int64_t i = 0; i < count; ++i) {
     const double e = std::min<double>(exact[i], cap);
     const double d = std::min<double>(ours(i), cap);
     sum2 += (d - e) * (d - e);
     worst = std::max(worst, std::abs(d - e));
+    if (exact[i] < cap) {
+      sum2_near += (d - e) * (d - e);
+      ++near;
+    }
   }
-  return {std::sqrt(sum2 / count), worst};
+  return {std::sqrt(sum2 / count), worst, near ? std::sqrt(sum2_near / near) : 0.0};
 }
 
 }  // namespace
@@ -181,8 +187,10 @@ Report benchEdf(const crane::CraneModel& model, const PerceptionConfig& config, 
   r.add("edf_bytes_per_voxel", pipeline.field().bytesPerVoxel(), "the incremental field's memory per voxel");
   r.add("edf_rmse_voxels", ours.rmse, "error against the exact transform, RMS over all voxels");
   r.add("edf_max_error_voxels", ours.max, "... worst voxel");
+  r.add("edf_rmse_voxels_unsaturated", ours.rmse_unsaturated, "... RMS over voxels nearer than the cap only");
   r.add("dynamicedt3d_rmse_voxels", theirs.rmse, "dynamicEDT3D against the exact transform, RMS");
   r.add("dynamicedt3d_max_error_voxels", theirs.max, "... worst voxel");
+  r.add("dynamicedt3d_rmse_voxels_unsaturated", theirs.rmse_unsaturated, "... RMS over voxels nearer than the cap only");
   r.add("self_filter_crane_points_survived", static_cast<double>(crane_survived),
         "crane points that passed the self-filter, all scans (of " + std::to_string(crane_points) + ")");
   r.add("self_filter_obstacle_points_lost", static_cast<double>(obstacle_points_lost),
