@@ -1,12 +1,14 @@
 #include "server/bench/bench_plan.hpp"
 
 #include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <fstream>
 #include <vector>
 
 #include <nlohmann/json.hpp>
 
+#include "control/crane/hydraulics.hpp"
 #include "control/crane/inverse_kinematics.hpp"
 #include "perception/scene_raster.hpp"
 #include "planning/ompl_baseline.hpp"
@@ -48,6 +50,36 @@ std::vector<Yard> yards() {
   };
 }
 
+// A second, independent time parameterisation of OMPL's path: through each waypoint at
+// rest, every straight segment on its own time-optimal synchronised bang-coast-bang
+// profile, with the pump limit as a cap on the path speed (the largest flow per unit
+// path speed along the segment, sampled). Whichever of this and the scaled spline is
+// shorter is OMPL's duration in the comparison, so the baseline is not handicapped by
+// one parameterisation.
+double stopAtCornersDuration(const crane::CraneModel& m, const CubicSpline& path) {
+  double total = 0;
+  const std::vector<double>& times = path.times();
+  for (std::size_t i = 1; i < times.size(); ++i) {
+    const JointVector5 a = path.position(times[i - 1]), b = path.position(times[i]);
+    const JointVector5 delta = b - a;
+    double v_s = 1e18, a_s = 1e18;
+    for (int j = 0; j < crane::kActuated; ++j) {
+      if (std::abs(delta[j]) < 1e-12) continue;
+      v_s = std::min(v_s, m.limits[j].max_velocity / std::abs(delta[j]));
+      a_s = std::min(a_s, m.limits[j].max_acceleration / std::abs(delta[j]));
+    }
+    if (v_s >= 1e18) continue;
+    double flow_per_speed = 0;
+    for (int k = 0; k <= 20; ++k) {
+      const crane::ActuatedVectorD q = a + delta * (k / 20.0), dq = delta;
+      flow_per_speed = std::max(flow_per_speed, crane::pumpFlow<double>(m, q, dq));
+    }
+    if (flow_per_speed > 0) v_s = std::min(v_s, m.pump_max_flow / flow_per_speed);
+    total += v_s * v_s / a_s <= 1.0 ? 1.0 / v_s + v_s / a_s : 2.0 * std::sqrt(1.0 / a_s);
+  }
+  return total;
+}
+
 double percentile(std::vector<double> v, double p) {
   if (v.empty()) return 0;
   std::sort(v.begin(), v.end());
@@ -58,7 +90,7 @@ double percentile(std::vector<double> v, double p) {
 
 Report benchPlan(const crane::CraneModel& m, const perception::PerceptionConfig& config, const std::string& dir) {
   const auto grid = perception::GridSpec::around(config.map_min, config.map_max, config.resolution);
-  std::vector<double> ours_ms, ompl_ms, ratios, ours_duration, ompl_duration;
+  std::vector<double> ours_ms, ompl_ms, ratios, spline_ratios, ours_duration, ompl_duration;
   int total = 0, ours_ok = 0, ompl_ok = 0;
   double worst_exact = 1e9;
   for (const Yard& yard : yards()) {
@@ -94,13 +126,18 @@ Report benchPlan(const crane::CraneModel& m, const perception::PerceptionConfig&
       }
       const PlanResult ompl = planWithOmpl(m, field, start.q, goal);
       ompl_ms.push_back(1e3 * ompl.planning_time);
-      std::fprintf(stderr, " | OMPL %s %6.2f s in %4.0f ms\n", ompl.ok ? "ok  " : "FAIL", ompl.duration,
-                   1e3 * ompl.planning_time);
+      std::fprintf(stderr, " | OMPL %s %6.2f s (corners %6.2f s) in %4.0f ms\n", ompl.ok ? "ok  " : "FAIL",
+                   ompl.duration, ompl.ok ? stopAtCornersDuration(m, ompl.reference) : 0.0, 1e3 * ompl.planning_time);
+      double ompl_best = ompl.duration;
       if (ompl.ok) {
         ++ompl_ok;
-        ompl_duration.push_back(ompl.duration);
+        ompl_best = std::min(ompl.duration, stopAtCornersDuration(m, ompl.reference));
+        ompl_duration.push_back(ompl_best);
       }
-      if (ours.ok && ompl.ok) ratios.push_back(ours.duration / ompl.duration);
+      if (ours.ok && ompl.ok) {
+        ratios.push_back(ours.duration / ompl_best);
+        spline_ratios.push_back(ours.duration / ompl.duration);
+      }
     }
   }
   const auto mean = [](const std::vector<double>& v) {
@@ -117,10 +154,15 @@ Report benchPlan(const crane::CraneModel& m, const perception::PerceptionConfig&
   r.add("plan_exact_clearance_min", worst_exact, "smallest clearance of any plan on the scene's exact geometry, m");
   r.add("ompl_success_rate", double(ompl_ok) / total, "RRT-Connect + shortcutting + time scaling, same checker");
   r.add("ompl_time_ms_p50", percentile(ompl_ms, 0.5), "OMPL planning + parameterisation time, median");
-  r.add("ompl_duration_s_mean", mean(ompl_duration), "OMPL trajectory duration, mean over successes");
-  r.add("plan_duration_ratio_vs_ompl_max", ratios.empty() ? 0 : *std::max_element(ratios.begin(), ratios.end()),
-        "ours / OMPL's duration, worst query where both succeed (target <= 1)");
+  r.add("ompl_duration_s_mean", mean(ompl_duration),
+        "OMPL trajectory duration (shorter of scaled spline and stop-at-corners), mean over successes");
+  const auto worst = [](const std::vector<double>& v) { return v.empty() ? 0.0 : *std::max_element(v.begin(), v.end()); };
+  r.add("plan_duration_ratio_vs_ompl_max", worst(ratios),
+        "ours / OMPL's (its shorter parameterisation), worst query where both succeed (target <= 1)");
   r.add("plan_duration_ratio_vs_ompl_mean", mean(ratios), "... mean");
+  r.add("plan_duration_ratio_vs_ompl_spline_max", worst(spline_ratios),
+        "ours / OMPL's C2 spline (the reference representation both must deliver), worst query");
+  r.add("plan_duration_ratio_vs_ompl_spline_mean", mean(spline_ratios), "... mean");
   return r;
 }
 
