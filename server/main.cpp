@@ -44,9 +44,9 @@ void printReport(const bench::Report& report, bool json) {
     std::cout << j.dump(2) << std::endl;
     return;
   }
-  std::cout << std::left << std::setw(34) << "figure" << std::right << std::setw(14) << "value" << "  what\n";
+  std::cout << std::left << std::setw(46) << "figure" << std::right << std::setw(14) << "value" << "  what\n";
   for (const auto& f : report.figures()) {
-    std::cout << std::left << std::setw(34) << f.name << std::right << std::setw(14) << std::setprecision(6)
+    std::cout << std::left << std::setw(46) << f.name << std::right << std::setw(14) << std::setprecision(6)
               << f.value << "  " << f.note << "\n";
   }
 }
