@@ -5,6 +5,8 @@
 #include <random>
 
 #include <gtest/gtest.h>
+
+#include "control/crane/test/test_model.hpp"
 #include <nlohmann/json.hpp>
 
 #include "control/crane/dynamics.hpp"
@@ -14,11 +16,7 @@
 namespace craneassist::perception {
 namespace {
 
-const crane::CraneModel& defaultCrane() {
-  static const crane::CraneModel m =
-      crane::loadCraneModel(std::string(CRANEASSIST_SOURCE_DIR) + "/deploy/config/crane.json");
-  return m;
-}
+using crane::test::defaultCrane;
 
 PerceptionConfig defaultConfig() {
   return loadPerceptionConfig(std::string(CRANEASSIST_SOURCE_DIR) + "/deploy/config/perception.json");

@@ -7,6 +7,8 @@
 
 #include <gtest/gtest.h>
 
+#include "control/crane/test/test_model.hpp"
+
 #include "control/crane/hydraulics.hpp"
 #include "control/crane/kinematics.hpp"
 #include "perception/scene_raster.hpp"
@@ -16,11 +18,7 @@
 namespace craneassist::planning {
 namespace {
 
-const crane::CraneModel& defaultCrane() {
-  static const crane::CraneModel m =
-      crane::loadCraneModel(std::string(CRANEASSIST_SOURCE_DIR) + "/deploy/config/crane.json");
-  return m;
-}
+using crane::test::defaultCrane;
 
 perception::GridSpec defaultGrid() {
   return perception::GridSpec::around({-10, -10, -0.5}, {10, 10, 7.5}, 0.1);

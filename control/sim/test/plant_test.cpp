@@ -4,6 +4,8 @@
 
 #include <gtest/gtest.h>
 
+#include "control/crane/test/test_model.hpp"
+
 #include "control/crane/actuator.hpp"
 #include "control/crane/dynamics.hpp"
 #include "control/crane/hydraulics.hpp"
@@ -13,10 +15,7 @@ namespace {
 
 using namespace craneassist::crane;
 
-const CraneModel& defaultCrane() {
-  static const CraneModel m = loadCraneModel(std::string(CRANEASSIST_SOURCE_DIR) + "/deploy/config/crane.json");
-  return m;
-}
+using crane::test::defaultCrane;
 
 JointVectorD restingPose(const CraneModel& m) {
   JointVectorD q = JointVectorD::Zero();
