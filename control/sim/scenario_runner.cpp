@@ -5,6 +5,7 @@
 #include <filesystem>
 #include <fstream>
 #include <limits>
+#include <optional>
 
 #include <nlohmann/json.hpp>
 
@@ -13,7 +14,9 @@
 #include "control/crane/hydraulics.hpp"
 #include "control/crane/inverse_kinematics.hpp"
 #include "control/sim/plant.hpp"
+#include "perception/perception_pipeline.hpp"
 #include "perception/scene.hpp"
+#include "planning/vpsto_planner.hpp"
 
 namespace craneassist::sim {
 
@@ -25,14 +28,14 @@ namespace {
 constexpr double kControlPeriod = 0.1;    // s, the control loop's rate (10 Hz)
 constexpr double kSettledBand = 0.02;     // rad, DESIGN.md's "at rest" band
 
+constexpr double kMappingTime = 1.0;      // s of mapping before the first global plan (DESIGN.md)
+constexpr double kReachedTolerance = 0.1; // m, grapple centre to the goal
+constexpr double kTrackingGain = 1.0;     // 1/s, position feedback on top of the reference velocity
+
 void refuseUnlanded(const Scenario& s) {
-  if (s.goal_ee) {
-    throw ScenarioError("scenario.goal: driving to a goal needs the global planner and the MPC, which have not "
-                        "landed yet; remove the goal to run the plant holding its joints");
-  }
   if (s.mpc) {
     throw ScenarioError("scenario.controller.mpc: the MPC has not landed yet; set \"mpc\": false to run the plant "
-                        "with its valves neutral (no controller)");
+                        "without it (holding, or tracking the global plan blindly when a goal is given)");
   }
   if (s.has_operator) {
     throw ScenarioError("scenario.operator: joystick modes (manual, assist, tip, auto) have not landed yet");
@@ -93,6 +96,48 @@ std::array<double, kLinks> clearances(const CraneModel& m, const perception::Sce
   return out;
 }
 
+// Auto mode without the MPC: the simulated Avia maps the scene at 10 Hz, the first second
+// only maps, then PFRC-VP-STO plans to the goal on the distance field and the actuators
+// track the reference blindly (reference velocity plus position feedback, through the
+// nominal valve map).
+class BlindGoalRun {
+ public:
+  BlindGoalRun(const CraneModel& m, const perception::PerceptionConfig& config, const Scenario& s)
+      : m_(m), pipeline_(m, config), lidar_(m, perception::lidarMount(m.lidar_mount), perception::lidarConfig(config)),
+        goal_{(*s.goal_ee)[0], (*s.goal_ee)[1], (*s.goal_ee)[2], (*s.goal_ee)[3]}, ground_z_(s.scene.ground_z) {}
+
+  // One control period: a scan, then the command for the next period.
+  ActuatedVectorD tick(const perception::Scene& scene, const JointVectorD& q_true, const JointMeasurement& y) {
+    pipeline_.process(lidar_.scan(scene, q_true, y.time), y.q);
+    if (!planned_ && y.time >= kMappingTime - 1e-9) plan(y);
+    if (!plan_.ok) return ActuatedVectorD::Zero();
+    const planning::SplineSample d = plan_.reference.evaluate(y.time - plan_start_);
+    return d.velocity + kTrackingGain * (d.position - y.q.head<kActuated>());
+  }
+
+  bool failed() const { return planned_ && !plan_.ok; }
+  const planning::PlanResult& plan() const { return plan_; }
+  const GripperPose& goal() const { return goal_; }
+
+ private:
+  void plan(const JointMeasurement& y) {
+    planned_ = true;
+    planning::PlannerOptions options;
+    options.ground_z = ground_z_;
+    plan_ = planning::planToPose(m_, planning::SnapshotDistance(pipeline_.snapshot()), y.q, goal_, options);
+    plan_start_ = y.time;
+  }
+
+  const CraneModel& m_;
+  perception::PerceptionPipeline pipeline_;
+  perception::SimulatedLidar lidar_;
+  GripperPose goal_;
+  double ground_z_;
+  bool planned_ = false;
+  planning::PlanResult plan_;
+  double plan_start_ = 0;
+};
+
 class TraceWriter {
  public:
   explicit TraceWriter(const std::string& path) {
@@ -143,6 +188,13 @@ ScenarioResult runScenario(const Scenario& s, const RunOptions& options) {
   const JointVectorD q0 = startConfiguration(model, s);
 
   Plant plant(model, q0);
+  std::optional<BlindGoalRun> goal_run;
+  if (s.goal_ee) {
+    const std::string crane_file = resolveScenarioPath(s.crane_path, options.scenario_file);
+    const std::string perception_file = (fs::path(crane_file).parent_path() / "perception.json").string();
+    goal_run.emplace(model, perception::loadPerceptionConfig(perception_file), s);
+  }
+  double inside_since = -1;  // start of the current stretch with the gripper at the goal
   TraceWriter trace(options.trace_csv);
   ScenarioResult r;
   r.name = s.name;
@@ -159,8 +211,11 @@ ScenarioResult runScenario(const Scenario& s, const RunOptions& options) {
   while (plant.time() < s.duration - 1e-9) {
     const double t = plant.time();
     if (t >= next_control - 1e-9) {
-      // Hold: valves neutral (the controller lands with the MPC issue).
-      plant.commandValves(ActuatedVectorD::Zero());
+      if (goal_run) {
+        plant.commandVelocities(goal_run->tick(s.scene, plant.q(), plant.measure()));
+      } else {
+        plant.commandValves(ActuatedVectorD::Zero());  // hold: valves neutral
+      }
       next_control += kControlPeriod;
     }
     const Eigen::Vector3d force = disturbanceForce(s, t);
@@ -178,6 +233,21 @@ ScenarioResult runScenario(const Scenario& s, const RunOptions& options) {
     const auto c = clearances(model, s.scene, q, plant.time());
     for (int link = 0; link < kLinks; ++link) r.min_clearance[link] = std::min(r.min_clearance[link], c[link]);
     r.pump_flow_max_ratio = std::max(r.pump_flow_max_ratio, plant.pumpFlow() / model.pump_max_flow);
+    if (goal_run) {
+      const GripperPose g = gripperPose(model, q);
+      const GripperPose& goal = goal_run->goal();
+      const double error = std::hypot(g.x - goal.x, g.y - goal.y, g.z - goal.z);
+      r.final_ee_error = error;
+      if (goal_run->plan().ok) {
+        JointVectorD at_goal = goal_run->plan().goal;
+        r.final_tip_error = (tipPosition(model, q) - tipPosition(model, at_goal)).norm();
+      }
+      if (error <= kReachedTolerance) {
+        if (inside_since < 0) inside_since = plant.time();
+      } else {
+        inside_since = -1;
+      }
+    }
     if (trace.enabled() && plant.time() >= next_trace - 1e-9) {
       trace.row(plant.time(), plant, force, rest);
       next_trace += options.trace_period;
@@ -186,6 +256,15 @@ ScenarioResult runScenario(const Scenario& s, const RunOptions& options) {
 
   for (double c : r.min_clearance) r.collided = r.collided || c < 0;
   r.outcome = r.collided ? "collided" : "timeout";
+  if (goal_run && !r.collided) {
+    if (goal_run->failed()) {
+      r.outcome = "stopped";
+      r.stop_reason = StopReason{planning::toString(goal_run->plan().error), goal_run->plan().message};
+    } else if (inside_since >= 0) {
+      r.outcome = "reached";
+      r.time_to_goal = inside_since;
+    }
+  }
   const double settled_at = std::max(last_outside, last_disturbance_end);
   // Settled only if the band held for a meaningful stretch before the run ended.
   if (last_outside < s.duration - 2 * kControlPeriod) r.sway_settling_time = settled_at - last_disturbance_end;
@@ -204,6 +283,7 @@ nlohmann::ordered_json toJson(const ScenarioResult& r) {
   j["collided"] = r.collided;
   j["time_to_goal"] = opt(r.time_to_goal);
   j["final_ee_error"] = opt(r.final_ee_error);
+  j["final_tip_error"] = opt(r.final_tip_error);
   j["min_clearance"] = {{"boom", r.min_clearance[0]}, {"arm", r.min_clearance[1]}, {"gripper", r.min_clearance[2]}};
   j["sway"] = {{"max_amplitude", r.sway_max_amplitude}, {"settling_time", opt(r.sway_settling_time)}};
   j["pump_flow"] = {{"max_ratio", r.pump_flow_max_ratio}};

@@ -1,10 +1,13 @@
 // Runs one closed-loop scenario (DESIGN.md's scenario file) in simulated time, faster than
 // real time, and measures the result on the scene's true geometry.
 //
-// What runs today: the plant holding its joints (valves neutral) while the disturbances
-// act; a start given as a gripper pose is solved by the inverse kinematics. Features whose
-// parts have not landed (a goal, the MPC, the operator timeline) are refused before the
-// run with a message that says so, never silently ignored.
+// What runs today: without a goal, the plant holding its joints (valves neutral) while the
+// disturbances act; with a goal and `controller.mpc: false`, the whole pipeline without
+// the MPC: simulated LiDAR at 10 Hz -> perception -> after 1 s of mapping the global plan
+// -> the actuators tracking it blindly. A start given as a gripper pose is solved by the
+// inverse kinematics. Features whose parts have not landed (the MPC, the operator
+// timeline) are refused before the run with a message that says so, never ignored.
+// `reached`: the grapple centre within 0.1 m of the goal from `time_to_goal` to the end.
 #pragma once
 
 #include <optional>
@@ -27,6 +30,7 @@ struct ScenarioResult {
   bool collided = false;
   std::optional<double> time_to_goal;  // s
   std::optional<double> final_ee_error;  // m
+  std::optional<double> final_tip_error; // m, the universal joint vs where it is with the gripper hanging at the goal
   double min_clearance[3] = {0, 0, 0};   // boom, arm, gripper, m (true geometry)
   double sway_max_amplitude = 0;         // rad, largest deviation of a sway angle from rest
   std::optional<double> sway_settling_time;  // s after the last disturbance; empty if never settled

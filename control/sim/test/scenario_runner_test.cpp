@@ -125,15 +125,7 @@ TEST(ScenarioRunner, ABoxThroughTheGripperIsACollisionOnTheTrueGeometry) {
   EXPECT_LT(r.min_clearance[2], 0.0);
 }
 
-TEST(ScenarioRunner, FeaturesThatHaveNotLandedAreRefusedWithAReason) {
-  auto with_goal = fileJson(shipped("sway_free_single_pull"));
-  with_goal["goal"] = {{"ee", {5.0, 3.0, 1.5, 0.0}}};
-  try {
-    runJson(with_goal);
-    FAIL();
-  } catch (const ScenarioError& e) {
-    EXPECT_NE(std::string(e.what()).find("scenario.goal"), std::string::npos);
-  }
+TEST(ScenarioRunner, TheMpcIsRefusedWithAReasonUntilItLands) {
   auto with_mpc = fileJson(shipped("sway_free_single_pull"));
   with_mpc["controller"]["mpc"] = true;
   try {
@@ -142,6 +134,31 @@ TEST(ScenarioRunner, FeaturesThatHaveNotLandedAreRefusedWithAReason) {
   } catch (const ScenarioError& e) {
     EXPECT_NE(std::string(e.what()).find("scenario.controller.mpc"), std::string::npos);
   }
+}
+
+TEST(BlindTracking, PlansOnTheMapAndTracksToTheGoalButLeavesTheGripperSwinging) {
+  // The whole pipeline without the MPC: mapping, the global plan after 1 s, the actuators
+  // following it. The tip arrives; the fast, undamped move leaves a large swing (what the
+  // MPC is for), so the grapple is not held at the goal.
+  const ScenarioResult r = runFile(shipped("blind_tracking_open"));
+  EXPECT_FALSE(r.collided);
+  EXPECT_FALSE(r.stop_reason.has_value());
+  ASSERT_TRUE(r.final_tip_error.has_value());
+  // Within 0.1 m: the plant's extra valve deadband swallows the last small corrections
+  // of the blind position feedback (the mismatch the MPC will have to live with).
+  EXPECT_LT(*r.final_tip_error, 0.1);
+  EXPECT_GT(r.sway_max_amplitude, 0.2);
+  EXPECT_FALSE(r.sway_settling_time.has_value());
+}
+
+TEST(BlindTracking, AnUnreachableGoalStopsWithGoalUnreachable) {
+  auto j = fileJson(shipped("blind_tracking_open"));
+  j["goal"] = {{"ee", {14.0, 0.0, 1.5, 0.0}}};
+  j["duration"] = 2.0;
+  const ScenarioResult r = runJson(j);
+  EXPECT_EQ(r.outcome, "stopped");
+  ASSERT_TRUE(r.stop_reason.has_value());
+  EXPECT_EQ(r.stop_reason->code, "goal_unreachable");
 }
 
 TEST(ScenarioRunner, StartOutsideTheJointLimitsIsRefused) {
