@@ -23,11 +23,12 @@ namespace {
 
 using namespace craneassist;
 
-int runScenarioCommand(const std::string& file, const std::string& trace) {
+int runScenarioCommand(const std::string& file, const std::string& trace, const std::string& plot) {
   const sim::Scenario scenario = sim::loadScenarioFile(file);
   sim::RunOptions options;
   options.scenario_file = file;
   options.trace_csv = trace;
+  options.plot_svg = plot;
   std::fprintf(stderr, "craneassist scenario: running '%s' (%.1f s simulated)\n", scenario.name.c_str(),
                scenario.duration);
   const sim::ScenarioResult result = sim::runScenario(scenario, options);
@@ -83,6 +84,8 @@ int main(int argc, char** argv) {
       "scenario", "Run one closed-loop scenario in simulation, faster than real time; prints a result JSON");
   scenario->add_option("file", scenario_file, "Scenario file (.json)")->required()->check(CLI::ExistingFile);
   scenario->add_option("--trace", trace_file, "Write a CSV of time, q, qd, valve commands and forces");
+  std::string plot_file;
+  scenario->add_option("--plot", plot_file, "Draw sway angles and per-link clearance over time (SVG)");
 
   std::string bench_name = "all", crane_file = server::findDataFile("config/crane.json");
   std::string perception_file = server::findDataFile("config/perception.json");
@@ -129,7 +132,7 @@ int main(int argc, char** argv) {
   }
   const std::string command = app.get_subcommands().front()->get_name();
   try {
-    if (*scenario) return runScenarioCommand(scenario_file, trace_file);
+    if (*scenario) return runScenarioCommand(scenario_file, trace_file, plot_file);
     if (*bench) return runBenchCommand(bench_name, bench_json, crane_file, perception_file);
     if (*edf) return server::runEdfCommand(edf_command);
     if (*plan) return server::runPlanCommand(plan_command);

@@ -60,3 +60,8 @@ set_tests_properties(cli.plan_out_of_reach_is_goal_unreachable PROPERTIES
 add_test(NAME cli.plan_bad_start_is_named
          COMMAND ${CLI} plan --scene ${CRANEASSIST_ROOT}/deploy/scenes/yard_open.json --start "0 0.6 x" --goal "5 0 1 0")
 set_tests_properties(cli.plan_bad_start_is_named PROPERTIES PASS_REGULAR_EXPRESSION "error: --start: 'x' is not a number")
+
+# --plot draws the sway and clearance panels (the paper's figures) as SVG.
+add_test(NAME cli.scenario_plot_svg
+         COMMAND sh -c "$<TARGET_FILE:craneassist> scenario ${SCENARIOS}/sway_free_single_pull.json --plot ${CMAKE_CURRENT_BINARY_DIR}/single.svg > /dev/null && grep -c '<polyline' ${CMAKE_CURRENT_BINARY_DIR}/single.svg")
+set_tests_properties(cli.scenario_plot_svg PROPERTIES PASS_REGULAR_EXPRESSION "^5\n$")

@@ -14,6 +14,7 @@
 #include "control/crane/hydraulics.hpp"
 #include "control/crane/inverse_kinematics.hpp"
 #include "control/sim/plant.hpp"
+#include "control/sim/svg_plot.hpp"
 #include "perception/perception_pipeline.hpp"
 #include "perception/scene.hpp"
 #include "planning/vpsto_planner.hpp"
@@ -195,6 +196,12 @@ ScenarioResult runScenario(const Scenario& s, const RunOptions& options) {
     goal_run.emplace(model, perception::loadPerceptionConfig(perception_file), s);
   }
   double inside_since = -1;  // start of the current stretch with the gripper at the goal
+  // Plot samples every 50 ms: sway relative to rest, clearance per link.
+  std::vector<double> plot_t;
+  std::vector<PlotPanel> plot = {
+      {"sway angle from rest", "rad", {{"sway_pitch", "#1f5fbf", {}}, {"sway_roll", "#d4572a", {}}}},
+      {"clearance to the true geometry", "m", {{"boom", "#333333", {}}, {"arm", "#2a9d4b", {}}, {"gripper", "#8e44ad", {}}}}};
+  double next_plot = 0;
   TraceWriter trace(options.trace_csv);
   ScenarioResult r;
   r.name = s.name;
@@ -248,12 +255,20 @@ ScenarioResult runScenario(const Scenario& s, const RunOptions& options) {
         inside_since = -1;
       }
     }
+    if (!options.plot_svg.empty() && plant.time() >= next_plot - 1e-9) {
+      plot_t.push_back(plant.time());
+      plot[0].series[0].values.push_back(q[kSwayPitch] - rest[0]);
+      plot[0].series[1].values.push_back(q[kSwayRoll] - rest[1]);
+      for (int link = 0; link < kLinks; ++link) plot[1].series[link].values.push_back(std::min(c[link], 3.0));
+      next_plot += 0.05;
+    }
     if (trace.enabled() && plant.time() >= next_trace - 1e-9) {
       trace.row(plant.time(), plant, force, rest);
       next_trace += options.trace_period;
     }
   }
 
+  if (!options.plot_svg.empty()) writeSvgPlot(options.plot_svg, s.name, plot_t, plot);
   for (double c : r.min_clearance) r.collided = r.collided || c < 0;
   r.outcome = r.collided ? "collided" : "timeout";
   if (goal_run && !r.collided) {

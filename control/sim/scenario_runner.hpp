@@ -42,6 +42,7 @@ struct ScenarioResult {
 struct RunOptions {
   std::string scenario_file;  // for resolving relative paths (DESIGN.md: repository root)
   std::string trace_csv;      // empty: no trace
+  std::string plot_svg;       // empty: no plot (sway angles and per-link clearance over time)
   double trace_period = 0.01; // s between trace rows
 };
 
