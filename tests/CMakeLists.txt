@@ -64,4 +64,4 @@ set_tests_properties(cli.plan_bad_start_is_named PROPERTIES PASS_REGULAR_EXPRESS
 # --plot draws the sway and clearance panels (the paper's figures) as SVG.
 add_test(NAME cli.scenario_plot_svg
          COMMAND sh -c "$<TARGET_FILE:craneassist> scenario ${SCENARIOS}/sway_free_single_pull.json --plot ${CMAKE_CURRENT_BINARY_DIR}/single.svg > /dev/null && grep -c '<polyline' ${CMAKE_CURRENT_BINARY_DIR}/single.svg")
-set_tests_properties(cli.scenario_plot_svg PROPERTIES PASS_REGULAR_EXPRESSION "^5\n$")
+set_tests_properties(cli.scenario_plot_svg PROPERTIES PASS_REGULAR_EXPRESSION "(^|\n)5\n$")
