@@ -2,17 +2,11 @@
 
 #include <chrono>
 
+#include "perception/stopwatch.hpp"
+
 #include "control/crane/types.hpp"
 
 namespace craneassist::perception {
-
-namespace {
-
-double msSince(std::chrono::steady_clock::time_point start) {
-  return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
-}
-
-}  // namespace
 
 LidarMount lidarMount(const crane::SensorMount& mount) {
   LidarMount out;

@@ -2,6 +2,8 @@
 
 #include <chrono>
 
+#include "perception/stopwatch.hpp"
+
 #include <pcl/filters/voxel_grid.h>
 #include <pcl/point_cloud.h>
 #include <pcl/point_types.h>
@@ -9,14 +11,6 @@
 #include "control/crane/collision_spheres.hpp"
 
 namespace craneassist::perception {
-
-namespace {
-
-double msSince(std::chrono::steady_clock::time_point start) {
-  return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
-}
-
-}  // namespace
 
 SelfFilter::SelfFilter(const crane::CraneModel& model, double inflation, double voxel_size, double max_range)
     : model_(model), inflation_(inflation), voxel_size_(voxel_size), max_range_(max_range) {}

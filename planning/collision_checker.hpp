@@ -3,6 +3,7 @@
 // perception's distance-field snapshot; tests verify plans on the scene's exact geometry.
 #pragma once
 
+#include <algorithm>
 #include <array>
 #include <memory>
 
@@ -46,6 +47,14 @@ class SceneDistance final : public DistanceSource {
 
 using LinkClearance = std::array<double, crane::kLinks>;  // boom, arm, gripper (m)
 
+// The full joint vector of actuated joints with the gripper hanging straight (how the
+// planners see the crane: the sway is the MPC's business).
+inline crane::JointVectorD hanging(const crane::ActuatedVectorD& q_actuated) {
+  crane::JointVectorD q = crane::JointVectorD::Zero();
+  q.head<crane::kActuated>() = q_actuated;
+  return q;
+}
+
 inline LinkClearance linkClearance(const crane::CraneModel& m, const DistanceSource& d, const crane::JointVectorD& q) {
   const crane::SphereSet<double> s = crane::collisionSpheres(m, q);
   LinkClearance out;
@@ -55,6 +64,25 @@ inline LinkClearance linkClearance(const crane::CraneModel& m, const DistanceSou
     out[link] = best;
   }
   return out;
+}
+
+// Clearance demanded of each link along a plan: the configured one, relaxed where the
+// start or the goal themselves sit closer (a gripper lowered onto a log pile).
+inline LinkClearance relaxedThresholds(double clearance, const LinkClearance& at_start, const LinkClearance& at_goal) {
+  LinkClearance t;
+  for (int link = 0; link < crane::kLinks; ++link) {
+    t[link] = std::min({clearance, at_start[link] - 1e-3, at_goal[link] - 1e-3});
+  }
+  return t;
+}
+
+// Whether a plan's smallest clearances per link go into an obstacle beyond what the
+// start (or goal) itself already does.
+inline bool touchesObstacle(const LinkClearance& along_plan, const LinkClearance& thresholds) {
+  for (int link = 0; link < crane::kLinks; ++link) {
+    if (along_plan[link] < std::min(0.0, thresholds[link])) return true;
+  }
+  return false;
 }
 
 }  // namespace craneassist::planning

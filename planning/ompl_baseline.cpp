@@ -26,12 +26,6 @@ struct Scaling {
   }
 };
 
-crane::JointVectorD hanging(const JointVector5& q) {
-  crane::JointVectorD full = crane::JointVectorD::Zero();
-  full.head<kActuated>() = q;
-  return full;
-}
-
 }  // namespace
 
 PlanResult planWithOmpl(const crane::CraneModel& m, const DistanceSource& d, const crane::JointVectorD& start,
@@ -46,10 +40,7 @@ PlanResult planWithOmpl(const crane::CraneModel& m, const DistanceSource& d, con
   const Scaling scale(m);
   const JointVector5 qs = start.head<kActuated>(), qg = goal.head<kActuated>();
   const LinkClearance at_start = linkClearance(m, d, hanging(qs)), at_goal = linkClearance(m, d, hanging(qg));
-  std::array<double, crane::kLinks> threshold;
-  for (int link = 0; link < crane::kLinks; ++link) {
-    threshold[link] = std::min({o.clearance, at_start[link] - 1e-3, at_goal[link] - 1e-3});
-  }
+  const LinkClearance threshold = relaxedThresholds(o.clearance, at_start, at_goal);
 
   auto space = std::make_shared<ob::RealVectorStateSpace>(kActuated);
   ob::RealVectorBounds bounds(kActuated);
@@ -120,11 +111,7 @@ PlanResult planWithOmpl(const crane::CraneModel& m, const DistanceSource& d, con
     for (double& ti : times) ti *= stretch * (1 + 1e-9);
     spline = CubicSpline::interpolate(times, knots, JointVector5::Zero(), JointVector5::Zero());
     c = checkTrajectory(m, d, spline, o.sample_fraction);
-    bool touches = false;
-    for (int link = 0; link < crane::kLinks; ++link) {
-      touches = touches || c.link_clearance[link] < std::min(0.0, threshold[link]);
-    }
-    if (!touches) {
+    if (!touchesObstacle(c.link_clearance, threshold)) {
       r.ok = true;
       r.reference = std::move(spline);
       r.duration = r.reference.duration();

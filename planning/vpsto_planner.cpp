@@ -32,12 +32,6 @@ double secondsSince(Clock::time_point start) {
   return std::chrono::duration<double>(Clock::now() - start).count();
 }
 
-crane::JointVectorD hanging(const JointVector5& q_actuated) {
-  crane::JointVectorD q = crane::JointVectorD::Zero();
-  q.head<kActuated>() = q_actuated;
-  return q;
-}
-
 struct Limits {
   JointVector5 velocity, acceleration, lower, upper;
   explicit Limits(const crane::CraneModel& m) {
@@ -236,11 +230,8 @@ PlanResult planToConfiguration(const crane::CraneModel& m, const DistanceSource&
                                const crane::JointVectorD& goal, const PlannerOptions& o) {
   const Clock::time_point t0 = Clock::now();
   const JointVector5 qs = start.head<kActuated>(), qg = goal.head<kActuated>();
-  // Clearance demanded of each link: the configured one, relaxed where the start or the
-  // goal themselves sit closer (a gripper lowered onto a log pile must be allowed there).
   const LinkClearance at_start = linkClearance(m, d, hanging(qs));
   const LinkClearance at_goal = linkClearance(m, d, hanging(qg));
-  std::array<double, kLinks> threshold;
   for (int link = 0; link < kLinks; ++link) {
     if (at_goal[link] < 0) {
       return failure(PlanError::kNoCollisionFreePath,
@@ -248,8 +239,8 @@ PlanResult planToConfiguration(const crane::CraneModel& m, const DistanceSource&
                          " would be " + std::to_string(-at_goal[link]) + " m inside an obstacle",
                      t0);
     }
-    threshold[link] = std::min({o.clearance, at_start[link] - 1e-3, at_goal[link] - 1e-3});
   }
+  const LinkClearance threshold = relaxedThresholds(o.clearance, at_start, at_goal);
 
   if ((qg - qs).cwiseAbs().maxCoeff() < 1e-6) {  // already there: a reference that holds
     PlanResult hold;
@@ -349,9 +340,7 @@ PlanResult planToConfiguration(const crane::CraneModel& m, const DistanceSource&
     check = checkTrajectory(m, d, reference, o.sample_fraction);
   }
   r.min_clearance = check.min_clearance;
-  bool touches = false;  // beyond what the start (or goal) itself already has
-  for (int link = 0; link < kLinks; ++link) touches = touches || check.link_clearance[link] < std::min(0.0, threshold[link]);
-  if (touches) {
+  if (touchesObstacle(check.link_clearance, threshold)) {
     r.error = PlanError::kNoCollisionFreePath;
     r.message = "the best plan touches an obstacle between its samples (clearance " +
                 std::to_string(check.min_clearance) + " m)";

@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <chrono>
+
+#include "perception/stopwatch.hpp"
 #include <cmath>
 #include <cstdio>
 #include <random>
@@ -27,10 +29,6 @@ double percentile(std::vector<double> v, double p) {
   const std::size_t i = static_cast<std::size_t>(pos);
   const double f = pos - i;
   return i + 1 < v.size() ? v[i] * (1 - f) + v[i + 1] * f : v[i];
-}
-
-double msSince(std::chrono::steady_clock::time_point start) {
-  return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
 }
 
 // A forwarder's working yard: a truck, a log pile, trees, a pole.
