@@ -86,4 +86,25 @@ SphereSet<Scalar> collisionSpheres(const CraneModel& m, const JointVector<Scalar
   return s;
 }
 
+// Where sphere k of a link is fixed: its body and the centre in that body's frame (the
+// same placement as collisionSpheres; `extension` is the telescope's, for the arm).
+// With pointJacobian this gives the centre's Jacobian without differentiating the set.
+struct SphereAnchor {
+  int body = kBoomBody;
+  Eigen::Vector3d point = Eigen::Vector3d::Zero();
+};
+inline SphereAnchor sphereAnchor(const CraneModel& m, int link, int k) {
+  const CollisionModel& c = m.collision;
+  if (link == kBoomLink) {
+    const int nb = boomSphereCount(m);
+    return {kBoomBody, Eigen::Vector3d(m.boom_length * k / (nb - 1), 0, 0)};
+  }
+  if (link == kArmLink) {
+    const int na = armSphereCount(m);
+    if (k < na) return {kArmBody, Eigen::Vector3d(m.arm_length * k / (na - 1), 0, 0)};
+    return {kTelescopeBody, Eigen::Vector3d(-c.telescope_spacing * (k - na), 0, 0)};
+  }
+  return {c.gripper[k].body, c.gripper[k].center};
+}
+
 }  // namespace craneassist::crane

@@ -1,0 +1,46 @@
+// The MPC's tuning (deploy/config/mpc.json): horizon, the paper's cost weights, the
+// collision barrier, the progress rate's range, the time budget and Ipopt's options.
+#pragma once
+
+#include <string>
+
+#include <nlohmann/json_fwd.hpp>
+
+namespace craneassist::mpc {
+
+struct CostWeights {
+  double track = 1.0;  // |q_A - q_A,d(tau)|^2
+  double damp = 0.1;   // |qd_P|^2
+  double vel = 0.0;    // |qd_A|^2
+  double accl = 0.1;   // |qdd_A|^2
+  double prog = 0.2;   // (taudot - 1)^2
+};
+
+struct IpoptSettings {
+  double tol = 1e-4;
+  double acceptable_tol = 1e-2;
+  int acceptable_iter = 2;
+  int max_iter = 40;
+  double mu_init_warm = 1e-3;    // barrier parameter when warm started
+  double bound_push_warm = 1e-6; // warm_start_bound_push / mult_bound_push
+  std::string mu_strategy = "monotone";
+  std::string nlp_scaling = "none";
+  int print_level = 0;
+};
+
+struct MpcConfig {
+  int steps = 40;             // N
+  double step = 0.1;          // Ts, s
+  CostWeights weights;
+  double margin = 0.2;        // eps of the collision barrier, m
+  double barrier_weight = 50; // mu, 1/m (mu = 10 / eps in the paper)
+  double progress_rate_max = 1.5;  // upper bound of taudot (its lower bound is 0)
+  double budget_ms = 70;      // wall-clock budget of one solve, overshoot included
+  IpoptSettings ipopt;
+};
+
+// Throws crane::ConfigError naming the field.
+MpcConfig parseMpcConfig(const nlohmann::json& j);
+MpcConfig loadMpcConfig(const std::string& path);
+
+}  // namespace craneassist::mpc

@@ -1,0 +1,485 @@
+#include "control/mpc/mpc_controller.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <limits>
+
+#include <IpIpoptApplication.hpp>
+#include <IpTNLP.hpp>
+
+#include "control/crane/kinematics.hpp"
+
+namespace craneassist::mpc {
+
+using namespace craneassist::crane;
+using Clock = std::chrono::steady_clock;
+
+namespace {
+constexpr double kReserveMs = 2.0;  // for the work after Ipopt returns
+}
+
+const char* toString(SolveStatus s) {
+  switch (s) {
+    case SolveStatus::kConverged: return "converged";
+    case SolveStatus::kAcceptable: return "acceptable";
+    case SolveStatus::kBudget: return "budget";
+    case SolveStatus::kIterationLimit: return "iteration_limit";
+    case SolveStatus::kFailed: return "failed";
+  }
+  return "failed";
+}
+
+namespace {
+
+double msBetween(Clock::time_point a, Clock::time_point b) {
+  return std::chrono::duration<double, std::milli>(b - a).count();
+}
+
+// The primal-dual point Ipopt starts from and ends at.
+struct PrimalDual {
+  std::vector<double> w, z_lower, z_upper, lambda;
+  void resize(int n, int m) {
+    w.assign(n, 0.0);
+    z_lower.assign(n, 0.0);
+    z_upper.assign(n, 0.0);
+    lambda.assign(m, 0.0);
+  }
+};
+
+// Ipopt's view of the OCP. Owned by the controller for its whole life and reused.
+class CraneTnlp final : public Ipopt::TNLP {
+ public:
+  CraneTnlp(OcpEvaluator& ocp, PrimalDual& start, PrimalDual& result) : ocp_(ocp), start_(start), result_(result) {}
+
+  void beginSolve(Clock::time_point started, double budget_ms, bool warm) {
+    started_ = started;
+    budget_ms_ = budget_ms;
+    warm_ = warm;
+    last_iteration_ = started;
+    longest_iteration_ms_ = 0;
+    iterations_ = 0;
+    stopped_by_budget_ = false;
+  }
+  int iterations() const { return iterations_; }
+  bool stoppedByBudget() const { return stopped_by_budget_; }
+  Ipopt::SolverReturn status() const { return status_; }
+  double objectiveValue() const { return objective_; }
+
+  bool get_nlp_info(Ipopt::Index& n, Ipopt::Index& m, Ipopt::Index& nnz_jac, Ipopt::Index& nnz_h,
+                    IndexStyleEnum& style) override {
+    n = ocp_.variables();
+    m = ocp_.constraints();
+    nnz_jac = ocp_.jacobianNonZeros();
+    nnz_h = ocp_.hessianNonZeros();
+    style = C_STYLE;
+    return true;
+  }
+  bool get_bounds_info(Ipopt::Index, Ipopt::Number* xl, Ipopt::Number* xu, Ipopt::Index, Ipopt::Number* gl,
+                       Ipopt::Number* gu) override {
+    ocp_.bounds(xl, xu, gl, gu);
+    return true;
+  }
+  bool get_starting_point(Ipopt::Index n, bool init_x, Ipopt::Number* x, bool init_z, Ipopt::Number* zl,
+                          Ipopt::Number* zu, Ipopt::Index m, bool init_lambda, Ipopt::Number* lambda) override {
+    if (init_x) std::copy(start_.w.begin(), start_.w.begin() + n, x);
+    if (init_z) {
+      std::copy(start_.z_lower.begin(), start_.z_lower.begin() + n, zl);
+      std::copy(start_.z_upper.begin(), start_.z_upper.begin() + n, zu);
+    }
+    if (init_lambda) std::copy(start_.lambda.begin(), start_.lambda.begin() + m, lambda);
+    return true;
+  }
+  bool eval_f(Ipopt::Index, const Ipopt::Number* x, bool, Ipopt::Number& f) override {
+    f = ocp_.objective(x);
+    return std::isfinite(f);
+  }
+  bool eval_grad_f(Ipopt::Index, const Ipopt::Number* x, bool, Ipopt::Number* g) override {
+    ocp_.gradient(x, g);
+    return true;
+  }
+  bool eval_g(Ipopt::Index, const Ipopt::Number* x, bool, Ipopt::Index, Ipopt::Number* g) override {
+    ocp_.constraintValues(x, g);
+    return true;
+  }
+  bool eval_jac_g(Ipopt::Index, const Ipopt::Number* x, bool, Ipopt::Index, Ipopt::Index, Ipopt::Index* rows,
+                  Ipopt::Index* cols, Ipopt::Number* values) override {
+    if (values == nullptr) {
+      ocp_.jacobianStructure(rows, cols);
+    } else {
+      ocp_.jacobianValues(x, values);
+    }
+    return true;
+  }
+  bool eval_h(Ipopt::Index, const Ipopt::Number* x, bool, Ipopt::Number obj_factor, Ipopt::Index,
+              const Ipopt::Number*, bool, Ipopt::Index, Ipopt::Index* rows, Ipopt::Index* cols,
+              Ipopt::Number* values) override {
+    if (values == nullptr) {
+      ocp_.hessianStructure(rows, cols);
+    } else {
+      ocp_.hessianValues(x, obj_factor, values);
+    }
+    return true;
+  }
+  // The budget: stop when one more iteration, as long as the longest so far plus a
+  // quarter, would end past it. Returning false here (User_Requested_Stop) hands the
+  // current iterate and its multipliers to finalize_solution.
+  bool intermediate_callback(Ipopt::AlgorithmMode, Ipopt::Index iter, Ipopt::Number, Ipopt::Number, Ipopt::Number,
+                             Ipopt::Number, Ipopt::Number, Ipopt::Number, Ipopt::Number, Ipopt::Number, Ipopt::Index,
+                             const Ipopt::IpoptData*, Ipopt::IpoptCalculatedQuantities*) override {
+    const Clock::time_point now = Clock::now();
+    iterations_ = iter;
+    if (iter > 0) longest_iteration_ms_ = std::max(longest_iteration_ms_, msBetween(last_iteration_, now));
+    last_iteration_ = now;
+    const double elapsed = msBetween(started_, now);
+    // Before the first iteration completes, assume one costs what setting up did. An
+    // iteration can cost more than the ones before it (a second factorisation for the
+    // inertia, line-search trials), hence the factor; the reserve covers the forward
+    // simulation of the horizon after the stop.
+    const double next = iter > 0 ? 1.5 * longest_iteration_ms_ : elapsed;
+    if (elapsed + next + kReserveMs > budget_ms_) {
+      stopped_by_budget_ = true;
+      return false;
+    }
+    return true;
+  }
+  void finalize_solution(Ipopt::SolverReturn status, Ipopt::Index n, const Ipopt::Number* x, const Ipopt::Number* zl,
+                         const Ipopt::Number* zu, Ipopt::Index m, const Ipopt::Number*, const Ipopt::Number* lambda,
+                         Ipopt::Number obj, const Ipopt::IpoptData*, Ipopt::IpoptCalculatedQuantities*) override {
+    status_ = status;
+    objective_ = obj;
+    std::copy(x, x + n, result_.w.begin());
+    std::copy(zl, zl + n, result_.z_lower.begin());
+    std::copy(zu, zu + n, result_.z_upper.begin());
+    std::copy(lambda, lambda + m, result_.lambda.begin());
+  }
+
+ private:
+  OcpEvaluator& ocp_;
+  PrimalDual& start_;
+  PrimalDual& result_;
+  Clock::time_point started_, last_iteration_;
+  double budget_ms_ = 70;
+  bool warm_ = false;
+  double longest_iteration_ms_ = 0;
+  int iterations_ = 0;
+  bool stopped_by_budget_ = false;
+  Ipopt::SolverReturn status_ = Ipopt::INTERNAL_ERROR;
+  double objective_ = 0;
+};
+
+bool allFinite(const std::vector<double>& v) {
+  return std::all_of(v.begin(), v.end(), [](double a) { return std::isfinite(a); });
+}
+
+}  // namespace
+
+struct MpcController::Impl {
+  Impl(const CraneModel& m, const MpcConfig& c) : model(m), config(c), ocp(m, c) {
+    start.resize(ocp.variables(), ocp.constraints());
+    result = start;
+    previous = start;
+    tnlp = new CraneTnlp(ocp, start, result);
+    app = IpoptApplicationFactory();
+    Ipopt::OptionsList& o = *app->Options();
+    o.SetIntegerValue("print_level", c.ipopt.print_level);
+    if (c.ipopt.print_level > 0) o.SetStringValue("print_timing_statistics", "yes");
+    o.SetStringValue("sb", "yes");
+    o.SetStringValue("linear_solver", "mumps");
+    o.SetStringValue("hessian_approximation", "exact");  // our Gauss-Newton matrix
+    o.SetNumericValue("tol", c.ipopt.tol);
+    o.SetNumericValue("acceptable_tol", c.ipopt.acceptable_tol);
+    o.SetIntegerValue("acceptable_iter", c.ipopt.acceptable_iter);
+    o.SetIntegerValue("max_iter", c.ipopt.max_iter);
+    o.SetStringValue("mu_strategy", c.ipopt.mu_strategy);
+    o.SetStringValue("nlp_scaling_method", c.ipopt.nlp_scaling);
+    if (app->Initialize() != Ipopt::Solve_Succeeded) throw std::runtime_error("Ipopt failed to initialise");
+  }
+
+  void setWarmOptions(bool warm) {
+    Ipopt::OptionsList& o = *app->Options();
+    if (warm) {
+      o.SetStringValue("warm_start_init_point", "yes");
+      o.SetNumericValue("warm_start_bound_push", config.ipopt.bound_push_warm);
+      o.SetNumericValue("warm_start_bound_frac", config.ipopt.bound_push_warm);
+      o.SetNumericValue("warm_start_slack_bound_push", config.ipopt.bound_push_warm);
+      o.SetNumericValue("warm_start_slack_bound_frac", config.ipopt.bound_push_warm);
+      o.SetNumericValue("warm_start_mult_bound_push", config.ipopt.bound_push_warm);
+      o.SetNumericValue("mu_init", config.ipopt.mu_init_warm);
+    } else {
+      o.SetStringValue("warm_start_init_point", "no");
+      o.SetNumericValue("mu_init", 0.1);
+    }
+  }
+
+  // The previous solution shifted by one stage (primal and dual); the last stage repeats
+  // its input and is propagated once more through the model.
+  void shiftPrevious(const MpcInput& in, bool retime) {
+    const int N = config.steps;
+    const int nz = kStageSize, rows = kNx + 1;
+    std::vector<double>& w = start.w;
+    const std::vector<double>& p = previous.w;
+    for (int k = 0; k < N; ++k) {
+      const int from = std::min(k + 1, N);
+      const int size = from < N ? kStageSize : kNx + 1;
+      for (int i = 0; i < size; ++i) w[OcpEvaluator::stage(k) + i] = p[OcpEvaluator::stage(from) + i];
+      if (from == N) {
+        for (int i = kInputOffset; i < kStageSize; ++i) w[OcpEvaluator::stage(k) + i] = p[OcpEvaluator::stage(N - 1) + i];
+      }
+    }
+    {
+      const int s = OcpEvaluator::stage(N - 1), sN = OcpEvaluator::stage(N);
+      const Eigen::Map<const StateVectorD> x(&w[s]);
+      const Eigen::Map<const InputVectorD> u(&w[s + kInputOffset]);
+      const StateVectorD xn = discreteStep(model, StateVectorD(x), InputVectorD(u), config.step);
+      for (int i = 0; i < kNx; ++i) w[sN + i] = xn[i];
+      w[sN + kTauOffset] = w[s + kTauOffset] + config.step * w[s + kRateOffset];
+    }
+    for (int i = 0; i < kNx; ++i) w[i] = in.x[i];
+    if (retime) {
+      for (int k = 0; k <= N; ++k) {
+        const double rate = in.progress ? 1.0 : 0.0;
+        w[OcpEvaluator::stage(k) + kTauOffset] = in.tau + rate * config.step * k;
+        if (k < N) w[OcpEvaluator::stage(k) + kRateOffset] = rate;
+      }
+    } else {
+      w[kTauOffset] = in.tau;
+    }
+    if (!in.progress) {
+      for (int k = 0; k <= N; ++k) {
+        w[OcpEvaluator::stage(k) + kTauOffset] = in.tau;
+        if (k < N) w[OcpEvaluator::stage(k) + kRateOffset] = 0.0;
+      }
+    }
+    // Duals: bound multipliers by stage, constraint multipliers by dynamics row block and
+    // by pump row.
+    const int n = ocp.variables();
+    for (int i = 0; i < n; ++i) {
+      const int j = i + nz < n ? i + nz : i;  // the last stage keeps its own
+      start.z_lower[i] = previous.z_lower[j];
+      start.z_upper[i] = previous.z_upper[j];
+    }
+    for (int k = 0; k < N; ++k) {
+      const int from = std::min(k + 1, N - 1);
+      for (int r = 0; r < rows; ++r) start.lambda[ocp.dynamicsRow(k) + r] = previous.lambda[ocp.dynamicsRow(from) + r];
+    }
+    for (int k = 1; k <= N; ++k) start.lambda[ocp.pumpRow(k)] = previous.lambda[ocp.pumpRow(std::min(k + 1, N))];
+  }
+
+  // Cold start: the model driven by the reference's velocity from the measured state.
+  void coldStart(const MpcInput& in) {
+    const int N = config.steps;
+    std::vector<double>& w = start.w;
+    std::fill(w.begin(), w.end(), 0.0);
+    StateVectorD x = in.x;
+    double tau = in.tau;
+    const double rate = in.progress ? 1.0 : 0.0;
+    for (int k = 0; k <= N; ++k) {
+      const int s = OcpEvaluator::stage(k);
+      for (int i = 0; i < kNx; ++i) w[s + i] = x[i];
+      w[s + kTauOffset] = tau;
+      if (k == N) break;
+      ActuatedVectorD q_ref, v_ref;
+      in.reference.evaluate(tau, q_ref, v_ref);
+      InputVectorD u = rate * v_ref + 0.5 * (q_ref - x.head<kActuated>());
+      for (int j = 0; j < kActuated; ++j) {
+        u[j] = std::clamp(u[j], -model.limits[j].max_velocity, model.limits[j].max_velocity);
+        w[s + kInputOffset + j] = u[j];
+      }
+      w[s + kRateOffset] = rate;
+      x = discreteStep(model, x, u, config.step);
+      tau += rate * config.step;
+    }
+    std::fill(start.z_lower.begin(), start.z_lower.end(), 0.0);
+    std::fill(start.z_upper.begin(), start.z_upper.end(), 0.0);
+    std::fill(start.lambda.begin(), start.lambda.end(), 0.0);
+  }
+
+  // The field is unsigned: inside an obstacle it is 0 with no gradient, so a start whose
+  // horizon crosses an obstacle (a cold start, or a box that appeared across the last
+  // prediction) gives the solver nothing that pushes it out. Such a start is replaced by
+  // the same inputs up to a braking stage and neutral commands from there, with the
+  // progress frozen: the latest braking stage whose rollout stays out of contact.
+  // Returns whether the start was changed.
+  bool repairStart(const MpcInput& in) {
+    if (!(in.field && in.collision)) return false;
+    const int N = config.steps;
+    std::vector<double>& w = start.w;
+    const auto contact = [&](const std::vector<double>& v, int& first) {
+      StateVectorD x = in.x;
+      for (int k = 0; k < N; ++k) {
+        const int s = OcpEvaluator::stage(k);
+        x = discreteStep(model, x, InputVectorD(Eigen::Map<const InputVectorD>(&v[s + kInputOffset])), config.step);
+        const auto d = ocp.linkDistances(x.head<kJoints>());
+        if (*std::min_element(d.begin(), d.end()) < 0) {
+          first = k + 1;
+          return true;
+        }
+      }
+      return false;
+    };
+    int first = 0;
+    if (!contact(w, first)) return false;
+    // Contact already within the first stage means the crane is at (or in) an obstacle:
+    // braking at once is all that can be offered.
+    std::vector<double> trial = w;
+    for (int brake = first - 1; brake >= 0; --brake) {
+      trial = w;
+      for (int k = brake; k < N; ++k) {
+        const int s = OcpEvaluator::stage(k);
+        for (int j = 0; j < kNu; ++j) trial[s + kInputOffset + j] = 0.0;
+        trial[s + kRateOffset] = 0.0;
+      }
+      int hit = 0;
+      if (!contact(trial, hit) || brake == 0) break;
+    }
+    // States and progress follow the repaired inputs.
+    StateVectorD x = in.x;
+    double tau = in.tau;
+    for (int k = 0; k <= N; ++k) {
+      const int s = OcpEvaluator::stage(k);
+      for (int i = 0; i < kNx; ++i) trial[s + i] = x[i];
+      trial[s + kTauOffset] = tau;
+      if (k == N) break;
+      x = discreteStep(model, x, InputVectorD(Eigen::Map<const InputVectorD>(&trial[s + kInputOffset])), config.step);
+      tau += config.step * trial[s + kRateOffset];
+    }
+    w = trial;
+    return true;
+  }
+
+  // Clip the start into the bounds (a shifted point may sit just outside widened ones).
+  void clipStart() {
+    std::vector<double> wl(ocp.variables()), wu(ocp.variables()), gl(ocp.constraints()), gu(ocp.constraints());
+    ocp.bounds(wl.data(), wu.data(), gl.data(), gu.data());
+    for (int i = 0; i < ocp.variables(); ++i) start.w[i] = std::clamp(start.w[i], wl[i], wu[i]);
+  }
+
+  Prediction predict(const MpcInput& in, const std::vector<double>& w, MpcSolution& out) {
+    const int N = config.steps;
+    Prediction p;
+    p.states.resize(N + 1);
+    p.inputs.resize(N);
+    p.tau.resize(N + 1);
+    p.progress_rate.resize(N);
+    p.skeleton.resize(N + 1);
+    StateVectorD x = in.x;
+    double tau = in.tau;
+    out.min_clearance.fill(std::numeric_limits<double>::infinity());
+    for (int k = 0; k <= N; ++k) {
+      p.states[k] = x;
+      p.tau[k] = tau;
+      const JointVectorD q = x.head<kJoints>();
+      const BodyFrames<double> f = bodyFrames(model, q);
+      p.skeleton[k] = {f.position[kBoomBody], f.position[kArmBody], f.position[kTelescopeBody],
+                       pointInWorld(f, kGripperBody, model.tcp)};
+      if (k >= 1) {
+        const auto d = ocp.linkDistances(q);
+        for (int l = 0; l < kLinks; ++l) out.min_clearance[l] = std::min(out.min_clearance[l], d[l]);
+      }
+      if (k == N) break;
+      const int s = OcpEvaluator::stage(k);
+      InputVectorD u;
+      for (int j = 0; j < kNu; ++j) u[j] = w[s + kInputOffset + j];
+      p.inputs[k] = u;
+      p.progress_rate[k] = w[s + kRateOffset];
+      x = discreteStep(model, x, u, config.step);
+      tau += config.step * p.progress_rate[k];
+    }
+    return p;
+  }
+
+  const CraneModel& model;
+  MpcConfig config;
+  OcpEvaluator ocp;
+  PrimalDual start, result, previous;
+  bool have_previous = false;
+  bool optimized_once = false;
+  double previous_tau1 = 0;
+  Ipopt::SmartPtr<CraneTnlp> tnlp;
+  Ipopt::SmartPtr<Ipopt::IpoptApplication> app;
+};
+
+MpcController::MpcController(const CraneModel& model, const MpcConfig& config)
+    : config_(config), impl_(std::make_unique<Impl>(model, config)) {}
+
+MpcController::~MpcController() = default;
+
+void MpcController::resetWarmStart() { impl_->have_previous = false; }
+
+const OcpEvaluator::Timing& MpcController::evaluationTiming() const { return impl_->ocp.timing(); }
+
+MpcSolution MpcController::solve(const MpcInput& in) {
+  const Clock::time_point started = Clock::now();
+  Impl& s = *impl_;
+  MpcSolution out;
+  OcpData data;
+  data.x_init = in.x;
+  data.tau_init = in.tau;
+  data.reference = in.reference;
+  data.field = in.field;
+  data.collision = in.collision;
+  data.progress = in.progress;
+  s.ocp.setData(data);
+
+  const bool warm = s.have_previous;
+  if (warm) {
+    // A new reference (its time restarts) or a jump in progress: re-time tau, keep the rest.
+    const bool retime = std::abs(in.tau - s.previous_tau1) > 0.5 * config_.step + 1e-9;
+    s.shiftPrevious(in, retime);
+  } else {
+    s.coldStart(in);
+  }
+  s.clipStart();
+  out.start_repaired = s.repairStart(in);
+  s.setWarmOptions(warm);
+  s.tnlp->beginSolve(started, config_.budget_ms, warm);
+  // The structure never changes: after the first solve Ipopt keeps its adapter and the
+  // linear solver's symbolic analysis (ReOptimizeTNLP).
+  const Ipopt::ApplicationReturnStatus status = s.optimized_once
+                                                    ? s.app->ReOptimizeTNLP(Ipopt::SmartPtr<Ipopt::TNLP>(s.tnlp))
+                                                    : s.app->OptimizeTNLP(Ipopt::SmartPtr<Ipopt::TNLP>(s.tnlp));
+  s.optimized_once = true;
+
+  out.iterations = s.tnlp->iterations();
+  out.cost = s.tnlp->objectiveValue();
+  bool iterate = true;
+  switch (status) {
+    case Ipopt::Solve_Succeeded: out.status = SolveStatus::kConverged; break;
+    case Ipopt::Solved_To_Acceptable_Level: out.status = SolveStatus::kAcceptable; break;
+    case Ipopt::User_Requested_Stop: out.status = SolveStatus::kBudget; break;
+    case Ipopt::Maximum_Iterations_Exceeded:
+    case Ipopt::Search_Direction_Becomes_Too_Small:
+    case Ipopt::Feasible_Point_Found:
+      out.status = SolveStatus::kIterationLimit;
+      break;
+    default:
+      out.status = SolveStatus::kFailed;
+      iterate = false;
+      break;
+  }
+  out.message = "Ipopt status " + std::to_string(static_cast<int>(status));
+  if (iterate && !allFinite(s.result.w)) iterate = false;
+  if (!iterate) {
+    out.status = SolveStatus::kFailed;
+    s.have_previous = false;
+    out.solve_ms = msBetween(started, Clock::now());
+    return out;
+  }
+  out.horizon = s.predict(in, s.result.w, out);
+  out.u0 = out.horizon.inputs.front();
+  out.progress_rate = out.horizon.progress_rate.front();
+  out.usable = out.u0.allFinite();
+  if (out.usable) {
+    s.previous = s.result;
+    s.have_previous = true;
+    s.previous_tau1 = out.horizon.tau[1];
+  } else {
+    out.status = SolveStatus::kFailed;
+    s.have_previous = false;
+  }
+  out.solve_ms = msBetween(started, Clock::now());
+  return out;
+}
+
+}  // namespace craneassist::mpc
