@@ -1,0 +1,272 @@
+#include "control/assist/navigator.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <map>
+
+#include <nlohmann/json.hpp>
+
+#include "control/crane/json_reader.hpp"
+#include "perception/distance_field_snapshot.hpp"
+
+namespace craneassist::assist {
+
+using namespace craneassist::crane;
+
+
+const char* toString(NavigatorState s) {
+  switch (s) {
+    case NavigatorState::kIdle: return "idle";
+    case NavigatorState::kPlanning: return "planning";
+    case NavigatorState::kMoving: return "moving";
+    case NavigatorState::kStopping: return "stopping";
+    case NavigatorState::kStopped: return "stopped";
+    case NavigatorState::kReached: return "reached";
+    case NavigatorState::kFault: return "fault";
+  }
+  return "fault";
+}
+
+StopReason stopReason(const std::string& code, const std::string& detail) {
+  static const std::map<std::string, std::string> texts = {
+      {"operator_stop", "Stopped by the operator."},
+      {"blocked_by_obstacle", "An obstacle blocks the way and no way around it was found."},
+      {"goal_unreachable", "The crane cannot reach that gripper position."},
+      {"no_collision_free_path", "No collision-free path to the goal was found."},
+      {"operator_link_lost", "The operator's tablet stopped answering."},
+      {"joystick_lost", "The joystick stopped sending."},
+      {"map_stale", "The obstacle map is out of date: the LiDAR or the mapping has stalled."},
+      {"joint_feedback_stale", "Joint sensor readings stopped arriving."},
+      {"solver_failure", "The motion controller found no safe command and braked."},
+      {"joint_limit", "A joint is beyond its limit."},
+      {"emergency_stop", "Emergency stop."},
+  };
+  const auto it = texts.find(code);
+  StopReason r{code, it != texts.end() ? it->second : "Stopped."};
+  if (!detail.empty()) r.text += " " + detail;
+  return r;
+}
+
+NavigatorConfig parseNavigatorConfig(const nlohmann::json& j) {
+  config::Reader r(j, "navigator");
+  NavigatorConfig c;
+  c.map_stale_s = r.positive("map_stale_s");
+  c.blocked_progress_rate = r.positive("blocked_progress_rate");
+  c.blocked_time_s = r.positive("blocked_time_s");
+  const double tries = r.nonNegative("replan_tries");
+  if (tries != std::floor(tries) || tries > 20) config::fail(r.pathOf("replan_tries"), "must be a whole number in [0, 20]");
+  c.replan_tries = static_cast<int>(tries);
+  c.reached_tolerance = r.positive("reached_tolerance");
+  c.joint_limit_tolerance = r.positive("joint_limit_tolerance");
+  c.stopped_velocity = r.positive("stopped_velocity");
+  return c;
+}
+
+NavigatorConfig loadNavigatorConfig(const std::string& path) {
+  const nlohmann::json j = config::readJsonFile(path, "navigator configuration");
+  try {
+    return parseNavigatorConfig(j);
+  } catch (const ConfigError& e) {
+    throw ConfigError(path + ": " + e.what());
+  }
+}
+
+Navigator::Navigator(const CraneModel& model, const mpc::MpcConfig& mpc_config, const NavigatorConfig& config)
+    : model_(model), config_(config), mpc_(model, mpc_config), ts_(mpc_config.step) {}
+
+void Navigator::setGoal(const GripperPose& goal) {
+  goal_ = goal;
+  want_plan_ = true;
+  replan_ = false;
+  replans_ = 0;
+  reason_.reset();
+}
+
+void Navigator::operatorStop() { pending_stop_ = true; }
+
+void Navigator::planAnswer(const PlanAnswer& answer) { answer_ = answer; }
+
+ActuatedVectorD Navigator::brakingTarget(const StateVectorD& x) const {
+  // Where each joint comes to rest decelerating at its limit: q + v |v| / (2 a).
+  ActuatedVectorD q;
+  for (int j = 0; j < kActuated; ++j) {
+    const JointLimits& lim = model_.limits[j];
+    const double v = x[kJoints + j];
+    q[j] = std::clamp(x[j] + v * std::abs(v) / (2 * lim.max_acceleration), lim.min, lim.max);
+  }
+  return q;
+}
+
+ActuatedVectorD Navigator::fallbackCommand(const StateVectorD& x) {
+  if (fallback_index_ < last_good_inputs_.size()) return last_good_inputs_[fallback_index_++];
+  // Braking profile: the commanded velocity ramps to zero at the acceleration limits.
+  ActuatedVectorD u;
+  for (int j = 0; j < kActuated; ++j) {
+    const double v = last_command_[j];
+    const double dv = model_.limits[j].max_acceleration * ts_;
+    u[j] = std::abs(v) <= dv ? 0.0 : v - std::copysign(dv, v);
+  }
+  (void)x;
+  return u;
+}
+
+void Navigator::beginStop(const std::string& code, const std::string& detail, const StateVectorD& x) {
+  reason_ = stopReason(code, detail);
+  state_ = NavigatorState::kStopping;
+  hold_ = brakingTarget(x);
+  have_hold_ = true;
+  want_plan_ = false;
+  awaited_ = 0;
+}
+
+CycleOutput Navigator::cycle(const CycleInput& in) {
+  CycleOutput out;
+  // State estimate: measured positions and velocities, the actuators' accelerations as the
+  // model predicts them from the last cycle (the valves' command is known, the
+  // acceleration is not measured).
+  StateVectorD x = StateVectorD::Zero();
+  x.head<kJoints>() = in.q;
+  x.segment<kJoints>(kJoints) = in.qd;
+  if (have_estimate_) {
+    const StateVectorD predicted = discreteStep(model_, estimate_, last_command_, ts_);
+    x.tail<kActuated>() = predicted.tail<kActuated>();
+  }
+  for (int j = 0; j < kActuated; ++j) {
+    const double a = model_.limits[j].max_acceleration;
+    x[2 * kJoints + j] = std::clamp(x[2 * kJoints + j], -2 * a, 2 * a);
+  }
+
+  // Supervisor.
+  const bool active = state_ == NavigatorState::kMoving || state_ == NavigatorState::kPlanning;
+  if (pending_stop_) {
+    pending_stop_ = false;
+    if (state_ != NavigatorState::kStopped && state_ != NavigatorState::kIdle) beginStop("operator_stop", "", x);
+  }
+  if (active) {
+    if (!in.field || in.time - in.field->stamp() > config_.map_stale_s) {
+      beginStop("map_stale", "", x);
+    } else {
+      for (int j = 0; j < kActuated; ++j) {
+        const JointLimits& lim = model_.limits[j];
+        if (in.q[j] < lim.min - config_.joint_limit_tolerance || in.q[j] > lim.max + config_.joint_limit_tolerance) {
+          beginStop("joint_limit", std::string("(") + kJointNames[j] + ")", x);
+          break;
+        }
+      }
+    }
+  }
+
+  // Planner traffic.
+  if (want_plan_ && goal_) {
+    want_plan_ = false;
+    PlanRequest request;
+    request.id = next_request_++;
+    request.start = in.q;
+    request.goal = *goal_;
+    request.replan = replan_;
+    awaited_ = request.id;
+    out.plan_request = request;
+    state_ = NavigatorState::kPlanning;
+    hold_ = brakingTarget(x);
+    have_hold_ = true;
+  }
+  if (answer_ && answer_->id == awaited_ && awaited_ != 0) {
+    const PlanAnswer a = *answer_;
+    answer_.reset();
+    awaited_ = 0;
+    if (a.ok && a.reference && !a.reference->empty()) {
+      plan_ = a.reference;
+      tau_ = 0;
+      blocked_for_ = 0;
+      state_ = NavigatorState::kMoving;
+      reason_.reset();
+    } else if (replan_) {
+      beginStop("blocked_by_obstacle", "Re-planning from here found no path (" + a.error_message + ").", x);
+    } else {
+      beginStop(a.error_code.empty() ? "no_collision_free_path" : a.error_code, a.error_message, x);
+    }
+  }
+
+  // The MPC.
+  mpc::MpcInput mi;
+  mi.x = x;
+  mi.field = in.field;
+  mi.collision = config_.collision;
+  const bool follow = (state_ == NavigatorState::kMoving || state_ == NavigatorState::kReached) && plan_;
+  if (follow) {
+    mi.reference.spline = plan_;
+    mi.tau = tau_;
+    mi.progress = true;
+  } else {
+    if (!have_hold_) {
+      hold_ = brakingTarget(x);
+      have_hold_ = true;
+    }
+    mi.reference.hold = hold_;
+    mi.progress = false;
+  }
+  out.status.mpc = mpc_.solve(mi);
+  const mpc::MpcSolution& sol = out.status.mpc;
+  if (sol.usable) {
+    out.command = sol.u0;
+    last_good_inputs_ = sol.horizon.inputs;
+    fallback_index_ = 1;
+    if (follow) tau_ = std::min(tau_ + ts_ * sol.progress_rate, plan_->duration());
+  } else {
+    out.command = fallbackCommand(x);
+    out.status.fallback = true;
+    if (state_ == NavigatorState::kMoving || state_ == NavigatorState::kPlanning) {
+      beginStop("solver_failure", "(" + sol.message + ")", x);
+    }
+  }
+
+  // Transitions.
+  if (state_ == NavigatorState::kMoving) {
+    const bool at_end = tau_ >= plan_->duration() - 1e-9;
+    if (at_end) {
+      const GripperPose g = gripperPose(model_, in.q);
+      if (goal_ && std::hypot(g.x - goal_->x, g.y - goal_->y, g.z - goal_->z) <= config_.reached_tolerance) {
+        state_ = NavigatorState::kReached;
+      }
+      blocked_for_ = 0;
+    } else if (sol.usable && sol.progress_rate < config_.blocked_progress_rate) {
+      blocked_for_ += ts_;
+      if (blocked_for_ >= config_.blocked_time_s - 1e-9) {
+        blocked_for_ = 0;
+        if (replans_ < config_.replan_tries) {
+          ++replans_;
+          want_plan_ = true;
+          replan_ = true;
+          state_ = NavigatorState::kPlanning;
+          hold_ = brakingTarget(x);
+          have_hold_ = true;
+        } else {
+          beginStop("blocked_by_obstacle",
+                    replans_ > 0 ? "Re-planned " + std::to_string(replans_) + " times." : std::string(), x);
+        }
+      }
+    } else {
+      blocked_for_ = 0;
+    }
+  } else if (state_ == NavigatorState::kStopping) {
+    if (in.qd.head<kActuated>().cwiseAbs().maxCoeff() < config_.stopped_velocity) state_ = NavigatorState::kStopped;
+  }
+  if (state_ == NavigatorState::kReached || state_ == NavigatorState::kMoving) have_hold_ = false;
+
+  estimate_ = x;
+  have_estimate_ = true;
+  last_command_ = out.command;
+
+  NavigatorStatus& st = out.status;
+  st.state = state_;
+  st.stop_reason = reason_;
+  st.replans = replans_;
+  st.progress_rate = sol.usable ? sol.progress_rate : 0.0;
+  if (plan_ && plan_->duration() > 0) {
+    st.progress = std::clamp(tau_ / plan_->duration(), 0.0, 1.0);
+    st.eta = std::max(plan_->duration() - tau_, 0.0);
+  }
+  return out;
+}
+
+}  // namespace craneassist::assist

@@ -1,0 +1,141 @@
+// The navigator: one control cycle from (time, measured joints, distance-field snapshot,
+// planner results, operator commands) to (commanded velocities, status, plan requests).
+// No threads, no clocks: the server's control loop and the scenario runner step the same
+// code, and the host runs the planner when asked (the navigator never waits for it).
+//
+// States: idle (holding, no goal), planning (a plan was requested; holding), moving
+// (the MPC follows the plan), stopping (decelerating within the acceleration limits with
+// a stop reason), stopped (at rest with the reason), reached (holding the goal), fault.
+// Holding and stopping are the MPC too, on a fixed reference with its progress frozen: it
+// damps the sway and keeps clear of obstacles while standing.
+// The supervisor: blocked_by_obstacle (progress rate held near zero short of the goal,
+// after the configured number of global re-plans from the current state), map_stale,
+// joint_limit, solver_failure (no usable iterate: the rest of the last good horizon, then
+// a braking profile; never a jump in the command), operator_stop.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <optional>
+#include <string>
+
+#include <nlohmann/json_fwd.hpp>
+
+#include "control/crane/kinematics.hpp"
+#include "control/crane/parameters.hpp"
+#include "control/mpc/mpc_controller.hpp"
+#include "planning/cubic_spline.hpp"
+
+namespace craneassist::assist {
+
+enum class NavigatorState { kIdle, kPlanning, kMoving, kStopping, kStopped, kReached, kFault };
+const char* toString(NavigatorState s);
+
+// One of DESIGN.md's stop-reason codes with the sentence shown to the operator.
+struct StopReason {
+  std::string code;
+  std::string text;
+};
+// The operator's sentence for a code (DESIGN.md's list); `detail` is appended.
+StopReason stopReason(const std::string& code, const std::string& detail = "");
+
+struct NavigatorConfig {
+  double map_stale_s = 1.0;            // field older than this: map_stale
+  double blocked_progress_rate = 0.2;  // taudot_0 below this counts as no progress
+  double blocked_time_s = 1.5;         // ... for this long: blocked
+  int replan_tries = 2;                // global re-plans before blocked_by_obstacle
+  double reached_tolerance = 0.1;      // m, grapple centre to the goal at the plan's end
+  double joint_limit_tolerance = 0.05; // rad or m beyond a limit: joint_limit
+  double stopped_velocity = 0.02;      // rad/s or m/s: at rest
+  bool collision = true;               // the MPC's collision terms
+};
+NavigatorConfig parseNavigatorConfig(const nlohmann::json& j);
+NavigatorConfig loadNavigatorConfig(const std::string& path);
+
+struct PlanRequest {
+  std::uint64_t id = 0;
+  crane::JointVectorD start = crane::JointVectorD::Zero();
+  crane::GripperPose goal;
+  bool replan = false;  // a re-plan from a blocked state (not the operator's first)
+};
+
+// The planner's answer to a request.
+struct PlanAnswer {
+  std::uint64_t id = 0;
+  bool ok = false;
+  std::shared_ptr<const planning::CubicSpline> reference;
+  std::string error_code;     // goal_unreachable | no_collision_free_path (when !ok)
+  std::string error_message;
+};
+
+struct CycleInput {
+  double time = 0;  // s
+  crane::JointVectorD q = crane::JointVectorD::Zero();
+  crane::JointVectorD qd = crane::JointVectorD::Zero();
+  std::shared_ptr<const perception::DistanceFieldSnapshot> field;
+};
+
+struct NavigatorStatus {
+  NavigatorState state = NavigatorState::kIdle;
+  std::optional<StopReason> stop_reason;
+  double progress = 0;       // tau / plan duration, [0, 1]
+  double eta = 0;            // s to the plan's end at the nominal rate
+  double progress_rate = 0;  // taudot_0
+  int replans = 0;           // re-plans used for the current goal
+  mpc::MpcSolution mpc;      // this cycle's solve (horizon, timing, predicted clearance)
+  bool fallback = false;     // the command came from the fallback, not from this solve
+};
+
+struct CycleOutput {
+  crane::ActuatedVectorD command = crane::ActuatedVectorD::Zero();  // commanded velocities
+  std::optional<PlanRequest> plan_request;
+  NavigatorStatus status;
+};
+
+class Navigator {
+ public:
+  Navigator(const crane::CraneModel& model, const mpc::MpcConfig& mpc_config, const NavigatorConfig& config);
+
+  // The operator's goal: a plan is requested at the next cycle.
+  void setGoal(const crane::GripperPose& goal);
+  void operatorStop();
+  void planAnswer(const PlanAnswer& answer);
+
+  CycleOutput cycle(const CycleInput& in);
+  NavigatorState state() const { return state_; }
+
+ private:
+  void beginStop(const std::string& code, const std::string& detail, const crane::StateVectorD& x);
+  crane::ActuatedVectorD brakingTarget(const crane::StateVectorD& x) const;
+  crane::ActuatedVectorD fallbackCommand(const crane::StateVectorD& x);
+
+  const crane::CraneModel& model_;
+  NavigatorConfig config_;
+  mpc::MpcController mpc_;
+  double ts_;
+
+  NavigatorState state_ = NavigatorState::kIdle;
+  std::optional<StopReason> reason_;
+  std::optional<crane::GripperPose> goal_;
+  bool want_plan_ = false;
+  bool pending_stop_ = false;
+  bool replan_ = false;
+  std::uint64_t next_request_ = 1, awaited_ = 0;
+  std::optional<PlanAnswer> answer_;
+  std::shared_ptr<const planning::CubicSpline> plan_;
+  double tau_ = 0;
+  double blocked_for_ = 0;
+  int replans_ = 0;
+  bool have_hold_ = false;
+  crane::ActuatedVectorD hold_ = crane::ActuatedVectorD::Zero();
+
+  // State estimate: qdd_A predicted by the model from the last cycle.
+  bool have_estimate_ = false;
+  crane::StateVectorD estimate_ = crane::StateVectorD::Zero();
+  crane::InputVectorD last_command_ = crane::InputVectorD::Zero();
+  // Fallback: the last good horizon's inputs and how far into it we are.
+  std::vector<crane::InputVectorD> last_good_inputs_;
+  std::size_t fallback_index_ = 0;
+};
+
+}  // namespace craneassist::assist

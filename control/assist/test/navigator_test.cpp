@@ -1,0 +1,200 @@
+// The navigator's cycle against the controller model as the plant: goals, plans, stops
+// and their reasons, re-planning when blocked, smooth deceleration.
+#include "control/assist/navigator.hpp"
+
+#include <gtest/gtest.h>
+
+#include "control/crane/test/test_model.hpp"
+#include "control/mpc/mpc_config.hpp"
+#include "perception/scene_raster.hpp"
+
+namespace craneassist::assist {
+namespace {
+
+using namespace craneassist::crane;
+using crane::test::defaultCrane;
+
+const mpc::MpcConfig& mpcConfig() {
+  static const mpc::MpcConfig c = mpc::loadMpcConfig(std::string(CRANEASSIST_SOURCE_DIR) + "/deploy/config/mpc.json");
+  return c;
+}
+NavigatorConfig shippedConfig() {
+  return loadNavigatorConfig(std::string(CRANEASSIST_SOURCE_DIR) + "/deploy/config/navigator.json");
+}
+// The tests build their field once (a scene raster costs more than a cycle); only the
+// staleness test keeps the shipped threshold.
+NavigatorConfig navigatorConfig() {
+  NavigatorConfig c = shippedConfig();
+  c.map_stale_s = 1e9;
+  return c;
+}
+
+perception::GridSpec grid() {
+  perception::GridSpec g;
+  g.min_corner = Eigen::Vector3d(-10, -10, -0.5);
+  g.resolution = 0.1;
+  g.size = Eigen::Vector3i(200, 200, 80);
+  return g;
+}
+
+JointVectorD start() {
+  JointVectorD q;
+  q << 0.0, 0.5, -1.4, 0.6, 0.0, 0.0, 0.0;
+  return q;
+}
+
+// Rest-to-rest cubic in slew from the start to `slew` over `duration`.
+std::shared_ptr<const planning::CubicSpline> slewPlan(double slew, double duration) {
+  planning::CubicSpline::Coefficients c = planning::CubicSpline::Coefficients::Zero();
+  c.col(0) = start().head<kActuated>();
+  c(kSlew, 2) = 3.0 * slew / (duration * duration);
+  c(kSlew, 3) = -2.0 * slew / (duration * duration * duration);
+  return std::make_shared<planning::CubicSpline>(planning::CubicSpline::fromPieces({0.0, duration}, {c}));
+}
+
+// The crane as its own controller model, 10 Hz, with a field rebuilt each cycle.
+struct Loop {
+  const CraneModel& m = defaultCrane();
+  Navigator nav;
+  StateVectorD x = StateVectorD::Zero();
+  perception::Scene scene;
+  std::shared_ptr<const perception::DistanceFieldSnapshot> field;
+  double t = 0;
+  double max_accel_ratio = 0;
+  std::vector<PlanRequest> requests;
+
+  explicit Loop(const NavigatorConfig& config = navigatorConfig(), const std::vector<perception::Box>& boxes = {})
+      : nav(m, mpcConfig(), config) {
+    x.head<kJoints>() = start();
+    scene.ground_z = -5;
+    scene.boxes = boxes;
+    field = perception::sceneSnapshot(scene, grid(), 3.0, 0.0);
+  }
+  CycleOutput step() {
+    CycleInput in;
+    in.time = t;
+    in.q = x.head<kJoints>();
+    in.qd = x.segment<kJoints>(kJoints);
+    in.field = field;
+    CycleOutput out = nav.cycle(in);
+    if (out.plan_request) requests.push_back(*out.plan_request);
+    x = discreteStep(m, x, out.command, 0.1);
+    for (int j = 0; j < kActuated; ++j) {
+      max_accel_ratio = std::max(max_accel_ratio, std::abs(x[2 * kJoints + j]) / m.limits[j].max_acceleration);
+    }
+    t += 0.1;
+    return out;
+  }
+};
+
+GripperPose poseAt(double slew) {
+  JointVectorD q = start();
+  q[kSlew] = slew;
+  return gripperPose(defaultCrane(), q);
+}
+
+TEST(Navigator, AGoalRequestsAPlanFromTheCurrentStateAndReachesItOnTheAnswer) {
+  Loop loop;
+  loop.nav.setGoal(poseAt(0.6));
+  CycleOutput out = loop.step();
+  ASSERT_TRUE(out.plan_request);
+  EXPECT_EQ(out.status.state, NavigatorState::kPlanning);
+  EXPECT_FALSE(out.plan_request->replan);
+  EXPECT_LT((out.plan_request->start - start()).norm(), 1e-12);
+  loop.nav.planAnswer({out.plan_request->id, true, slewPlan(0.6, 4.0), "", ""});
+  NavigatorState last = out.status.state;
+  for (int i = 0; i < 80 && last != NavigatorState::kReached; ++i) last = loop.step().status.state;
+  EXPECT_EQ(last, NavigatorState::kReached);
+  const GripperPose g = gripperPose(defaultCrane(), loop.x.head<kJoints>());
+  const GripperPose goal = poseAt(0.6);
+  EXPECT_LT(std::hypot(g.x - goal.x, g.y - goal.y, g.z - goal.z), navigatorConfig().reached_tolerance);
+  EXPECT_LT(loop.max_accel_ratio, 1.0 + 1e-6);
+}
+
+TEST(Navigator, APlannerFailureStopsWithThePlannersCode) {
+  Loop loop;
+  loop.nav.setGoal(poseAt(0.6));
+  const CycleOutput out = loop.step();
+  loop.nav.planAnswer({out.plan_request->id, false, nullptr, "goal_unreachable", "beyond reach"});
+  NavigatorStatus st;
+  for (int i = 0; i < 5; ++i) st = loop.step().status;
+  EXPECT_EQ(st.state, NavigatorState::kStopped);
+  ASSERT_TRUE(st.stop_reason);
+  EXPECT_EQ(st.stop_reason->code, "goal_unreachable");
+  EXPECT_NE(st.stop_reason->text.find("beyond reach"), std::string::npos);
+}
+
+TEST(Navigator, AnAnswerToAnOlderRequestIsIgnored) {
+  Loop loop;
+  loop.nav.setGoal(poseAt(0.6));
+  const CycleOutput first = loop.step();
+  loop.nav.setGoal(poseAt(-0.6));
+  const CycleOutput second = loop.step();
+  ASSERT_TRUE(second.plan_request);
+  loop.nav.planAnswer({first.plan_request->id, true, slewPlan(0.6, 4.0), "", ""});
+  EXPECT_EQ(loop.step().status.state, NavigatorState::kPlanning);
+}
+
+TEST(Navigator, OperatorStopDeceleratesWithinTheLimitsAndEndsStopped) {
+  Loop loop;
+  loop.nav.setGoal(poseAt(1.2));
+  const CycleOutput out = loop.step();
+  loop.nav.planAnswer({out.plan_request->id, true, slewPlan(1.2, 4.0), "", ""});
+  for (int i = 0; i < 20; ++i) loop.step();  // at speed, half way
+  ASSERT_GT(std::abs(loop.x[kJoints + kSlew]), 0.2);
+  loop.nav.operatorStop();
+  NavigatorStatus st;
+  for (int i = 0; i < 40; ++i) st = loop.step().status;
+  EXPECT_EQ(st.state, NavigatorState::kStopped);
+  ASSERT_TRUE(st.stop_reason);
+  EXPECT_EQ(st.stop_reason->code, "operator_stop");
+  EXPECT_LT(loop.max_accel_ratio, 1.0 + 1e-6);
+  EXPECT_LT(std::abs(loop.x[kJoints + kSlew]), 0.02);
+}
+
+TEST(Navigator, AStaleMapStopsTheMove) {
+  Loop loop(shippedConfig());  // the field was built at t = 0 and never again
+  loop.nav.setGoal(poseAt(1.2));
+  const CycleOutput out = loop.step();
+  loop.nav.planAnswer({out.plan_request->id, true, slewPlan(1.2, 4.0), "", ""});
+  NavigatorStatus st;
+  for (int i = 0; i < 60; ++i) st = loop.step().status;
+  ASSERT_TRUE(st.stop_reason);
+  EXPECT_EQ(st.stop_reason->code, "map_stale");
+  EXPECT_EQ(st.state, NavigatorState::kStopped);
+}
+
+TEST(Navigator, ABlockedMoveReplansThenStopsWithBlockedByObstacle) {
+  // A wall across the slewing path, half way.
+  JointVectorD mid = start();
+  mid[kSlew] = 0.6;
+  const Eigen::Vector3d p = tcpPosition(defaultCrane(), mid);
+  Loop loop(navigatorConfig(), {{Eigen::Vector3d(p.x(), p.y(), 2.0), Eigen::Vector3d(3.0, 0.4, 8.0), 0.6, 0.0}});
+  loop.nav.setGoal(poseAt(1.2));
+  NavigatorStatus st;
+  for (int i = 0; i < 200; ++i) {
+    const CycleOutput out = loop.step();
+    st = out.status;
+    // The "planner" insists on the same plan through the wall from wherever the crane is.
+    if (out.plan_request) loop.nav.planAnswer({out.plan_request->id, true, slewPlan(1.2, 4.0), "", ""});
+  }
+  ASSERT_EQ(loop.requests.size(), 1u + navigatorConfig().replan_tries);
+  EXPECT_TRUE(loop.requests.back().replan);
+  EXPECT_EQ(st.state, NavigatorState::kStopped);
+  ASSERT_TRUE(st.stop_reason);
+  EXPECT_EQ(st.stop_reason->code, "blocked_by_obstacle");
+}
+
+TEST(Navigator, ConfigErrorsNameTheField) {
+  nlohmann::json j = nlohmann::json::parse(R"({"map_stale_s": 1, "blocked_progress_rate": 0.1, "blocked_time_s": 1.5,
+    "replan_tries": 2.5, "reached_tolerance": 0.1, "joint_limit_tolerance": 0.05, "stopped_velocity": 0.02})");
+  try {
+    parseNavigatorConfig(j);
+    FAIL() << "accepted a fractional replan_tries";
+  } catch (const ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find("navigator.replan_tries"), std::string::npos) << e.what();
+  }
+}
+
+}  // namespace
+}  // namespace craneassist::assist
