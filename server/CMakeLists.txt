@@ -1,5 +1,5 @@
-add_library(craneassist_bench bench/bench_model.cpp bench/bench_edf.cpp bench/bench_plan.cpp)
-target_link_libraries(craneassist_bench PUBLIC crane_model perception planning planning_ompl)
+add_library(craneassist_bench bench/bench_model.cpp bench/bench_edf.cpp bench/bench_plan.cpp bench/bench_mpc.cpp)
+target_link_libraries(craneassist_bench PUBLIC crane_model perception planning planning_ompl mpc crane_sim)
 target_include_directories(craneassist_bench PRIVATE ${DYNAMICEDT3D_INCLUDE_DIRS} ${OCTOMAP_INCLUDE_DIRS})
 target_link_libraries(craneassist_bench PRIVATE ${DYNAMICEDT3D_LIBRARIES} ${OCTOMAP_LIBRARIES})
 

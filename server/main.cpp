@@ -2,6 +2,7 @@
 #include <cstdio>
 #include <fstream>
 #include <iomanip>
+#include <filesystem>
 #include <iostream>
 #include <string>
 
@@ -14,6 +15,7 @@
 #include "perception/perception_config.hpp"
 #include "server/bench/bench_edf.hpp"
 #include "server/bench/bench_model.hpp"
+#include "server/bench/bench_mpc.hpp"
 #include "server/bench/bench_plan.hpp"
 #include "server/edf_command.hpp"
 #include "server/plan_command.hpp"
@@ -69,6 +71,11 @@ int runBenchCommand(const std::string& name, bool json, const std::string& crane
     report.append(bench::benchPlan(model, perception::loadPerceptionConfig(perception_file),
                                    server::findDataFile("scenes")));
   }
+  if (name == "mpc" || name == "all") {
+    std::fprintf(stderr, "craneassist bench: mpc (every cycle of the shipped MPC scenarios; cost gap) ...\n");
+    report.append(bench::benchMpc(model, std::filesystem::path(crane_file).parent_path().string(),
+                                  server::findDataFile("scenarios")));
+  }
   printReport(report, json);
   return 0;
 }
@@ -91,7 +98,7 @@ int main(int argc, char** argv) {
   std::string perception_file = server::findDataFile("config/perception.json");
   bool bench_json = false;
   CLI::App* bench = app.add_subcommand("bench", "Run the benchmarks: a human table, or --json for a flat object");
-  bench->add_option("name", bench_name, "Which benchmark")->check(CLI::IsMember({"model", "edf", "plan", "all"}));
+  bench->add_option("name", bench_name, "Which benchmark")->check(CLI::IsMember({"model", "edf", "plan", "mpc", "all"}));
   bench->add_flag("--json", bench_json, "Print one flat JSON object, figure name -> number");
   bench->add_option("--crane", crane_file, "Crane description")->check(CLI::ExistingFile);
   bench->add_option("--perception", perception_file, "Perception settings")->check(CLI::ExistingFile);

@@ -10,9 +10,9 @@ foreach(sub "" scenario bench)
 endforeach()
 
 add_test(NAME cli.scenario_prints_result_json
-         COMMAND ${CLI} scenario ${SCENARIOS}/sway_free_single_pull.json --trace ${CMAKE_CURRENT_BINARY_DIR}/trace.csv)
+         COMMAND ${CLI} scenario ${SCENARIOS}/sway_free_single_pull_mpc_off.json --trace ${CMAKE_CURRENT_BINARY_DIR}/trace.csv)
 set_tests_properties(cli.scenario_prints_result_json PROPERTIES
-  PASS_REGULAR_EXPRESSION "\"name\":\"sway_free_single_pull\",\"outcome\":\"timeout\"")
+  PASS_REGULAR_EXPRESSION "\"name\":\"sway_free_single_pull_mpc_off\",\"outcome\":\"timeout\"")
 
 add_test(NAME cli.scenario_bad_field_is_named COMMAND ${CLI} scenario ${DATA}/scenario_negative_duration.json)
 set_tests_properties(cli.scenario_bad_field_is_named PROPERTIES
@@ -63,5 +63,11 @@ set_tests_properties(cli.plan_bad_start_is_named PROPERTIES PASS_REGULAR_EXPRESS
 
 # --plot draws the sway and clearance panels (the paper's figures) as SVG.
 add_test(NAME cli.scenario_plot_svg
-         COMMAND sh -c "$<TARGET_FILE:craneassist> scenario ${SCENARIOS}/sway_free_single_pull.json --plot ${CMAKE_CURRENT_BINARY_DIR}/single.svg > /dev/null && grep -c '<polyline' ${CMAKE_CURRENT_BINARY_DIR}/single.svg")
+         COMMAND sh -c "$<TARGET_FILE:craneassist> scenario ${SCENARIOS}/sway_free_single_pull_mpc_off.json --plot ${CMAKE_CURRENT_BINARY_DIR}/single.svg > /dev/null && grep -c '<polyline' ${CMAKE_CURRENT_BINARY_DIR}/single.svg")
 set_tests_properties(cli.scenario_plot_svg PROPERTIES PASS_REGULAR_EXPRESSION "(^|\n)5\n$")
+
+# The paper's experiments as shipped scenarios, judged on the true geometry.
+add_executable(paper_scenarios_test paper_scenarios_test.cpp)
+target_link_libraries(paper_scenarios_test PRIVATE crane_sim GTest::gtest_main)
+target_compile_definitions(paper_scenarios_test PRIVATE CRANEASSIST_SOURCE_DIR="${CRANEASSIST_ROOT}")
+gtest_discover_tests(paper_scenarios_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)

@@ -55,6 +55,16 @@ MpcConfig parseMpcConfig(const nlohmann::json& j) {
       config::fail(o.pathOf("nlp_scaling_method"), "must be \"none\" or \"gradient-based\"");
     }
     c.ipopt.print_level = static_cast<int>(o.nonNegative("print_level"));
+    if (o.has("options")) {
+      const nlohmann::json& extra = o.at("options");
+      if (!extra.is_object()) config::fail(o.pathOf("options"), "must be an object of Ipopt option names to values");
+      for (const auto& [name, value] : extra.items()) {
+        if (value.is_number_integer()) c.ipopt.extra[name] = value.get<int>();
+        else if (value.is_number()) c.ipopt.extra[name] = value.get<double>();
+        else if (value.is_string()) c.ipopt.extra[name] = value.get<std::string>();
+        else config::fail(o.pathOf("options") + "." + name, "must be a number or a string");
+      }
+    }
   }
   return c;
 }

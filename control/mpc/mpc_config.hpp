@@ -2,7 +2,9 @@
 // collision barrier, the progress rate's range, the time budget and Ipopt's options.
 #pragma once
 
+#include <map>
 #include <string>
+#include <variant>
 
 #include <nlohmann/json_fwd.hpp>
 
@@ -26,6 +28,9 @@ struct IpoptSettings {
   std::string mu_strategy = "monotone";
   std::string nlp_scaling = "none";
   int print_level = 0;
+  // Further Ipopt options by name, passed through as given (numbers with a fraction or
+  // exponent as reals, whole numbers as integers, strings as strings).
+  std::map<std::string, std::variant<double, int, std::string>> extra;
 };
 
 struct MpcConfig {

@@ -193,6 +193,13 @@ struct MpcController::Impl {
     o.SetIntegerValue("max_iter", c.ipopt.max_iter);
     o.SetStringValue("mu_strategy", c.ipopt.mu_strategy);
     o.SetStringValue("nlp_scaling_method", c.ipopt.nlp_scaling);
+    for (const auto& [name, value] : c.ipopt.extra) {
+      bool ok = false;
+      if (const double* d = std::get_if<double>(&value)) ok = o.SetNumericValue(name, *d);
+      else if (const int* i = std::get_if<int>(&value)) ok = o.SetIntegerValue(name, *i);
+      else ok = o.SetStringValue(name, std::get<std::string>(value));
+      if (!ok) throw crane::ConfigError("mpc.ipopt.options." + name + ": Ipopt refused the option or its value");
+    }
     if (app->Initialize() != Ipopt::Solve_Succeeded) throw std::runtime_error("Ipopt failed to initialise");
   }
 

@@ -18,6 +18,8 @@
 #include "perception/perception_pipeline.hpp"
 #include "perception/scene.hpp"
 #include "planning/vpsto_planner.hpp"
+#include "control/assist/navigator.hpp"
+#include "control/mpc/mpc_config.hpp"
 
 namespace craneassist::sim {
 
@@ -34,10 +36,6 @@ constexpr double kReachedTolerance = 0.1; // m, grapple centre to the goal
 constexpr double kTrackingGain = 1.0;     // 1/s, position feedback on top of the reference velocity
 
 void refuseUnlanded(const Scenario& s) {
-  if (s.mpc) {
-    throw ScenarioError("scenario.controller.mpc: the MPC has not landed yet; set \"mpc\": false to run the plant "
-                        "without it (holding, or tracking the global plan blindly when a goal is given)");
-  }
   if (s.has_operator) {
     throw ScenarioError("scenario.operator: joystick modes (manual, assist, tip, auto) have not landed yet");
   }
@@ -139,6 +137,95 @@ class BlindGoalRun {
   double plan_start_ = 0;
 };
 
+// The whole pipeline with the MPC: the simulated Avia maps the scene at 10 Hz, the
+// navigator runs one cycle per period on the latest field (holding still, damping the
+// sway, when there is no goal); after 1 s of mapping the goal is handed over, and every
+// plan the navigator asks for (the first and the re-plans) is made at once on the field of
+// that moment. Planning therefore takes no simulated time here (in the server it runs on
+// its own thread while the navigator holds).
+class NavigatedRun {
+ public:
+  NavigatedRun(const CraneModel& m, const perception::PerceptionConfig& config, const mpc::MpcConfig& mpc_config,
+               const assist::NavigatorConfig& nav_config, const Scenario& s)
+      : m_(m), pipeline_(m, config), lidar_(m, perception::lidarMount(m.lidar_mount), perception::lidarConfig(config)),
+        navigator_(m, mpc_config, nav_config), ground_z_(s.scene.ground_z) {
+    if (s.goal_ee) goal_ = GripperPose{(*s.goal_ee)[0], (*s.goal_ee)[1], (*s.goal_ee)[2], (*s.goal_ee)[3]};
+  }
+
+  ActuatedVectorD tick(const perception::Scene& scene, const JointVectorD& q_true, const JointMeasurement& y) {
+    pipeline_.process(lidar_.scan(scene, q_true, y.time), y.q);
+    if (goal_ && !goal_given_ && y.time >= kMappingTime - 1e-9) {
+      navigator_.setGoal(*goal_);
+      goal_given_ = true;
+    }
+    assist::CycleInput in;
+    in.time = y.time;
+    in.q = y.q;
+    in.qd = y.qd;
+    in.field = pipeline_.snapshot();
+    last_ = navigator_.cycle(in);
+    if (last_.plan_request) {
+      planning::PlannerOptions options;
+      options.ground_z = ground_z_;
+      plan_ = planning::planToPose(m_, planning::SnapshotDistance(pipeline_.snapshot()), last_.plan_request->start,
+                                   last_.plan_request->goal, options);
+      ++plans_;
+      assist::PlanAnswer a;
+      a.id = last_.plan_request->id;
+      a.ok = plan_.ok;
+      if (plan_.ok) {
+        a.reference = std::make_shared<planning::CubicSpline>(plan_.reference);
+        have_plan_ = true;
+        plan_goal_ = plan_.goal;
+      }
+      a.error_code = planning::toString(plan_.error);
+      a.error_message = plan_.message;
+      navigator_.planAnswer(a);
+    }
+    const mpc::MpcSolution& sol = last_.status.mpc;
+    solve_ms_.push_back(sol.solve_ms);
+    iterations_ += sol.iterations;
+    if (sol.status == mpc::SolveStatus::kBudget) ++budget_stops_;
+    if (!sol.usable) ++failures_;
+    return last_.command;
+  }
+
+  const assist::CycleOutput& last() const { return last_; }
+  const std::optional<GripperPose>& goal() const { return goal_; }
+  bool havePlan() const { return have_plan_; }
+  const JointVectorD& planGoal() const { return plan_goal_; }
+  const std::vector<double>& solveTimes() const { return solve_ms_; }
+  long iterations() const { return iterations_; }
+  int budgetStops() const { return budget_stops_; }
+  int failures() const { return failures_; }
+  int plans() const { return plans_; }
+
+ private:
+  const CraneModel& m_;
+  perception::PerceptionPipeline pipeline_;
+  perception::SimulatedLidar lidar_;
+  assist::Navigator navigator_;
+  double ground_z_;
+  std::optional<GripperPose> goal_;
+  bool goal_given_ = false;
+  assist::CycleOutput last_;
+  planning::PlanResult plan_;
+  bool have_plan_ = false;
+  JointVectorD plan_goal_ = JointVectorD::Zero();
+  std::vector<double> solve_ms_;
+  long iterations_ = 0;
+  int budget_stops_ = 0, failures_ = 0, plans_ = 0;
+};
+
+double percentile(std::vector<double> v, double p) {
+  if (v.empty()) return 0;
+  std::sort(v.begin(), v.end());
+  const double pos = p * static_cast<double>(v.size() - 1);
+  const std::size_t i = static_cast<std::size_t>(pos);
+  const double f = pos - static_cast<double>(i);
+  return i + 1 < v.size() ? v[i] * (1 - f) + v[i + 1] * f : v[i];
+}
+
 class TraceWriter {
  public:
   explicit TraceWriter(const std::string& path) {
@@ -150,17 +237,41 @@ class TraceWriter {
       for (const char* name : kJointNames) out_ << ',' << prefix << name;
     }
     for (int i = 0; i < kActuated; ++i) out_ << ",valve_" << kJointNames[i];
-    out_ << ",force_x,force_y,force_z,sway_pitch_rest,sway_roll_rest,pump_flow\n";
+    out_ << ",force_x,force_y,force_z,sway_pitch_rest,sway_roll_rest,pump_flow";
+    out_ << ",state,progress,progress_rate,solve_ms";
+    for (int k : kHorizonStages) {
+      for (const char* axis : {"x", "y", "z"}) out_ << ",horizon" << k << "_gripper_" << axis;
+    }
+    out_ << '\n';
     out_.precision(9);
   }
   bool enabled() const { return out_.is_open(); }
-  void row(double t, const Plant& plant, const Eigen::Vector3d& force, const PassiveVectorD& rest) {
+  // Predicted grapple centre at these stages of the MPC's horizon (empty without the MPC).
+  static constexpr std::array<int, 4> kHorizonStages = {10, 20, 30, 40};
+
+  void row(double t, const Plant& plant, const Eigen::Vector3d& force, const PassiveVectorD& rest,
+           const assist::CycleOutput* cycle) {
     out_ << t;
     const StateVectorD& x = plant.state();
     for (int i = 0; i < 2 * kJoints; ++i) out_ << ',' << x[i];
     for (int i = 0; i < kActuated; ++i) out_ << ',' << plant.valvesApplied()[i];
     out_ << ',' << force.x() << ',' << force.y() << ',' << force.z() << ',' << rest[0] << ',' << rest[1] << ','
-         << plant.pumpFlow() << '\n';
+         << plant.pumpFlow();
+    if (cycle) {
+      const assist::NavigatorStatus& st = cycle->status;
+      out_ << ',' << assist::toString(st.state) << ',' << st.progress << ',' << st.progress_rate << ','
+           << st.mpc.solve_ms;
+    } else {
+      out_ << ",,,,";
+    }
+    for (int k : kHorizonStages) {
+      const auto& sk = cycle ? cycle->status.mpc.horizon.skeleton : std::vector<std::array<Eigen::Vector3d, 4>>{};
+      for (int axis = 0; axis < 3; ++axis) {
+        out_ << ',';
+        if (k < static_cast<int>(sk.size())) out_ << sk[k][3][axis];
+      }
+    }
+    out_ << '\n';
   }
 
  private:
@@ -190,10 +301,20 @@ ScenarioResult runScenario(const Scenario& s, const RunOptions& options) {
 
   Plant plant(model, q0);
   std::optional<BlindGoalRun> goal_run;
-  if (s.goal_ee) {
-    const std::string crane_file = resolveScenarioPath(s.crane_path, options.scenario_file);
-    const std::string perception_file = (fs::path(crane_file).parent_path() / "perception.json").string();
-    goal_run.emplace(model, perception::loadPerceptionConfig(perception_file), s);
+  std::optional<NavigatedRun> nav_run;
+  double mpc_budget_ms = 0;
+  {
+    const fs::path config_dir = fs::path(resolveScenarioPath(s.crane_path, options.scenario_file)).parent_path();
+    if (s.mpc) {
+      assist::NavigatorConfig nav_config = assist::loadNavigatorConfig((config_dir / "navigator.json").string());
+      nav_config.collision = s.collision;
+      const mpc::MpcConfig mpc_config = mpc::loadMpcConfig((config_dir / "mpc.json").string());
+      mpc_budget_ms = mpc_config.budget_ms;
+      nav_run.emplace(model, perception::loadPerceptionConfig((config_dir / "perception.json").string()), mpc_config,
+                      nav_config, s);
+    } else if (s.goal_ee) {
+      goal_run.emplace(model, perception::loadPerceptionConfig((config_dir / "perception.json").string()), s);
+    }
   }
   double inside_since = -1;  // start of the current stretch with the gripper at the goal
   // Plot samples every 50 ms: sway relative to rest, clearance per link.
@@ -218,7 +339,9 @@ ScenarioResult runScenario(const Scenario& s, const RunOptions& options) {
   while (plant.time() < s.duration - 1e-9) {
     const double t = plant.time();
     if (t >= next_control - 1e-9) {
-      if (goal_run) {
+      if (nav_run) {
+        plant.commandVelocities(nav_run->tick(s.scene, plant.q(), plant.measure()));
+      } else if (goal_run) {
         plant.commandVelocities(goal_run->tick(s.scene, plant.q(), plant.measure()));
       } else {
         plant.commandValves(ActuatedVectorD::Zero());  // hold: valves neutral
@@ -240,14 +363,16 @@ ScenarioResult runScenario(const Scenario& s, const RunOptions& options) {
     const auto c = clearances(model, s.scene, q, plant.time());
     for (int link = 0; link < kLinks; ++link) r.min_clearance[link] = std::min(r.min_clearance[link], c[link]);
     r.pump_flow_max_ratio = std::max(r.pump_flow_max_ratio, plant.pumpFlow() / model.pump_max_flow);
-    if (goal_run) {
+    const std::optional<GripperPose> goal =
+        goal_run ? std::optional<GripperPose>(goal_run->goal()) : (nav_run ? nav_run->goal() : std::nullopt);
+    if (goal) {
       const GripperPose g = gripperPose(model, q);
-      const GripperPose& goal = goal_run->goal();
-      const double error = std::hypot(g.x - goal.x, g.y - goal.y, g.z - goal.z);
+      const double error = std::hypot(g.x - goal->x, g.y - goal->y, g.z - goal->z);
       r.final_ee_error = error;
-      if (goal_run->plan().ok) {
-        JointVectorD at_goal = goal_run->plan().goal;
-        r.final_tip_error = (tipPosition(model, q) - tipPosition(model, at_goal)).norm();
+      if (goal_run && goal_run->plan().ok) {
+        r.final_tip_error = (tipPosition(model, q) - tipPosition(model, goal_run->plan().goal)).norm();
+      } else if (nav_run && nav_run->havePlan()) {
+        r.final_tip_error = (tipPosition(model, q) - tipPosition(model, nav_run->planGoal())).norm();
       }
       if (error <= kReachedTolerance) {
         if (inside_since < 0) inside_since = plant.time();
@@ -263,7 +388,7 @@ ScenarioResult runScenario(const Scenario& s, const RunOptions& options) {
       next_plot += 0.05;
     }
     if (trace.enabled() && plant.time() >= next_trace - 1e-9) {
-      trace.row(plant.time(), plant, force, rest);
+      trace.row(plant.time(), plant, force, rest, nav_run ? &nav_run->last() : nullptr);
       next_trace += options.trace_period;
     }
   }
@@ -271,6 +396,32 @@ ScenarioResult runScenario(const Scenario& s, const RunOptions& options) {
   if (!options.plot_svg.empty()) writeSvgPlot(options.plot_svg, s.name, plot_t, plot);
   for (double c : r.min_clearance) r.collided = r.collided || c < 0;
   r.outcome = r.collided ? "collided" : "timeout";
+  if (nav_run) {
+    const assist::NavigatorStatus& st = nav_run->last().status;
+    if (st.stop_reason) r.stop_reason = StopReason{st.stop_reason->code, st.stop_reason->text};
+    if (!r.collided) {
+      if (st.stop_reason && (st.state == assist::NavigatorState::kStopped || st.state == assist::NavigatorState::kStopping)) {
+        r.outcome = "stopped";
+      } else if (nav_run->goal() && inside_since >= 0) {
+        r.outcome = "reached";
+        r.time_to_goal = inside_since;
+      }
+    }
+    MpcFigures f;
+    f.solve_ms_p50 = percentile(nav_run->solveTimes(), 0.5);
+    f.solve_ms_p99 = percentile(nav_run->solveTimes(), 0.99);
+    f.solve_ms_max = percentile(nav_run->solveTimes(), 1.0);
+    f.cycles = static_cast<int>(nav_run->solveTimes().size());
+    f.budget_overruns = static_cast<int>(std::count_if(nav_run->solveTimes().begin(), nav_run->solveTimes().end(),
+                                                       [&](double ms) { return ms > mpc_budget_ms; }));
+    f.budget_stops = nav_run->budgetStops();
+    f.failures = nav_run->failures();
+    f.iterations_mean = f.cycles ? static_cast<double>(nav_run->iterations()) / f.cycles : 0.0;
+    f.plans = nav_run->plans();
+    f.replans = st.replans;
+    f.solve_ms = nav_run->solveTimes();
+    r.mpc = f;
+  }
   if (goal_run && !r.collided) {
     if (goal_run->failed()) {
       r.outcome = "stopped";
@@ -302,7 +453,15 @@ nlohmann::ordered_json toJson(const ScenarioResult& r) {
   j["min_clearance"] = {{"boom", r.min_clearance[0]}, {"arm", r.min_clearance[1]}, {"gripper", r.min_clearance[2]}};
   j["sway"] = {{"max_amplitude", r.sway_max_amplitude}, {"settling_time", opt(r.sway_settling_time)}};
   j["pump_flow"] = {{"max_ratio", r.pump_flow_max_ratio}};
-  j["mpc"] = nullptr;  // no MPC in the loop yet
+  if (r.mpc) {
+    const MpcFigures& f = *r.mpc;
+    j["mpc"] = {{"solve_ms_p50", f.solve_ms_p50}, {"solve_ms_p99", f.solve_ms_p99}, {"solve_ms_max", f.solve_ms_max},
+                {"budget_overruns", f.budget_overruns}, {"budget_stops", f.budget_stops}, {"failures", f.failures},
+                {"iterations_mean", f.iterations_mean}, {"cycles", f.cycles}, {"plans", f.plans},
+                {"replans", f.replans}};
+  } else {
+    j["mpc"] = nullptr;  // the plant ran without the MPC
+  }
   j["simulated_time"] = r.simulated_time;
   j["wall_time"] = r.wall_time;
   return j;

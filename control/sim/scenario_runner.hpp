@@ -12,6 +12,7 @@
 
 #include <optional>
 #include <string>
+#include <vector>
 
 #include <nlohmann/json_fwd.hpp>
 
@@ -21,6 +22,16 @@ namespace craneassist::sim {
 
 struct StopReason {
   std::string code, text;
+};
+
+struct MpcFigures {
+  double solve_ms_p50 = 0, solve_ms_p99 = 0, solve_ms_max = 0;
+  int budget_overruns = 0;   // solves longer than the budget, overshoot included
+  int budget_stops = 0;      // solves the budget ended early (the iterate was used)
+  int failures = 0;          // cycles without a usable iterate (fallback command)
+  double iterations_mean = 0;
+  int cycles = 0, plans = 0, replans = 0;
+  std::vector<double> solve_ms;  // every cycle's, for the benchmark
 };
 
 struct ScenarioResult {
@@ -35,6 +46,7 @@ struct ScenarioResult {
   double sway_max_amplitude = 0;         // rad, largest deviation of a sway angle from rest
   std::optional<double> sway_settling_time;  // s after the last disturbance; empty if never settled
   double pump_flow_max_ratio = 0;        // actual flow / Q_max
+  std::optional<MpcFigures> mpc;         // with controller.mpc
   double simulated_time = 0;             // s
   double wall_time = 0;                  // s
 };

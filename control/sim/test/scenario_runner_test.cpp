@@ -32,12 +32,12 @@ nlohmann::json fileJson(const std::string& file) {
 
 ScenarioResult runJson(const nlohmann::json& j) {
   RunOptions options;
-  options.scenario_file = shipped("sway_free_single_pull");
+  options.scenario_file = shipped("sway_free_single_pull_mpc_off");
   return runScenario(parseScenario(j), options);
 }
 
 TEST(SwayScenarios, UncontrolledCraneStillSwingsFifteenSecondsAfterASinglePull) {
-  const ScenarioResult r = runFile(shipped("sway_free_single_pull"));
+  const ScenarioResult r = runFile(shipped("sway_free_single_pull_mpc_off"));
   EXPECT_EQ(r.outcome, "timeout");
   EXPECT_FALSE(r.collided);
   EXPECT_TRUE(!r.sway_settling_time || *r.sway_settling_time > 15.0);
@@ -59,20 +59,20 @@ TEST(SwayScenarios, SinglePullAmplitudeMatchesTheRectangularPulseResponseOfThePe
   const double omega = std::sqrt(mgl / inertia);
   const double force = 300, tau = 0.5;
   const double expected = 2 * force * d_grip / mgl * std::abs(std::sin(omega * tau / 2));
-  const ScenarioResult r = runFile(shipped("sway_free_single_pull"));
+  const ScenarioResult r = runFile(shipped("sway_free_single_pull_mpc_off"));
   EXPECT_NEAR(r.sway_max_amplitude, expected, 0.05 * expected);
 }
 
 TEST(SwayScenarios, ThreePullsAtResonanceBuildUpTheSwing) {
-  const ScenarioResult single = runFile(shipped("sway_free_single_pull"));
-  const ScenarioResult triple = runFile(shipped("sway_free_triple_pull"));
+  const ScenarioResult single = runFile(shipped("sway_free_single_pull_mpc_off"));
+  const ScenarioResult triple = runFile(shipped("sway_free_triple_pull_mpc_off"));
   // Three in-phase pulls of 250 N against one of 300 N: about 2.5 times the swing.
   EXPECT_GT(triple.sway_max_amplitude, 2.0 * single.sway_max_amplitude);
   EXPECT_TRUE(!triple.sway_settling_time || *triple.sway_settling_time > 15.0);
 }
 
 TEST(SwayScenarios, WithoutDisturbancesTheHangingGripperIsSettledFromTheStart) {
-  auto j = fileJson(shipped("sway_free_single_pull"));
+  auto j = fileJson(shipped("sway_free_single_pull_mpc_off"));
   j.erase("disturbances");
   const ScenarioResult r = runJson(j);
   ASSERT_TRUE(r.sway_settling_time.has_value());
@@ -81,13 +81,13 @@ TEST(SwayScenarios, WithoutDisturbancesTheHangingGripperIsSettledFromTheStart) {
 }
 
 TEST(ScenarioRunner, StartGivenAsGripperPoseIsSolvedByInverseKinematics) {
-  auto j = fileJson(shipped("sway_free_single_pull"));
+  auto j = fileJson(shipped("sway_free_single_pull_mpc_off"));
   j["start"] = {{"ee", {5.0, 3.0, 1.5, 0.2}}};
   j["duration"] = 2.0;
   j.erase("disturbances");
   const std::string trace = testing::TempDir() + "/ee_start_trace.csv";
   RunOptions options;
-  options.scenario_file = shipped("sway_free_single_pull");
+  options.scenario_file = shipped("sway_free_single_pull_mpc_off");
   options.trace_csv = trace;
   const ScenarioResult r = runScenario(parseScenario(j), options);
   EXPECT_FALSE(r.collided);
@@ -114,7 +114,7 @@ TEST(ScenarioRunner, StartGivenAsGripperPoseIsSolvedByInverseKinematics) {
 }
 
 TEST(ScenarioRunner, ABoxThroughTheGripperIsACollisionOnTheTrueGeometry) {
-  auto j = fileJson(shipped("sway_free_single_pull"));
+  auto j = fileJson(shipped("sway_free_single_pull_mpc_off"));
   j["duration"] = 1.0;
   j.erase("disturbances");
   // The default start's gripper hangs near x = 5.66, y = 0, z = 0.4.
@@ -125,14 +125,14 @@ TEST(ScenarioRunner, ABoxThroughTheGripperIsACollisionOnTheTrueGeometry) {
   EXPECT_LT(r.min_clearance[2], 0.0);
 }
 
-TEST(ScenarioRunner, TheMpcIsRefusedWithAReasonUntilItLands) {
-  auto with_mpc = fileJson(shipped("sway_free_single_pull"));
-  with_mpc["controller"]["mpc"] = true;
+TEST(ScenarioRunner, TheOperatorTimelineIsRefusedWithAReasonUntilItLands) {
+  auto j = fileJson(shipped("sway_free_single_pull_mpc_off"));
+  j["operator"] = {{{"t", 0.0}, {"mode", "assist"}, {"axes", {0.0, 0.5, 0.0, 0.0, 0.0}}, {"enable", true}}};
   try {
-    runJson(with_mpc);
+    runJson(j);
     FAIL();
   } catch (const ScenarioError& e) {
-    EXPECT_NE(std::string(e.what()).find("scenario.controller.mpc"), std::string::npos);
+    EXPECT_NE(std::string(e.what()).find("scenario.operator"), std::string::npos) << e.what();
   }
 }
 
@@ -162,7 +162,7 @@ TEST(BlindTracking, AnUnreachableGoalStopsWithGoalUnreachable) {
 }
 
 TEST(ScenarioRunner, StartOutsideTheJointLimitsIsRefused) {
-  auto j = fileJson(shipped("sway_free_single_pull"));
+  auto j = fileJson(shipped("sway_free_single_pull_mpc_off"));
   j["start"] = {{"q", {0.0, 2.0, -1.6, 0.5, 0.0, 0.0, 0.0}}};
   try {
     runJson(j);
@@ -173,7 +173,7 @@ TEST(ScenarioRunner, StartOutsideTheJointLimitsIsRefused) {
 }
 
 TEST(ScenarioRunner, ResultJsonHasTheFieldsOfTheContract) {
-  const nlohmann::ordered_json j = toJson(runFile(shipped("sway_free_single_pull")));
+  const nlohmann::ordered_json j = toJson(runFile(shipped("sway_free_single_pull_mpc_off")));
   for (const char* key : {"name", "outcome", "stop_reason", "collided", "time_to_goal", "final_ee_error",
                           "min_clearance", "sway", "pump_flow", "mpc"}) {
     EXPECT_TRUE(j.contains(key)) << key;

@@ -1,0 +1,121 @@
+#include "server/bench/bench_mpc.hpp"
+
+#include <algorithm>
+#include <cstdio>
+#include <filesystem>
+#include <numeric>
+
+#include "control/crane/kinematics.hpp"
+#include "control/mpc/mpc_controller.hpp"
+#include "control/sim/scenario_file.hpp"
+#include "control/sim/scenario_runner.hpp"
+#include "perception/scene_raster.hpp"
+
+namespace craneassist::bench {
+
+using namespace craneassist::crane;
+namespace fs = std::filesystem;
+
+namespace {
+
+double percentileOf(std::vector<double> v, double p) {
+  if (v.empty()) return 0;
+  std::sort(v.begin(), v.end());
+  const double pos = p * static_cast<double>(v.size() - 1);
+  const std::size_t i = static_cast<std::size_t>(pos);
+  const double f = pos - static_cast<double>(i);
+  return i + 1 < v.size() ? v[i] * (1 - f) + v[i + 1] * f : v[i];
+}
+
+// Closed loop: a slew into a wall (the MPC stops in front of it), each cycle's budgeted
+// solve against a converged solve of the very same problem by a second controller that
+// starts from the same point and has no budget.
+void costGap(const CraneModel& m, const mpc::MpcConfig& config, Report& report) {
+  mpc::MpcConfig converged = config;
+  converged.budget_ms = 1e6;
+  converged.ipopt.max_iter = 300;
+  converged.ipopt.tol = 1e-8;
+  mpc::MpcController fast(m, config), slow(m, converged);
+  JointVectorD q0;
+  q0 << 0.0, 0.5, -1.4, 0.6, 0.0, 0.0, 0.0;
+  JointVectorD mid = q0;
+  mid[kSlew] = 0.5;
+  const Eigen::Vector3d p = tcpPosition(m, mid);
+  perception::Scene scene;
+  scene.ground_z = -5;
+  scene.boxes.push_back({Eigen::Vector3d(p.x(), p.y(), 2.0), Eigen::Vector3d(3.0, 0.4, 8.0), 0.5, 0.0});
+  perception::GridSpec grid;
+  grid.min_corner = Eigen::Vector3d(-10, -10, -0.5);
+  grid.size = Eigen::Vector3i(200, 200, 80);
+  mpc::MpcInput in;
+  in.field = perception::sceneSnapshot(scene, grid, 3.0, 0.0);
+  planning::CubicSpline::Coefficients c = planning::CubicSpline::Coefficients::Zero();
+  c.col(0) = q0.head<kActuated>();
+  c(kSlew, 2) = 3.0 / 25.0;
+  c(kSlew, 3) = -2.0 / 125.0;
+  in.reference.spline = std::make_shared<planning::CubicSpline>(planning::CubicSpline::fromPieces({0.0, 5.0}, {c}));
+  StateVectorD x = StateVectorD::Zero();
+  x.head<kJoints>() = q0;
+  double tau = 0;
+  std::vector<double> gaps, converged_ms;
+  for (int cycle = 0; cycle < 60; ++cycle) {
+    in.x = x;
+    in.tau = tau;
+    const mpc::MpcSolution a = fast.solve(in);
+    slow.resetWarmStart();
+    const mpc::MpcSolution b = slow.solve(in);
+    if (a.usable && b.usable && b.status == mpc::SolveStatus::kConverged) {
+      gaps.push_back((a.cost - b.cost) / std::max(std::abs(b.cost), 1e-9));
+      converged_ms.push_back(b.solve_ms);
+    }
+    if (!a.usable) break;
+    x = discreteStep(m, x, a.u0, config.step);
+    tau += config.step * a.progress_rate;
+  }
+  report.add("mpc_cost_gap_median", percentileOf(gaps, 0.5),
+             "budgeted vs converged objective, relative, median over a stop in front of a wall");
+  report.add("mpc_cost_gap_max", percentileOf(gaps, 1.0), "... worst cycle");
+  report.add("mpc_converged_solve_ms_p50", percentileOf(converged_ms, 0.5),
+             "a cold solve to tol 1e-8 without budget, for comparison");
+}
+
+}  // namespace
+
+Report benchMpc(const CraneModel& model, const std::string& config_dir, const std::string& scenarios_dir) {
+  Report report;
+  std::vector<std::string> files;
+  for (const auto& e : fs::directory_iterator(scenarios_dir)) {
+    if (e.path().extension() == ".json") files.push_back(e.path().string());
+  }
+  std::sort(files.begin(), files.end());
+  std::vector<double> all;
+  int overruns = 0, budget_stops = 0, failures = 0, scenarios = 0;
+  double iterations = 0;
+  for (const std::string& file : files) {
+    const sim::Scenario s = sim::loadScenarioFile(file);
+    if (!s.mpc || s.has_operator) continue;
+    std::fprintf(stderr, "craneassist bench: mpc: %s ...\n", s.name.c_str());
+    sim::RunOptions options;
+    options.scenario_file = file;
+    const sim::ScenarioResult r = sim::runScenario(s, options);
+    if (!r.mpc) continue;
+    ++scenarios;
+    all.insert(all.end(), r.mpc->solve_ms.begin(), r.mpc->solve_ms.end());
+    overruns += r.mpc->budget_overruns;
+    budget_stops += r.mpc->budget_stops;
+    failures += r.mpc->failures;
+    iterations += r.mpc->iterations_mean * r.mpc->cycles;
+  }
+  report.add("mpc_solve_ms_p50", percentileOf(all, 0.5), "every cycle of the shipped MPC scenarios");
+  report.add("mpc_solve_ms_p99", percentileOf(all, 0.99), "");
+  report.add("mpc_solve_ms_max", percentileOf(all, 1.0), "overshoot of the budget included");
+  report.add("mpc_cycles", static_cast<double>(all.size()), "over " + std::to_string(scenarios) + " scenarios");
+  report.add("mpc_budget_overruns", overruns, "solves that ended past the budget");
+  report.add("mpc_budget_stops", budget_stops, "solves the budget stopped early (iterate used)");
+  report.add("mpc_failures", failures, "cycles without a usable iterate");
+  report.add("mpc_iterations_mean", all.empty() ? 0.0 : iterations / static_cast<double>(all.size()), "Ipopt iterations per cycle");
+  costGap(model, mpc::loadMpcConfig((fs::path(config_dir) / "mpc.json").string()), report);
+  return report;
+}
+
+}  // namespace craneassist::bench

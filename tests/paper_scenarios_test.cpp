@@ -1,0 +1,78 @@
+// The paper's experiments as shipped scenarios (deploy/scenarios/), run through the whole
+// pipeline (simulated Avia -> perception -> PFRC-VP-STO -> navigator with the MPC ->
+// plant with its mismatch) and judged on the scene's true geometry.
+#include <gtest/gtest.h>
+
+#include "control/sim/scenario_file.hpp"
+#include "control/sim/scenario_runner.hpp"
+
+namespace craneassist::sim {
+namespace {
+
+ScenarioResult run(const std::string& name) {
+  const std::string file = std::string(CRANEASSIST_SOURCE_DIR) + "/deploy/scenarios/" + name + ".json";
+  RunOptions options;
+  options.scenario_file = file;
+  return runScenario(loadScenarioFile(file), options);
+}
+
+double minClearance(const ScenarioResult& r) {
+  return std::min({r.min_clearance[0], r.min_clearance[1], r.min_clearance[2]});
+}
+
+TEST(PaperScenarios, SwayFreeSinglePullIsDampedWithinThreeSeconds) {
+  const ScenarioResult r = run("sway_free_single_pull");
+  ASSERT_TRUE(r.mpc.has_value());
+  ASSERT_TRUE(r.sway_settling_time.has_value()) << "never settled";
+  EXPECT_LE(*r.sway_settling_time, 3.0);
+  EXPECT_FALSE(r.collided);
+  EXPECT_EQ(r.mpc->failures, 0);
+}
+
+TEST(PaperScenarios, SwayFreeTriplePullIsDampedWithinThreeSecondsOfTheLastPull) {
+  const ScenarioResult r = run("sway_free_triple_pull");
+  ASSERT_TRUE(r.sway_settling_time.has_value()) << "never settled";
+  EXPECT_LE(*r.sway_settling_time, 3.0);
+  EXPECT_FALSE(r.collided);
+}
+
+TEST(PaperScenarios, WithoutTheMpcBothPullsStillSwingAfterFifteenSeconds) {
+  for (const char* name : {"sway_free_single_pull_mpc_off", "sway_free_triple_pull_mpc_off"}) {
+    const ScenarioResult r = run(name);
+    EXPECT_FALSE(r.mpc.has_value());
+    EXPECT_TRUE(!r.sway_settling_time || *r.sway_settling_time > 15.0) << name;
+  }
+}
+
+TEST(PaperScenarios, ReplanStopHaltsInFrontOfTheBoxWithBlockedByObstacle) {
+  const ScenarioResult r = run("replan_stop");
+  EXPECT_EQ(r.outcome, "stopped");
+  ASSERT_TRUE(r.stop_reason.has_value());
+  EXPECT_EQ(r.stop_reason->code, "blocked_by_obstacle");
+  EXPECT_GT(minClearance(r), 0.0);
+  ASSERT_TRUE(r.mpc.has_value());
+  EXPECT_GE(r.mpc->plans, 2) << "stopped without re-planning first";
+}
+
+TEST(PaperScenarios, ReplanBypassSingleReachesTheGoalPastTheNewTree) {
+  const ScenarioResult r = run("replan_bypass_single");
+  EXPECT_EQ(r.outcome, "reached");
+  EXPECT_FALSE(r.collided);
+  EXPECT_GT(minClearance(r), 0.0);
+}
+
+TEST(PaperScenarios, NarrowGapIsPassedWithoutContact) {
+  const ScenarioResult r = run("narrow_gap");
+  EXPECT_EQ(r.outcome, "reached");
+  EXPECT_GT(minClearance(r), 0.0);
+}
+
+TEST(PaperScenarios, CloseObstacleStopEndsWithoutContact) {
+  const ScenarioResult r = run("close_obstacle_stop");
+  EXPECT_FALSE(r.collided);
+  EXPECT_GT(minClearance(r), 0.0);
+  EXPECT_FALSE(r.stop_reason.has_value());
+}
+
+}  // namespace
+}  // namespace craneassist::sim
