@@ -245,18 +245,11 @@ struct MpcController::Impl {
     for (int i = 0; i < kNx; ++i) w[i] = in.x[i];
     if (retime) {
       for (int k = 0; k <= N; ++k) {
-        const double rate = in.progress ? 1.0 : 0.0;
-        w[OcpEvaluator::stage(k) + kTauOffset] = in.tau + rate * config.step * k;
-        if (k < N) w[OcpEvaluator::stage(k) + kRateOffset] = rate;
+        w[OcpEvaluator::stage(k) + kTauOffset] = in.tau + config.step * k;
+        if (k < N) w[OcpEvaluator::stage(k) + kRateOffset] = 1.0;
       }
     } else {
       w[kTauOffset] = in.tau;
-    }
-    if (!in.progress) {
-      for (int k = 0; k <= N; ++k) {
-        w[OcpEvaluator::stage(k) + kTauOffset] = in.tau;
-        if (k < N) w[OcpEvaluator::stage(k) + kRateOffset] = 0.0;
-      }
     }
     // Duals: bound multipliers by stage, constraint multipliers by dynamics row block and
     // by pump row.
@@ -280,7 +273,7 @@ struct MpcController::Impl {
     std::fill(w.begin(), w.end(), 0.0);
     StateVectorD x = in.x;
     double tau = in.tau;
-    const double rate = in.progress ? 1.0 : 0.0;
+    const double rate = 1.0;
     for (int k = 0; k <= N; ++k) {
       const int s = OcpEvaluator::stage(k);
       for (int i = 0; i < kNx; ++i) w[s + i] = x[i];
@@ -424,9 +417,16 @@ MpcSolution MpcController::solve(const MpcInput& in) {
   data.x_init = in.x;
   data.tau_init = in.tau;
   data.reference = in.reference;
+  if (!in.progress) {
+    // A frozen reference is the hold configuration q_A,d(tau): tau then affects nothing,
+    // and its rate keeps its ordinary bounds (a degenerate range, or fixing it, would
+    // make the KKT system ill-conditioned or change its structure).
+    ActuatedVectorD rate;
+    in.reference.evaluate(in.tau, data.reference.hold, rate);
+    data.reference.spline = nullptr;
+  }
   data.field = in.field;
   data.collision = in.collision;
-  data.progress = in.progress;
   s.ocp.setData(data);
 
   const bool warm = s.have_previous;
@@ -475,6 +475,10 @@ MpcSolution MpcController::solve(const MpcInput& in) {
   }
   out.horizon = s.predict(in, s.result.w, out);
   out.u0 = out.horizon.inputs.front();
+  if (!in.progress) {
+    std::fill(out.horizon.progress_rate.begin(), out.horizon.progress_rate.end(), 0.0);
+    std::fill(out.horizon.tau.begin(), out.horizon.tau.end(), in.tau);
+  }
   out.progress_rate = out.horizon.progress_rate.front();
   out.usable = out.u0.allFinite();
   if (out.usable) {

@@ -27,7 +27,7 @@ struct MpcInput {
   Reference reference;
   std::shared_ptr<const perception::DistanceFieldSnapshot> field;  // null: no collision terms
   bool collision = true;
-  bool progress = true;       // false: taudot held at 0 (stay on the reference where it is)
+  bool progress = true;       // false: the reference is frozen at q_A,d(tau) (hold); reported rates are 0
 };
 
 enum class SolveStatus {

@@ -113,9 +113,7 @@ void OcpEvaluator::bounds(double* wl, double* wu, double* gl, double* gu) const 
         wu[s + kInputOffset + j] = model_.limits[j].max_velocity;
       }
       wl[s + kRateOffset] = 0.0;
-      // Held progress keeps a (negligible) range: an equal pair of bounds would make the
-      // variable fixed and change the problem's structure between solves.
-      wu[s + kRateOffset] = data_.progress ? config_.progress_rate_max : 1e-9;
+      wu[s + kRateOffset] = config_.progress_rate_max;
     }
   }
   const int m = constraints();

@@ -73,7 +73,6 @@ struct OcpData {
   Reference reference;
   std::shared_ptr<const perception::DistanceFieldSnapshot> field;  // null: no collision terms
   bool collision = true;
-  bool progress = true;  // false: taudot fixed at 0 (hold the reference where it is)
 };
 
 class OcpEvaluator {
