@@ -27,6 +27,7 @@ MpcConfig parseMpcConfig(const nlohmann::json& j) {
     c.weights.vel = w.nonNegative("vel");
     c.weights.accl = w.positive("accl");
     c.weights.prog = w.positive("prog");
+    c.weights.input = w.nonNegative("input");
   }
   {
     Reader b(r.at("collision"), r.pathOf("collision"));

@@ -16,6 +16,7 @@ struct CostWeights {
   double vel = 0.0;    // |qd_A|^2
   double accl = 0.1;   // |qdd_A|^2
   double prog = 0.2;   // (taudot - 1)^2
+  double input = 0.01; // |u - qd_A|^2: keeps every input's Hessian diagonal positive (see README)
 };
 
 struct IpoptSettings {

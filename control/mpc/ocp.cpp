@@ -82,7 +82,9 @@ int OcpEvaluator::jacobianNonZeros() const {
   return n_steps_ * (static_cast<int>(dynamics_pattern_.size()) + kNx + 3) + n_steps_ * 2 * kActuated;
 }
 
-int OcpEvaluator::hessianNonZeros() const { return n_steps_ * (36 + kJoints + kActuated) + n_steps_; }
+int OcpEvaluator::hessianNonZeros() const {
+  return n_steps_ * (36 + kJoints + kActuated) + n_steps_ * (1 + 2 * kActuated) + kActuated;
+}
 
 void OcpEvaluator::setData(const OcpData& data) {
   data_ = data;
@@ -159,7 +161,7 @@ void OcpEvaluator::evaluateValues(const double* w) {
       const Eigen::Map<const InputVectorD> u(w + stage(k) + kInputOffset);
       st.x_next = discreteStep(model_, x, u, ts);
       const double r = w[stage(k) + kRateOffset] - 1.0;
-      rate_cost_ += wt.prog * r * r;
+      rate_cost_ += wt.prog * r * r + wt.input * (u - x.segment<kActuated>(kQdA)).squaredNorm();
     }
     if (k == 0) continue;
     const double tau = w[stage(k) + kTauOffset];
@@ -245,7 +247,14 @@ void OcpEvaluator::gradient(const double* w, double* grad) {
   std::fill(grad, grad + variables(), 0.0);
   for (int k = 0; k <= n_steps_; ++k) {
     const int s = stage(k);
-    if (k < n_steps_) grad[s + kRateOffset] = 2 * wt.prog * (w[s + kRateOffset] - 1.0);
+    if (k < n_steps_) {
+      grad[s + kRateOffset] = 2 * wt.prog * (w[s + kRateOffset] - 1.0);
+      for (int j = 0; j < kActuated; ++j) {
+        const double d = w[s + kInputOffset + j] - w[s + kQdA + j];
+        grad[s + kInputOffset + j] += 2 * wt.input * d;
+        grad[s + kQdA + j] -= 2 * wt.input * d;
+      }
+    }
     if (k == 0) continue;
     const StageTerms& st = stages_[k];
     for (int j = 0; j < kActuated; ++j) {
@@ -316,7 +325,15 @@ void OcpEvaluator::hessianStructure(int* rows, int* cols) const {
     for (int j = 0; j < kJoints; ++j) rows[e] = cols[e] = s + kQdA + j, ++e;
     for (int j = 0; j < kActuated; ++j) rows[e] = cols[e] = s + kQddA + j, ++e;
   }
-  for (int k = 0; k < n_steps_; ++k) rows[e] = cols[e] = stage(k) + kRateOffset, ++e;
+  for (int k = 0; k < n_steps_; ++k) {
+    const int s = stage(k);
+    rows[e] = cols[e] = s + kRateOffset, ++e;
+    for (int j = 0; j < kActuated; ++j) rows[e] = cols[e] = s + kInputOffset + j, ++e;
+    for (int j = 0; j < kActuated; ++j) rows[e] = s + kInputOffset + j, cols[e] = s + kQdA + j, ++e;
+    if (k == 0) {
+      for (int j = 0; j < kActuated; ++j) rows[e] = cols[e] = s + kQdA + j, ++e;
+    }
+  }
 }
 
 void OcpEvaluator::hessianValues(const double* w, double factor, double* v) {
@@ -338,11 +355,19 @@ void OcpEvaluator::hessianValues(const double* w, double factor, double* v) {
     for (int a = 0; a < 8; ++a) {
       for (int b = 0; b <= a; ++b) v[e++] = factor * H(a, b);
     }
-    for (int j = 0; j < kActuated; ++j) v[e++] = factor * 2 * wt.vel;
+    // qd_A: the velocity term, and the input term of stage k (k < N) that couples it to u_k.
+    for (int j = 0; j < kActuated; ++j) v[e++] = factor * 2 * (wt.vel + (k < n_steps_ ? wt.input : 0.0));
     for (int j = 0; j < kPassive; ++j) v[e++] = factor * 2 * wt.damp;
     for (int j = 0; j < kActuated; ++j) v[e++] = factor * 2 * wt.accl;
   }
-  for (int k = 0; k < n_steps_; ++k) v[e++] = factor * 2 * wt.prog;
+  for (int k = 0; k < n_steps_; ++k) {
+    v[e++] = factor * 2 * wt.prog;
+    for (int j = 0; j < kActuated; ++j) v[e++] = factor * 2 * wt.input;
+    for (int j = 0; j < kActuated; ++j) v[e++] = -factor * 2 * wt.input;
+    if (k == 0) {
+      for (int j = 0; j < kActuated; ++j) v[e++] = factor * 2 * wt.input;  // on the fixed x_0 (dropped by the solver)
+    }
+  }
 }
 
 }  // namespace craneassist::mpc
