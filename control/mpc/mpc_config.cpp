@@ -35,6 +35,7 @@ MpcConfig parseMpcConfig(const nlohmann::json& j) {
     // The paper ties the weight to the margin, mu = k / eps: the barrier's slope at contact
     // (mu * eps) is then k whatever the margin.
     c.barrier_weight = b.positive("slope_at_contact") / c.margin;
+    c.softmin_sharpness = b.positive("softmin_sharpness");
   }
   c.progress_rate_max = r.positive("progress_rate_max");
   if (c.progress_rate_max < 1) config::fail(r.pathOf("progress_rate_max"), "must be >= 1 (1 follows the plan's timing)");

@@ -40,6 +40,7 @@ struct MpcConfig {
   CostWeights weights;
   double margin = 0.2;        // eps of the collision barrier, m
   double barrier_weight = 50; // mu, 1/m (mu = 10 / eps in the paper)
+  double softmin_sharpness = 50;  // beta of the soft-min over a link's spheres, 1/m
   double progress_rate_max = 1.5;  // upper bound of taudot (its lower bound is 0)
   double budget_ms = 70;      // wall-clock budget of one solve, overshoot included
   IpoptSettings ipopt;

@@ -300,18 +300,24 @@ struct MpcController::Impl {
   // prediction) gives the solver nothing that pushes it out. Such a start is replaced by
   // the same inputs up to a braking stage and neutral commands from there, with the
   // progress frozen: the latest braking stage whose rollout stays out of contact.
-  // Returns whether the start was changed.
-  bool repairStart(const MpcInput& in) {
+  // The same check guards the solution (the solver can leave the horizon in an obstacle
+  // it cannot see a way out of). Returns whether `w` was changed.
+  bool brakeBeforeContact(const MpcInput& in, std::vector<double>& w) {
     if (!(in.field && in.collision)) return false;
     const int N = config.steps;
-    std::vector<double>& w = start.w;
+    // Contact: a link deeper in than it is now (a crane that already touches, a gripper
+    // resting on a log pile, may move, and move out).
+    std::array<double, kLinks> allowed = ocp.linkDistances(in.x.head<kJoints>());
+    for (double& a : allowed) a = std::min(0.0, a) - 0.01;
     const auto contact = [&](const std::vector<double>& v, int& first) {
       StateVectorD x = in.x;
       for (int k = 0; k < N; ++k) {
         const int s = OcpEvaluator::stage(k);
         x = discreteStep(model, x, InputVectorD(Eigen::Map<const InputVectorD>(&v[s + kInputOffset])), config.step);
         const auto d = ocp.linkDistances(x.head<kJoints>());
-        if (*std::min_element(d.begin(), d.end()) < 0) {
+        bool deeper = false;
+        for (int l = 0; l < kLinks; ++l) deeper = deeper || d[l] < allowed[l];
+        if (deeper) {
           first = k + 1;
           return true;
         }
@@ -438,7 +444,7 @@ MpcSolution MpcController::solve(const MpcInput& in) {
     s.coldStart(in);
   }
   s.clipStart();
-  out.start_repaired = s.repairStart(in);
+  out.start_repaired = s.brakeBeforeContact(in, s.start.w);
   s.setWarmOptions(warm);
   s.tnlp->beginSolve(started, config_.budget_ms, warm);
   // The structure never changes: after the first solve Ipopt keeps its adapter and the
@@ -473,6 +479,10 @@ MpcSolution MpcController::solve(const MpcInput& in) {
     out.solve_ms = msBetween(started, Clock::now());
     return out;
   }
+  // The output is checked as the start was: a horizon that runs into contact on the field
+  // is not commanded; its braking version is (and the progress stops, so the navigator
+  // sees a blocked way).
+  out.braked = s.brakeBeforeContact(in, s.result.w);
   out.horizon = s.predict(in, s.result.w, out);
   out.u0 = out.horizon.inputs.front();
   if (!in.progress) {

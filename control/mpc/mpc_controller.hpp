@@ -62,6 +62,7 @@ struct MpcSolution {
   double solve_ms = 0;   // wall time of the whole solve() call
   double cost = 0;
   bool start_repaired = false;  // the warm start crossed an obstacle and was replaced by a braking one
+  bool braked = false;          // the solution's horizon ran into contact: its braking version was used
   std::string message;   // Ipopt's return status in words
 };
 

@@ -179,13 +179,27 @@ void OcpEvaluator::evaluateValues(const double* w) {
       std::array<Eigen::Vector3d, kMaxSpheresPerLink> grad;
       for (int link = 0; link < kLinks; ++link) {
         data_.field->distances(spheres.center[link].data(), spheres.count[link], d.data(), grad.data());
-        for (int j = 0; j < spheres.count[link]; ++j) {
-          const double sd = d[j] - spheres.radius[link][j];
-          if (sd < st.sd[link]) {
-            st.sd[link] = sd;
-            st.closest[link] = j;
-            st.field_gradient[link] = grad[j];
-          }
+        // sd = soft-min over the spheres: m - ln(sum_j exp(-beta (s_j - m))) / beta, m the
+        // hard minimum; never above it, smooth, and the spheres' weights are its gradient.
+        const int n = spheres.count[link];
+        double m = std::numeric_limits<double>::infinity();
+        for (int j = 0; j < n; ++j) m = std::min(m, d[j] - spheres.radius[link][j]);
+        const double beta = config_.softmin_sharpness;
+        double sum = 0;
+        for (int j = 0; j < n; ++j) {
+          d[j] = std::exp(-beta * (d[j] - spheres.radius[link][j] - m));  // now the weight, unnormalised
+          sum += d[j];
+        }
+        st.sd[link] = m - std::log(sum) / beta;
+        SphereWeights& sw = st.weights[link];
+        sw.count = 0;
+        for (int j = 0; j < n; ++j) {
+          const double weight = d[j] / sum;
+          if (weight < 1e-6) continue;
+          sw.index[sw.count] = j;
+          sw.weight[sw.count] = weight;
+          sw.gradient[sw.count] = grad[j];
+          ++sw.count;
         }
         const double violation = st.sd[link] - config_.margin;
         if (violation < 0) st.cost += 0.5 * config_.barrier_weight * violation * violation;
@@ -222,10 +236,14 @@ void OcpEvaluator::evaluateDerivatives(const double* w) {
     st.pump_gradient = pumpFlowSmooth<Pump>(model_, qa, qda).derivatives().transpose();
     for (int link = 0; link < kLinks; ++link) {
       if (!(st.sd[link] < config_.margin)) continue;
-      const SphereAnchor a = sphereAnchor(model_, link, st.closest[link]);
       const JointVectorD q = x.head<kJoints>();
-      const Eigen::Matrix<double, 6, kJoints> J = pointJacobian(model_, q, a.body, a.point);
-      st.sd_gradient[link] = J.topRows<3>().transpose() * st.field_gradient[link];
+      const SphereWeights& sw = st.weights[link];
+      st.sd_gradient[link].setZero();
+      for (int i = 0; i < sw.count; ++i) {
+        const SphereAnchor a = sphereAnchor(model_, link, sw.index[i]);
+        const Eigen::Matrix<double, 6, kJoints> J = pointJacobian(model_, q, a.body, a.point);
+        st.sd_gradient[link] += sw.weight[i] * (J.topRows<3>().transpose() * sw.gradient[i]);
+      }
     }
   }
   std::memcpy(derivatives_at_.data(), w, sizeof(double) * derivatives_at_.size());

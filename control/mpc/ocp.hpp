@@ -21,8 +21,10 @@
 // contact, mu eps, is 10 whatever the margin. It is finite everywhere, so the NLP always
 // has a solution, also from inside an obstacle.
 // sd_i = min over link i's spheres of EDF(centre) - radius (the paper's conservative
-// choice); its gradient is the field's gradient at the closest sphere through that
-// sphere's point Jacobian.
+// choice), taken as a soft-min (log-sum-exp with sharpness beta, never above the hard
+// minimum and at most ln(n)/beta below it) so that the closest sphere can change without
+// a kink; its gradient is the weighted sum of the spheres' field gradients through their
+// point Jacobians.
 // Hessian: Gauss-Newton on every least-squares term (exact for the quadratic terms, the
 // reference's first derivative in the tracking term) plus mu grad(sd) grad(sd)^T for an
 // active barrier; dynamics and pump-flow curvature are left out (see README: measured
@@ -111,6 +113,13 @@ class OcpEvaluator {
   const Timing& timing() const { return timing_; }
 
  private:
+  // The spheres that carry a link's soft-min distance: index, weight, field gradient.
+  struct SphereWeights {
+    int count = 0;
+    std::array<int, crane::kMaxSpheresPerLink> index{};
+    std::array<double, crane::kMaxSpheresPerLink> weight{};
+    std::array<Eigen::Vector3d, crane::kMaxSpheresPerLink> gradient;
+  };
   struct StageTerms {
     // Values.
     crane::StateVectorD x_next;                    // f(x_k, u_k), k < N
@@ -119,8 +128,7 @@ class OcpEvaluator {
     crane::ActuatedVectorD error = crane::ActuatedVectorD::Zero();  // q_A - q_A,d(tau)
     crane::ActuatedVectorD reference_rate = crane::ActuatedVectorD::Zero();
     std::array<double, crane::kLinks> sd{};
-    std::array<int, crane::kLinks> closest{};      // sphere index attaining sd
-    std::array<Eigen::Vector3d, crane::kLinks> field_gradient;
+    std::array<SphereWeights, crane::kLinks> weights;  // the soft-min's spheres and weights
     // Derivatives.
     Eigen::Matrix<double, kNx, kNx> A;
     Eigen::Matrix<double, kNx, kNu> B;
