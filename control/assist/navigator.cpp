@@ -223,13 +223,18 @@ CycleOutput Navigator::cycle(const CycleInput& in) {
   // Transitions.
   if (state_ == NavigatorState::kMoving) {
     const bool at_end = tau_ >= plan_->duration() - 1e-9;
-    if (at_end) {
-      const GripperPose g = gripperPose(model_, in.q);
-      if (goal_ && std::hypot(g.x - goal_->x, g.y - goal_->y, g.z - goal_->z) <= config_.reached_tolerance) {
-        state_ = NavigatorState::kReached;
-      }
+    const GripperPose g = gripperPose(model_, in.q);
+    const bool at_goal =
+        goal_ && std::hypot(g.x - goal_->x, g.y - goal_->y, g.z - goal_->z) <= config_.reached_tolerance;
+    // No way forward: the progress held near zero short of the plan's end, or the plan's
+    // end reached by tau while the crane stands short of the goal (held off by an obstacle).
+    const bool standing = in.qd.head<kActuated>().cwiseAbs().maxCoeff() < config_.stopped_velocity;
+    const bool no_way = at_end ? (!at_goal && standing)
+                               : (sol.usable && sol.progress_rate < config_.blocked_progress_rate);
+    if (at_end && at_goal) {
+      state_ = NavigatorState::kReached;
       blocked_for_ = 0;
-    } else if (sol.usable && sol.progress_rate < config_.blocked_progress_rate) {
+    } else if (no_way) {
       blocked_for_ += ts_;
       if (blocked_for_ >= config_.blocked_time_s - 1e-9) {
         blocked_for_ = 0;

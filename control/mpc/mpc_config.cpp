@@ -46,6 +46,7 @@ MpcConfig parseMpcConfig(const nlohmann::json& j) {
     c.ipopt.acceptable_tol = o.positive("acceptable_tol");
     c.ipopt.acceptable_iter = static_cast<int>(o.positive("acceptable_iter"));
     c.ipopt.max_iter = static_cast<int>(o.positive("max_iter"));
+    c.ipopt.max_iter_cold = static_cast<int>(o.positive("max_iter_cold"));
     c.ipopt.mu_init_warm = o.positive("mu_init_warm");
     c.ipopt.bound_push_warm = o.positive("bound_push_warm");
     c.ipopt.mu_strategy = o.string("mu_strategy");

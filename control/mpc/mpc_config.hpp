@@ -23,7 +23,8 @@ struct IpoptSettings {
   double tol = 1e-4;
   double acceptable_tol = 1e-2;
   int acceptable_iter = 2;
-  int max_iter = 40;
+  int max_iter = 6;        // per warm-started solve (a real-time iteration cap)
+  int max_iter_cold = 30;  // for a cold start (first solve, after a reset or a failure)
   double mu_init_warm = 1e-3;    // barrier parameter when warm started
   double bound_push_warm = 1e-6; // warm_start_bound_push / mult_bound_push
   std::string mu_strategy = "monotone";

@@ -205,6 +205,7 @@ struct MpcController::Impl {
 
   void setWarmOptions(bool warm) {
     Ipopt::OptionsList& o = *app->Options();
+    o.SetIntegerValue("max_iter", warm ? config.ipopt.max_iter : config.ipopt.max_iter_cold);
     if (warm) {
       o.SetStringValue("warm_start_init_point", "yes");
       o.SetNumericValue("warm_start_bound_push", config.ipopt.bound_push_warm);

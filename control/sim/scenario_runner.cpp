@@ -238,7 +238,7 @@ class TraceWriter {
     }
     for (int i = 0; i < kActuated; ++i) out_ << ",valve_" << kJointNames[i];
     out_ << ",force_x,force_y,force_z,sway_pitch_rest,sway_roll_rest,pump_flow";
-    out_ << ",state,progress,progress_rate,solve_ms";
+    out_ << ",clearance_boom,clearance_arm,clearance_gripper,state,progress,progress_rate,solve_ms";
     for (int k : kHorizonStages) {
       for (const char* axis : {"x", "y", "z"}) out_ << ",horizon" << k << "_gripper_" << axis;
     }
@@ -250,13 +250,14 @@ class TraceWriter {
   static constexpr std::array<int, 4> kHorizonStages = {10, 20, 30, 40};
 
   void row(double t, const Plant& plant, const Eigen::Vector3d& force, const PassiveVectorD& rest,
-           const assist::CycleOutput* cycle) {
+           const std::array<double, kLinks>& clearance, const assist::CycleOutput* cycle) {
     out_ << t;
     const StateVectorD& x = plant.state();
     for (int i = 0; i < 2 * kJoints; ++i) out_ << ',' << x[i];
     for (int i = 0; i < kActuated; ++i) out_ << ',' << plant.valvesApplied()[i];
     out_ << ',' << force.x() << ',' << force.y() << ',' << force.z() << ',' << rest[0] << ',' << rest[1] << ','
          << plant.pumpFlow();
+    for (double c : clearance) out_ << ',' << c;
     if (cycle) {
       const assist::NavigatorStatus& st = cycle->status;
       out_ << ',' << assist::toString(st.state) << ',' << st.progress << ',' << st.progress_rate << ','
@@ -388,7 +389,7 @@ ScenarioResult runScenario(const Scenario& s, const RunOptions& options) {
       next_plot += 0.05;
     }
     if (trace.enabled() && plant.time() >= next_trace - 1e-9) {
-      trace.row(plant.time(), plant, force, rest, nav_run ? &nav_run->last() : nullptr);
+      trace.row(plant.time(), plant, force, rest, c, nav_run ? &nav_run->last() : nullptr);
       next_trace += options.trace_period;
     }
   }
