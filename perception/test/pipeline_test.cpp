@@ -137,9 +137,9 @@ TEST(PerceptionPipeline, UnknownSpaceWithinReachIsAnObstacleUnderTheSaferPolicy)
   const crane::CraneModel& m = defaultCrane();
   PerceptionPipeline pipeline(m, testConfig(UnknownPolicy::kOccupiedWithinReach));
   SimulatedLidar lidar(m, lidarMount(m.lidar_mount), lidarConfig(testConfig()));
-  // in_view: seen past the boom's shadow (the boom hides the crane's own plane from a
-  // column-mounted sensor, which is why this policy is not the default).
-  const Eigen::Vector3d in_view(5.0, -2.0, 1.0), behind(-4.0, 0.0, 1.2);
+  // in_view: in front of the crane, beside the boom's plane (the sensor sits 0.6 m to the
+  // side of it); behind the crane is never seen, which is why this policy is not the default.
+  const Eigen::Vector3d in_view(4.0, 1.5, 0.8), behind(-4.0, 0.0, 1.2);
   EXPECT_EQ(pipeline.snapshot()->distance(in_view), 0.0);  // nothing observed yet
   double t = 0;
   scanFrames(pipeline, lidar, Scene{}, startPose(), t, 10);
