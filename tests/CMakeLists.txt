@@ -70,4 +70,6 @@ set_tests_properties(cli.scenario_plot_svg PROPERTIES PASS_REGULAR_EXPRESSION "(
 add_executable(paper_scenarios_test paper_scenarios_test.cpp)
 target_link_libraries(paper_scenarios_test PRIVATE crane_sim GTest::gtest_main)
 target_compile_definitions(paper_scenarios_test PRIVATE CRANEASSIST_SOURCE_DIR="${CRANEASSIST_ROOT}")
-gtest_discover_tests(paper_scenarios_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+# One at a time: the MPC's budget is wall-clock time, and two closed loops sharing the
+# two cores would each see a slower solver than the crane would.
+gtest_discover_tests(paper_scenarios_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE)

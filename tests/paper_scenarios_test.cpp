@@ -67,11 +67,31 @@ TEST(PaperScenarios, NarrowGapIsPassedWithoutContact) {
   EXPECT_GT(minClearance(r), 0.0);
 }
 
-TEST(PaperScenarios, CloseObstacleStopEndsWithoutContact) {
-  const ScenarioResult r = run("close_obstacle_stop");
-  EXPECT_FALSE(r.collided);
+TEST(PaperScenarios, SwayNearObstacleTouchesWithoutCollisionTermsAndNotWithThem) {
+  const ScenarioResult off = run("sway_near_obstacle_collision_off");
+  EXPECT_TRUE(off.collided);
+  const ScenarioResult on = run("sway_near_obstacle");
+  EXPECT_FALSE(on.collided);
+  EXPECT_GT(minClearance(on), 0.0);
+  ASSERT_TRUE(on.sway_settling_time.has_value());
+  EXPECT_LE(*on.sway_settling_time, 3.5);
+}
+
+TEST(PaperScenarios, CloseObstacleStopTouchesWithoutCollisionTermsAndStopsClearWithThem) {
+  // The goal lies 0.05 m from a box's face, approached head on: tracking it exactly with
+  // the plant's mismatch and the swinging gripper touches the box; with the collision
+  // terms the crane stops in front of it, the barrier's margin short of the goal.
+  const ScenarioResult off = run("close_obstacle_stop_collision_off");
+  EXPECT_TRUE(off.collided);
+  const ScenarioResult on = run("close_obstacle_stop");
+  EXPECT_FALSE(on.collided);
+  EXPECT_GT(minClearance(on), 0.0);
+}
+
+TEST(PaperScenarios, ReplanBypassMultipleReachesTheGoalPastThreeNewTrees) {
+  const ScenarioResult r = run("replan_bypass_multiple");
+  EXPECT_EQ(r.outcome, "reached");
   EXPECT_GT(minClearance(r), 0.0);
-  EXPECT_FALSE(r.stop_reason.has_value());
 }
 
 }  // namespace
