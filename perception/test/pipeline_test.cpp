@@ -99,7 +99,7 @@ void scanFrames(PerceptionPipeline& p, SimulatedLidar& lidar, const Scene& scene
   }
 }
 
-TEST(PerceptionPipeline, ABoxPlacedThenRemovedDisappearsFromOctoMapAndTheFieldWithinThreeScans) {
+TEST(PerceptionPipeline, ABoxPlacedThenRemovedDisappearsFromOctoMapAndTheFieldWithinFourScans) {
   const crane::CraneModel& m = defaultCrane();
   const PerceptionConfig config = testConfig();
   PerceptionPipeline pipeline(m, config);
@@ -125,8 +125,9 @@ TEST(PerceptionPipeline, ABoxPlacedThenRemovedDisappearsFromOctoMapAndTheFieldWi
   const int mapped = box_cells();
   EXPECT_GT(mapped, 100);  // the faces the sensor sees
 
-  scanFrames(pipeline, lidar, empty, q, t, 3);
-  // Within three scans: the box has left OctoMap (at most 5 % of its cells, where few rays
+  scanFrames(pipeline, lidar, empty, q, t, 4);
+  // Within four scans (two misses clear a cell at the upper clamp; not every cell is
+  // crossed by a ray in every scan): the box has left OctoMap (at most 5 % of its cells, where few rays
   // pass) and from the field (1.4 m above the ground, the point is clear of it).
   EXPECT_LE(box_cells(), mapped / 20) << box_cells() << " of " << mapped << " cells left";
   EXPECT_EQ(pipeline.occupancy().state(top), CellState::kFree);
