@@ -117,8 +117,8 @@ TEST(ScenarioRunner, ABoxThroughTheGripperIsACollisionOnTheTrueGeometry) {
   auto j = fileJson(shipped("sway_free_single_pull_mpc_off"));
   j["duration"] = 1.0;
   j.erase("disturbances");
-  // The default start's gripper hangs near x = 5.66, y = 0, z = 0.4.
-  j["scene"]["boxes"] = {{{"center", {5.66, 0.0, 0.5}}, {"size", {0.4, 0.4, 0.4}}}};
+  // The file's start puts the grapple centre at (5.5, 0, 2.0).
+  j["scene"]["boxes"] = {{{"center", {5.5, 0.0, 2.0}}, {"size", {0.4, 0.4, 0.4}}}};
   const ScenarioResult r = runJson(j);
   EXPECT_TRUE(r.collided);
   EXPECT_EQ(r.outcome, "collided");
