@@ -185,6 +185,28 @@ TEST(Navigator, ABlockedMoveReplansThenStopsWithBlockedByObstacle) {
   EXPECT_EQ(st.stop_reason->code, "blocked_by_obstacle");
 }
 
+TEST(Navigator, APlanEndingInsideANewObstacleEndsBlockedOnceTheCraneStandsShortOfTheGoal) {
+  // The goal itself is behind a wall (a truck parked on the drop point): the progress can
+  // run to the plan's end (the tracking error stays bounded), so only "at the end, standing,
+  // short of the goal" tells that there is no way forward.
+  JointVectorD wall_at = start();
+  wall_at[kSlew] = 0.5;
+  const Eigen::Vector3d p = tcpPosition(defaultCrane(), wall_at);
+  Loop loop(navigatorConfig(), {{Eigen::Vector3d(p.x(), p.y(), 2.0), Eigen::Vector3d(3.0, 0.4, 8.0), 0.5, 0.0}});
+  loop.nav.setGoal(poseAt(0.6));
+  NavigatorStatus st;
+  for (int i = 0; i < 200; ++i) {
+    const CycleOutput out = loop.step();
+    st = out.status;
+    if (out.plan_request) loop.nav.planAnswer({out.plan_request->id, true, slewPlan(0.6, 3.0), "", ""});
+  }
+  EXPECT_EQ(loop.requests.size(), 1u + navigatorConfig().replan_tries);
+  EXPECT_EQ(st.state, NavigatorState::kStopped);
+  ASSERT_TRUE(st.stop_reason);
+  EXPECT_EQ(st.stop_reason->code, "blocked_by_obstacle");
+  EXPECT_LT(loop.x[kSlew], 0.5);
+}
+
 TEST(Navigator, ConfigErrorsNameTheField) {
   nlohmann::json j = nlohmann::json::parse(R"({"map_stale_s": 1, "blocked_progress_rate": 0.1, "blocked_time_s": 1.5,
     "replan_tries": 2.5, "reached_tolerance": 0.1, "joint_limit_tolerance": 0.05, "stopped_velocity": 0.02})");
