@@ -13,11 +13,11 @@
 // Bounds: joint positions and accelerations of the actuated joints (k >= 1, widened to the
 // measured state where it lies outside, so the problem is always feasible), commanded
 // velocities within the valve's range, 0 <= taudot <= taudot_max.
-// Objective, stages k = 1..N on the state and k = 0..N-1 on taudot:
+// Objective, stages k = 1..N on the state and k = 0..N-1 on the inputs:
 //   w_track |q_A - q_A,d(tau)|^2 + w_damp |qd_P|^2 + w_vel |qd_A|^2 + w_accl |qdd_A|^2
-//   + w_prog (taudot - 1)^2 + sum_links B(sd_i(q)),
-// B(s) = mu/2 (s - eps)^2 for s < eps, else 0: the quadratic barrier with margin eps (the
-// quadratic branch of Gaertner et al.'s relaxed barrier). With mu = 10/eps its slope at
+//   + w_prog (taudot - 1)^2 + w_input |u - qd_A|^2 + sum_links B(sd_i(q)),
+// B(s) = mu/2 (s - eps)^2 for s < eps, else 0: a quadratic barrier with margin eps, as the
+// paper follows Gaertner et al. 2021. With mu = 10/eps its slope at
 // contact, mu eps, is 10 whatever the margin. It is finite everywhere, so the NLP always
 // has a solution, also from inside an obstacle.
 // sd_i = min over link i's spheres of EDF(centre) - radius (the paper's conservative
@@ -27,8 +27,8 @@
 // point Jacobians.
 // Hessian: Gauss-Newton on every least-squares term (exact for the quadratic terms, the
 // reference's first derivative in the tracking term) plus mu grad(sd) grad(sd)^T for an
-// active barrier; dynamics and pump-flow curvature are left out (see README: measured
-// against the exact Hessian, it needs the same iterations at a tenth of the cost).
+// active barrier; dynamics and pump-flow curvature are left out (no second derivatives
+// at all: see the README for what was measured against the alternatives).
 #pragma once
 
 #include <array>
