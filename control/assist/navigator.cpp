@@ -97,7 +97,7 @@ ActuatedVectorD Navigator::brakingTarget(const StateVectorD& x) const {
   return q;
 }
 
-ActuatedVectorD Navigator::fallbackCommand(const StateVectorD& x) {
+ActuatedVectorD Navigator::fallbackCommand() {
   if (fallback_index_ < last_good_inputs_.size()) return last_good_inputs_[fallback_index_++];
   // Braking profile: the commanded velocity ramps to zero at the acceleration limits.
   ActuatedVectorD u;
@@ -106,7 +106,6 @@ ActuatedVectorD Navigator::fallbackCommand(const StateVectorD& x) {
     const double dv = model_.limits[j].max_acceleration * ts_;
     u[j] = std::abs(v) <= dv ? 0.0 : v - std::copysign(dv, v);
   }
-  (void)x;
   return u;
 }
 
@@ -213,7 +212,7 @@ CycleOutput Navigator::cycle(const CycleInput& in) {
     fallback_index_ = 1;
     if (follow) tau_ = std::min(tau_ + ts_ * sol.progress_rate, plan_->duration());
   } else {
-    out.command = fallbackCommand(x);
+    out.command = fallbackCommand();
     out.status.fallback = true;
     if (state_ == NavigatorState::kMoving || state_ == NavigatorState::kPlanning) {
       beginStop("solver_failure", "(" + sol.message + ")", x);

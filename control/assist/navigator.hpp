@@ -107,7 +107,7 @@ class Navigator {
  private:
   void beginStop(const std::string& code, const std::string& detail, const crane::StateVectorD& x);
   crane::ActuatedVectorD brakingTarget(const crane::StateVectorD& x) const;
-  crane::ActuatedVectorD fallbackCommand(const crane::StateVectorD& x);
+  crane::ActuatedVectorD fallbackCommand();
 
   const crane::CraneModel& model_;
   NavigatorConfig config_;

@@ -52,10 +52,9 @@ class CraneTnlp final : public Ipopt::TNLP {
  public:
   CraneTnlp(OcpEvaluator& ocp, PrimalDual& start, PrimalDual& result) : ocp_(ocp), start_(start), result_(result) {}
 
-  void beginSolve(Clock::time_point started, double budget_ms, bool warm) {
+  void beginSolve(Clock::time_point started, double budget_ms) {
     started_ = started;
     budget_ms_ = budget_ms;
-    warm_ = warm;
     last_iteration_ = started;
     longest_iteration_ms_ = 0;
     iterations_ = 0;
@@ -160,7 +159,6 @@ class CraneTnlp final : public Ipopt::TNLP {
   PrimalDual& result_;
   Clock::time_point started_, last_iteration_;
   double budget_ms_ = 70;
-  bool warm_ = false;
   double longest_iteration_ms_ = 0;
   int iterations_ = 0;
   bool stopped_by_budget_ = false;
@@ -177,6 +175,11 @@ bool allFinite(const std::vector<double>& v) {
 struct MpcController::Impl {
   Impl(const CraneModel& m, const MpcConfig& c) : model(m), config(c), ocp(m, c) {
     start.resize(ocp.variables(), ocp.constraints());
+    w_lower.resize(ocp.variables());
+    w_upper.resize(ocp.variables());
+    g_lower.resize(ocp.constraints());
+    g_upper.resize(ocp.constraints());
+    trial_w.resize(ocp.variables());
     result = start;
     previous = start;
     tnlp = new CraneTnlp(ocp, start, result);
@@ -329,7 +332,7 @@ struct MpcController::Impl {
     if (!contact(w, first)) return false;
     // Contact already within the first stage means the crane is at (or in) an obstacle:
     // braking at once is all that can be offered.
-    std::vector<double> trial = w;
+    std::vector<double>& trial = trial_w;  // sized once: no allocation per cycle
     for (int brake = first - 1; brake >= 0; --brake) {
       trial = w;
       for (int k = brake; k < N; ++k) {
@@ -357,9 +360,8 @@ struct MpcController::Impl {
 
   // Clip the start into the bounds (a shifted point may sit just outside widened ones).
   void clipStart() {
-    std::vector<double> wl(ocp.variables()), wu(ocp.variables()), gl(ocp.constraints()), gu(ocp.constraints());
-    ocp.bounds(wl.data(), wu.data(), gl.data(), gu.data());
-    for (int i = 0; i < ocp.variables(); ++i) start.w[i] = std::clamp(start.w[i], wl[i], wu[i]);
+    ocp.bounds(w_lower.data(), w_upper.data(), g_lower.data(), g_upper.data());
+    for (int i = 0; i < ocp.variables(); ++i) start.w[i] = std::clamp(start.w[i], w_lower[i], w_upper[i]);
   }
 
   Prediction predict(const MpcInput& in, const std::vector<double>& w, MpcSolution& out) {
@@ -400,6 +402,8 @@ struct MpcController::Impl {
   MpcConfig config;
   OcpEvaluator ocp;
   PrimalDual start, result, previous;
+  // Work buffers, sized once (the control path allocates nothing of its own per cycle).
+  std::vector<double> w_lower, w_upper, g_lower, g_upper, trial_w;
   bool have_previous = false;
   bool optimized_once = false;
   double previous_tau1 = 0;
@@ -447,7 +451,7 @@ MpcSolution MpcController::solve(const MpcInput& in) {
   s.clipStart();
   out.start_repaired = s.brakeBeforeContact(in, s.start.w);
   s.setWarmOptions(warm);
-  s.tnlp->beginSolve(started, config_.budget_ms, warm);
+  s.tnlp->beginSolve(started, config_.budget_ms);
   // The structure never changes: after the first solve Ipopt keeps its adapter and the
   // linear solver's symbolic analysis (ReOptimizeTNLP).
   const Ipopt::ApplicationReturnStatus status = s.optimized_once

@@ -11,6 +11,7 @@
 #include "control/crane/hydraulics.hpp"
 #include "control/crane/kinematics.hpp"
 #include "perception/distance_field_snapshot.hpp"
+#include "perception/stopwatch.hpp"
 
 namespace craneassist::mpc {
 
@@ -24,10 +25,6 @@ constexpr int kQp = kActuated;      // q_P
 constexpr int kQdA = kJoints;       // qd_A
 constexpr int kQdP = kJoints + kActuated;
 constexpr int kQddA = 2 * kJoints;  // qdd_A
-
-double msSince(std::chrono::steady_clock::time_point t0) {
-  return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
-}
 
 // (q_A, tau) -> local index 0..7 of the dense Hessian block; the global order is monotone.
 constexpr std::array<int, 8> kBlockIndex = {0, 1, 2, 3, 4, 5, 6, kTauOffset};
@@ -209,7 +206,7 @@ void OcpEvaluator::evaluateValues(const double* w) {
   std::memcpy(values_at_.data(), w, sizeof(double) * values_at_.size());
   values_valid_ = true;
   derivatives_valid_ = derivatives_valid_ && sameAs(w, derivatives_at_);
-  timing_.values_ms += msSince(t0);
+  timing_.values_ms += perception::msSince(t0);
   ++timing_.value_evaluations;
 }
 
@@ -248,7 +245,7 @@ void OcpEvaluator::evaluateDerivatives(const double* w) {
   }
   std::memcpy(derivatives_at_.data(), w, sizeof(double) * derivatives_at_.size());
   derivatives_valid_ = true;
-  timing_.derivatives_ms += msSince(t0);
+  timing_.derivatives_ms += perception::msSince(t0);
   ++timing_.derivative_evaluations;
 }
 

@@ -17,6 +17,7 @@
 #include "control/sim/svg_plot.hpp"
 #include "perception/perception_pipeline.hpp"
 #include "perception/scene.hpp"
+#include "perception/stopwatch.hpp"
 #include "planning/vpsto_planner.hpp"
 #include "control/assist/navigator.hpp"
 #include "control/mpc/mpc_config.hpp"
@@ -217,15 +218,6 @@ class NavigatedRun {
   int budget_stops_ = 0, failures_ = 0, plans_ = 0;
 };
 
-double percentile(std::vector<double> v, double p) {
-  if (v.empty()) return 0;
-  std::sort(v.begin(), v.end());
-  const double pos = p * static_cast<double>(v.size() - 1);
-  const std::size_t i = static_cast<std::size_t>(pos);
-  const double f = pos - static_cast<double>(i);
-  return i + 1 < v.size() ? v[i] * (1 - f) + v[i + 1] * f : v[i];
-}
-
 class TraceWriter {
  public:
   explicit TraceWriter(const std::string& path) {
@@ -409,9 +401,9 @@ ScenarioResult runScenario(const Scenario& s, const RunOptions& options) {
       }
     }
     MpcFigures f;
-    f.solve_ms_p50 = percentile(nav_run->solveTimes(), 0.5);
-    f.solve_ms_p99 = percentile(nav_run->solveTimes(), 0.99);
-    f.solve_ms_max = percentile(nav_run->solveTimes(), 1.0);
+    f.solve_ms_p50 = perception::percentile(nav_run->solveTimes(), 0.5);
+    f.solve_ms_p99 = perception::percentile(nav_run->solveTimes(), 0.99);
+    f.solve_ms_max = perception::percentile(nav_run->solveTimes(), 1.0);
     f.cycles = static_cast<int>(nav_run->solveTimes().size());
     f.budget_overruns = static_cast<int>(std::count_if(nav_run->solveTimes().begin(), nav_run->solveTimes().end(),
                                                        [&](double ms) { return ms > mpc_budget_ms; }));

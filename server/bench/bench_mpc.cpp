@@ -10,6 +10,7 @@
 #include "control/sim/scenario_file.hpp"
 #include "control/sim/scenario_runner.hpp"
 #include "perception/scene_raster.hpp"
+#include "perception/stopwatch.hpp"
 
 namespace craneassist::bench {
 
@@ -17,15 +18,6 @@ using namespace craneassist::crane;
 namespace fs = std::filesystem;
 
 namespace {
-
-double percentileOf(std::vector<double> v, double p) {
-  if (v.empty()) return 0;
-  std::sort(v.begin(), v.end());
-  const double pos = p * static_cast<double>(v.size() - 1);
-  const std::size_t i = static_cast<std::size_t>(pos);
-  const double f = pos - static_cast<double>(i);
-  return i + 1 < v.size() ? v[i] * (1 - f) + v[i + 1] * f : v[i];
-}
 
 // Closed loop: a slew into a wall (the MPC stops in front of it), each cycle's budgeted
 // solve against a converged solve of the very same problem by a second controller that
@@ -74,10 +66,10 @@ void costGap(const CraneModel& m, const mpc::MpcConfig& config, Report& report) 
     x = discreteStep(m, x, a.u0, config.step);
     tau += config.step * a.progress_rate;
   }
-  report.add("mpc_cost_gap_median", percentileOf(gaps, 0.5),
+  report.add("mpc_cost_gap_median", perception::percentile(gaps, 0.5),
              "budgeted vs converged objective, relative, median over a stop in front of a wall");
-  report.add("mpc_cost_gap_max", percentileOf(gaps, 1.0), "... worst cycle");
-  report.add("mpc_converged_solve_ms_p50", percentileOf(converged_ms, 0.5),
+  report.add("mpc_cost_gap_max", perception::percentile(gaps, 1.0), "... worst cycle");
+  report.add("mpc_converged_solve_ms_p50", perception::percentile(converged_ms, 0.5),
              "a cold solve to tol 1e-6 without budget or iteration cap, for comparison");
 }
 
@@ -108,9 +100,9 @@ Report benchMpc(const CraneModel& model, const std::string& config_dir, const st
     failures += r.mpc->failures;
     iterations += r.mpc->iterations_mean * r.mpc->cycles;
   }
-  report.add("mpc_solve_ms_p50", percentileOf(all, 0.5), "every cycle of the shipped MPC scenarios");
-  report.add("mpc_solve_ms_p99", percentileOf(all, 0.99), "");
-  report.add("mpc_solve_ms_max", percentileOf(all, 1.0), "overshoot of the budget included");
+  report.add("mpc_solve_ms_p50", perception::percentile(all, 0.5), "every cycle of the shipped MPC scenarios");
+  report.add("mpc_solve_ms_p99", perception::percentile(all, 0.99), "");
+  report.add("mpc_solve_ms_max", perception::percentile(all, 1.0), "overshoot of the budget included");
   report.add("mpc_cycles", static_cast<double>(all.size()), "over " + std::to_string(scenarios) + " scenarios");
   report.add("mpc_budget_overruns", overruns, "solves that ended past the budget");
   report.add("mpc_budget_stops", budget_stops, "solves the budget stopped early (iterate used)");
