@@ -31,5 +31,26 @@ add_subdirectory(planning)
 add_subdirectory(control/mpc)
 add_subdirectory(control/assist)
 add_subdirectory(control/sim)
+add_subdirectory(protocol)
 add_subdirectory(server)
 add_subdirectory(tests)
+
+# Installation (an integrator's `cmake --install build`): the executable, the shipped
+# configs, scenes, scenarios, web files and protocol schemas under share/craneassist/
+# (where `craneassist` looks when it is not run from a checkout), the systemd unit.
+include(GNUInstallDirs)
+set(CRANEASSIST_SHARE ${CMAKE_INSTALL_DATADIR}/craneassist)
+install(DIRECTORY deploy/config/ DESTINATION ${CRANEASSIST_SHARE}/config)
+install(DIRECTORY deploy/scenes/ DESTINATION ${CRANEASSIST_SHARE}/scenes)
+install(DIRECTORY deploy/scenarios/ DESTINATION ${CRANEASSIST_SHARE}/scenarios)
+install(DIRECTORY web/ DESTINATION ${CRANEASSIST_SHARE}/web
+        PATTERN node_modules EXCLUDE PATTERN "*.md" EXCLUDE PATTERN test EXCLUDE)
+install(FILES README.md DESTINATION ${CMAKE_INSTALL_DOCDIR})
+install(FILES deploy/craneassist.service DESTINATION lib/systemd/system)
+# In the installed tree the web files sit beside config/, not two folders up.
+install(CODE "
+  set(f \"\$ENV{DESTDIR}\${CMAKE_INSTALL_PREFIX}/${CRANEASSIST_SHARE}/config/server.json\")
+  file(READ \"\${f}\" text)
+  string(REPLACE \"\\\"web_root\\\": \\\"../../web\\\"\" \"\\\"web_root\\\": \\\"../web\\\"\" text \"\${text}\")
+  file(WRITE \"\${f}\" \"\${text}\")
+")

@@ -1,11 +1,10 @@
 #!/usr/bin/env bash
-# Installs what is missing, builds, and runs the main job on the simulated crane.
-# Until the server lands (issue 6) the main job is the paper's first experiment: the
-# uncontrolled crane swinging after a rope pull, printed as a result JSON, with a trace.
+# Installs what is missing, builds, and runs the service on the simulated crane:
+# http://127.0.0.1:8080/ (web files), ws://127.0.0.1:8080/ws (protocol/README.md).
+# Extra arguments go to `craneassist serve` (e.g. --port 9000, --scene FILE).
+# Ctrl-C brings the crane to rest and stops the service.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 deploy/install-deps.sh
 deploy/build.sh
-mkdir -p artifacts
-exec build/server/craneassist scenario deploy/scenarios/sway_free_single_pull.json \
-  --trace artifacts/sway_free_single_pull.csv "$@"
+exec build/server/craneassist serve --sim "$@"

@@ -323,7 +323,9 @@ PlanResult planToConfiguration(const crane::CraneModel& m, const DistanceSource&
   if (best_via.empty()) {
     r.error = PlanError::kNoCollisionFreePath;
     r.message = "no collision-free path found within " + std::to_string(o.time_budget) +
-                " s (best candidate: collision penalty " + std::to_string(best_infeasible.collision) + ")";
+                " s (best candidate: collision penalty " + std::to_string(best_infeasible.collision) +
+                ", joint-limit penalty " + std::to_string(best_infeasible.joint_limits) + ", " +
+                std::to_string(r.evaluations) + " candidates evaluated)";
     r.planning_time = secondsSince(t0);
     return r;
   }

@@ -2,8 +2,19 @@ add_library(craneassist_bench bench/bench_model.cpp bench/bench_edf.cpp bench/be
 target_link_libraries(craneassist_bench PUBLIC crane_model perception planning planning_ompl mpc crane_sim)
 target_include_directories(craneassist_bench PRIVATE ${DYNAMICEDT3D_INCLUDE_DIRS} ${OCTOMAP_INCLUDE_DIRS})
 target_link_libraries(craneassist_bench PRIVATE ${DYNAMICEDT3D_LIBRARIES} ${OCTOMAP_LIBRARIES})
+add_library(craneassist_bench_server bench/bench_server.cpp)
+target_link_libraries(craneassist_bench_server PUBLIC craneassist_server)
 
-add_executable(craneassist main.cpp paths.cpp edf_command.cpp plan_command.cpp)
+# The service: backends, workers, control loop, network. Beast is included only by
+# ws_server.cpp (compile time).
+add_library(craneassist_server
+  log.cpp server_config.cpp paths.cpp sim_backend.cpp crane_backend.cpp planner_worker.cpp perception_worker.cpp
+  control_loop.cpp ws_server.cpp service.cpp)
+target_link_libraries(craneassist_server PUBLIC protocol assist crane_sim perception planning mpc Boost::system Threads::Threads)
+target_compile_definitions(craneassist_server PRIVATE CRANEASSIST_VERSION="${PROJECT_VERSION}"
+                                                      CRANEASSIST_SOURCE_DIR="${CRANEASSIST_ROOT}")
+
+add_executable(craneassist main.cpp edf_command.cpp plan_command.cpp)
 target_compile_definitions(craneassist PRIVATE CRANEASSIST_SOURCE_DIR="${CRANEASSIST_ROOT}")
-target_link_libraries(craneassist PRIVATE crane_sim perception planning craneassist_bench CLI11::CLI11)
+target_link_libraries(craneassist PRIVATE craneassist_server crane_sim perception planning craneassist_bench craneassist_bench_server CLI11::CLI11)
 install(TARGETS craneassist RUNTIME DESTINATION bin)

@@ -17,9 +17,11 @@
 #include "server/bench/bench_model.hpp"
 #include "server/bench/bench_mpc.hpp"
 #include "server/bench/bench_plan.hpp"
+#include "server/bench/bench_server.hpp"
 #include "server/edf_command.hpp"
 #include "server/plan_command.hpp"
 #include "server/paths.hpp"
+#include "server/service.hpp"
 
 namespace {
 
@@ -54,8 +56,14 @@ void printReport(const bench::Report& report, bool json) {
   }
 }
 
+struct ServerBenchOptions {
+  int viewers = 100;
+  double seconds = 30;
+  int realtime_priority = -1;  // -1: the config's
+};
+
 int runBenchCommand(const std::string& name, bool json, const std::string& crane_file,
-                    const std::string& perception_file) {
+                    const std::string& perception_file, const ServerBenchOptions& server_options) {
   const crane::CraneModel model = crane::loadCraneModel(crane_file);
   bench::Report report;
   if (name == "model" || name == "all") {
@@ -75,6 +83,18 @@ int runBenchCommand(const std::string& name, bool json, const std::string& crane
     std::fprintf(stderr, "craneassist bench: mpc (every cycle of the shipped MPC scenarios; cost gap) ...\n");
     report.append(bench::benchMpc(model, std::filesystem::path(crane_file).parent_path().string(),
                                   server::findDataFile("scenarios")));
+  }
+  if (name == "server" || name == "all") {
+    std::fprintf(stderr, "craneassist bench: server (simulated crane, %d viewers + one operator on loopback) ...\n",
+                 server_options.viewers);
+    const std::string config = server::findDataFile("config/server.json");
+    server::ServeOptions serve_defaults;
+    serve_defaults.config_file = config;
+    const server::ServerConfig c = server::resolveServeConfig(serve_defaults);
+    report.append(bench::benchServer(config, server::findDataFile("scenes/yard_open.json"), server_options.viewers,
+                                     server_options.seconds,
+                                     server_options.realtime_priority >= 0 ? server_options.realtime_priority
+                                                                           : c.realtime_priority));
   }
   printReport(report, json);
   return 0;
@@ -98,7 +118,15 @@ int main(int argc, char** argv) {
   std::string perception_file = server::findDataFile("config/perception.json");
   bool bench_json = false;
   CLI::App* bench = app.add_subcommand("bench", "Run the benchmarks: a human table, or --json for a flat object");
-  bench->add_option("name", bench_name, "Which benchmark")->check(CLI::IsMember({"model", "edf", "plan", "mpc", "all"}));
+  bench->add_option("name", bench_name, "Which benchmark")
+      ->check(CLI::IsMember({"model", "edf", "plan", "mpc", "server", "all"}));
+  ServerBenchOptions server_bench;
+  bench->add_option("--viewers", server_bench.viewers, "server: viewer connections (default 100)")->check(CLI::Range(0, 2000));
+  bench->add_option("--seconds", server_bench.seconds, "server: length of the loaded phase, s (default 30)")
+      ->check(CLI::Range(4.0, 3600.0));
+  bench->add_option("--realtime-priority", server_bench.realtime_priority,
+                    "server: SCHED_FIFO priority of the control thread (0 off; default: the config's)")
+      ->check(CLI::Range(0, 99));
   bench->add_flag("--json", bench_json, "Print one flat JSON object, figure name -> number");
   bench->add_option("--crane", crane_file, "Crane description")->check(CLI::ExistingFile);
   bench->add_option("--perception", perception_file, "Perception settings")->check(CLI::ExistingFile);
@@ -132,6 +160,21 @@ int main(int argc, char** argv) {
   plan->add_option("--crane", plan_command.crane_file, "Crane description")->check(CLI::ExistingFile);
   plan->add_option("--perception", plan_command.perception_file, "Map settings")->check(CLI::ExistingFile);
 
+  server::ServeOptions serve_options;
+  int serve_port = -1;
+  std::string serve_log_level;
+  CLI::App* serve = app.add_subcommand(
+      "serve", "Run the assist service: control loop, perception, planner and the WebSocket API (until SIGINT/SIGTERM)");
+  serve->add_option("--config", serve_options.config_file, "Server settings (default: the shipped deploy/config/server.json)")
+      ->check(CLI::ExistingFile);
+  serve->add_flag("--sim", serve_options.sim, "Run on the simulated crane (plant + simulated LiDAR in real time)");
+  serve->add_option("--scene", serve_options.scene_file, "Simulated yard (scene file); overrides the config's")
+      ->check(CLI::ExistingFile);
+  serve->add_option("--port", serve_port, "TCP port (0: any free port); overrides the config's")
+      ->check(CLI::Range(0, 65535));
+  serve->add_option("--log-level", serve_log_level, "debug, info, warning or error; overrides the config's")
+      ->check(CLI::IsMember({"debug", "info", "warning", "error"}));
+
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -140,9 +183,14 @@ int main(int argc, char** argv) {
   const std::string command = app.get_subcommands().front()->get_name();
   try {
     if (*scenario) return runScenarioCommand(scenario_file, trace_file, plot_file);
-    if (*bench) return runBenchCommand(bench_name, bench_json, crane_file, perception_file);
+    if (*bench) return runBenchCommand(bench_name, bench_json, crane_file, perception_file, server_bench);
     if (*edf) return server::runEdfCommand(edf_command);
     if (*plan) return server::runPlanCommand(plan_command);
+    if (*serve) {
+      if (serve_port >= 0) serve_options.port = serve_port;
+      if (!serve_log_level.empty()) serve_options.log_level = serve_log_level;
+      return server::runServeCommand(serve_options);
+    }
   } catch (const std::exception& e) {
     std::fprintf(stderr, "craneassist %s: error: %s\n", command.c_str(), e.what());
     return 2;

@@ -40,6 +40,7 @@ StopReason stopReason(const std::string& code, const std::string& detail) {
       {"solver_failure", "The motion controller found no safe command and braked."},
       {"joint_limit", "A joint is beyond its limit."},
       {"emergency_stop", "Emergency stop."},
+      {"service_shutdown", "The assist service is shutting down."},
   };
   const auto it = texts.find(code);
   StopReason r{code, it != texts.end() ? it->second : "Stopped."};
@@ -82,7 +83,15 @@ void Navigator::setGoal(const GripperPose& goal) {
   reason_.reset();
 }
 
-void Navigator::operatorStop() { pending_stop_ = true; }
+void Navigator::requestStop(const std::string& code, const std::string& detail) {
+  pending_stop_ = StopReason{code, detail};
+}
+
+bool Navigator::resume() {
+  if (!goal_ || (state_ != NavigatorState::kStopped && state_ != NavigatorState::kStopping)) return false;
+  setGoal(*goal_);
+  return true;
+}
 
 void Navigator::planAnswer(const PlanAnswer& answer) { answer_ = answer; }
 
@@ -138,8 +147,9 @@ CycleOutput Navigator::cycle(const CycleInput& in) {
   // Supervisor.
   const bool active = state_ == NavigatorState::kMoving || state_ == NavigatorState::kPlanning;
   if (pending_stop_) {
-    pending_stop_ = false;
-    if (state_ != NavigatorState::kStopped && state_ != NavigatorState::kIdle) beginStop("operator_stop", "", x);
+    const StopReason stop = *pending_stop_;
+    pending_stop_.reset();
+    if (state_ != NavigatorState::kStopped && state_ != NavigatorState::kIdle) beginStop(stop.code, stop.text, x);
   }
   if (active) {
     if (!in.field || in.time - in.field->stamp() > config_.map_stale_s) {

@@ -98,7 +98,15 @@ class Navigator {
 
   // The operator's goal: a plan is requested at the next cycle.
   void setGoal(const crane::GripperPose& goal);
-  void operatorStop();
+  void operatorStop() { requestStop("operator_stop"); }
+  // A stop with one of DESIGN.md's codes (the host's watchdogs: operator_link_lost,
+  // joint_feedback_stale, service_shutdown, ...), taken at the next cycle; ignored when
+  // there is nothing to stop (idle, or already stopped).
+  void requestStop(const std::string& code, const std::string& detail = "");
+  // After a stop: plan again from where the crane stands to the same goal. False when
+  // there is no goal or the crane is not stopped or stopping.
+  bool resume();
+  const std::optional<crane::GripperPose>& goal() const { return goal_; }
   void planAnswer(const PlanAnswer& answer);
 
   CycleOutput cycle(const CycleInput& in);
@@ -118,7 +126,7 @@ class Navigator {
   std::optional<StopReason> reason_;
   std::optional<crane::GripperPose> goal_;
   bool want_plan_ = false;
-  bool pending_stop_ = false;
+  std::optional<StopReason> pending_stop_;
   bool replan_ = false;
   std::uint64_t next_request_ = 1, awaited_ = 0;
   std::optional<PlanAnswer> answer_;

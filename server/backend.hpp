@@ -1,0 +1,49 @@
+// What the service drives: a crane, simulated or real. The control loop reads joint
+// feedback and sends commanded joint velocities; the perception thread waits for scans.
+// Implementations: SimBackend (plant + simulated LiDAR in real time, the scenario
+// runner's code) and CraneBackend (the machine: CAN joints and valves, point clouds).
+//
+// Thread contract: joints() and command() are called from the control thread,
+// nextScan() from the perception thread, the rest from any thread; every method is
+// safe against the others. None blocks for longer than its argument says.
+#pragma once
+
+#include <array>
+#include <optional>
+#include <string>
+
+#include "control/crane/parameters.hpp"
+#include "control/crane/types.hpp"
+#include "perception/point_cloud.hpp"
+#include "server/clock.hpp"
+
+namespace craneassist::server {
+
+struct JointFeedback {
+  double stamp = -1;  // s on the service clock; < 0: never received
+  crane::JointVectorD q = crane::JointVectorD::Zero();
+  crane::JointVectorD qd = crane::JointVectorD::Zero();
+};
+
+class Backend {
+ public:
+  virtual ~Backend() = default;
+  virtual std::string kind() const = 0;  // "sim" | "crane"
+  virtual const crane::CraneModel& model() const = 0;
+  // Starts the backend's own threads (stamps are on serviceTime()).
+  virtual void start() = 0;
+  virtual void stop() = 0;
+
+  virtual JointFeedback joints() = 0;
+  // Commanded velocities for the actuated joints (through the valve map); held until the
+  // next call. neutral() puts every valve to neutral (the crane holds where it is).
+  virtual void command(const crane::ActuatedVectorD& velocities) = 0;
+  virtual void neutral() = 0;
+
+  // The next scan, waiting at most timeout_s; empty on timeout or after stop().
+  virtual std::optional<perception::PointCloud> nextScan(double timeout_s) = 0;
+  // The ground height the planner's inverse kinematics keeps the gripper above.
+  virtual double groundZ() const = 0;
+};
+
+}  // namespace craneassist::server

@@ -1,0 +1,289 @@
+#include "server/bench/bench_server.hpp"
+
+#include <atomic>
+#include <chrono>
+#include <algorithm>
+#include <cstdio>
+#include <deque>
+#include <map>
+#include <fstream>
+#include <memory>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include <boost/asio/connect.hpp>
+#include <boost/asio/ip/tcp.hpp>
+#include <boost/asio/steady_timer.hpp>
+#include <boost/asio/strand.hpp>
+#include <boost/asio/post.hpp>
+#include <boost/beast/core.hpp>
+#include <boost/beast/websocket.hpp>
+#include <nlohmann/json.hpp>
+
+#include "perception/stopwatch.hpp"
+#include "server/control_loop.hpp"
+#include "server/service.hpp"
+
+namespace craneassist::bench {
+
+namespace beast = boost::beast;
+namespace websocket = beast::websocket;
+namespace net = boost::asio;
+using tcp = net::ip::tcp;
+using Clock = std::chrono::steady_clock;
+
+namespace {
+
+double rssMiB() {
+  std::ifstream in("/proc/self/status");
+  std::string key;
+  while (in >> key) {
+    if (key == "VmRSS:") {
+      double kb = 0;
+      in >> kb;
+      return kb / 1024.0;
+    }
+    std::string rest;
+    std::getline(in, rest);
+  }
+  return 0;
+}
+
+// One benchmark client: connects, says hello, subscribes, counts what arrives. The
+// operator also sends heartbeats and goals and times each goal's ack.
+class Client : public std::enable_shared_from_this<Client> {
+ public:
+  Client(net::io_context& ioc, int port, std::string hello, std::string subscribe, bool op)
+      : ws_(net::make_strand(ioc)), timer_(ws_.get_executor()), port_(port), hello_(std::move(hello)),
+        subscribe_(std::move(subscribe)), operator_(op) {}
+
+  void start() {
+    beast::get_lowest_layer(ws_).async_connect(tcp::endpoint(net::ip::make_address("127.0.0.1"), port_),
+                                               [self = shared_from_this()](beast::error_code ec) {
+                                                 if (ec) return self->fail("connect", ec);
+                                                 self->ws_.async_handshake("127.0.0.1", "/ws",
+                                                                           [self](beast::error_code ec2) {
+                                                                             if (ec2) return self->fail("handshake", ec2);
+                                                                             self->opened();
+                                                                           });
+                                               });
+  }
+
+  void sendGoal(const std::string& id, double x, double y, double z) {
+    nlohmann::json g = {{"type", "goal"}, {"id", id}, {"pose", {{"x", x}, {"y", y}, {"z", z}, {"yaw", 0.0}}}};
+    pending_[id] = Clock::now();
+    send(g.dump());
+  }
+  void close() {
+    closing_ = true;
+    net::post(ws_.get_executor(), [self = shared_from_this()] {
+      self->timer_.cancel();
+      beast::get_lowest_layer(self->ws_).close();
+    });
+  }
+
+  std::atomic<long> status_count{0};
+  std::atomic<long> frames{0};
+  std::atomic<long> bytes{0};
+  std::vector<double> ack_ms;       // io thread only until the run ends
+  std::vector<double> status_times; // io thread only: arrival times of status frames
+  bool failed = false;
+  std::string failure;
+
+ private:
+  void fail(const char* what, beast::error_code ec) {
+    if (closing_) return;
+    failed = true;
+    failure = std::string(what) + ": " + ec.message();
+  }
+  void opened() {
+    ws_.binary(false);
+    send(hello_);
+    send(subscribe_);
+    read();
+    if (operator_) heartbeat();
+  }
+  void heartbeat() {
+    send(R"({"type":"heartbeat"})");
+    timer_.expires_after(std::chrono::milliseconds(100));
+    timer_.async_wait([self = shared_from_this()](beast::error_code ec) {
+      if (!ec) self->heartbeat();
+    });
+  }
+  void send(std::string text) {
+    out_.push_back(std::move(text));
+    if (out_.size() == 1) write();
+  }
+  void write() {
+    ws_.text(true);
+    ws_.async_write(net::buffer(out_.front()), [self = shared_from_this()](beast::error_code ec, std::size_t) {
+      if (ec) return self->fail("write", ec);
+      self->out_.pop_front();
+      if (!self->out_.empty()) self->write();
+    });
+  }
+  void read() {
+    ws_.async_read(buffer_, [self = shared_from_this()](beast::error_code ec, std::size_t n) {
+      if (ec) return self->fail("read", ec);
+      self->frames++;
+      self->bytes += static_cast<long>(n);
+      if (self->ws_.got_text()) {
+        const std::string text = beast::buffers_to_string(self->buffer_.data());
+        // Cheap type sniffing: the type key comes first in every server message.
+        if (text.compare(0, 17, R"({"type":"status",)") == 0) {
+          self->status_count++;
+          self->status_times.push_back(std::chrono::duration<double>(Clock::now().time_since_epoch()).count());
+        } else if (text.compare(0, 14, R"({"type":"ack",)") == 0) {
+          const auto j = nlohmann::json::parse(text, nullptr, false);
+          if (j.is_object() && j.contains("id")) {
+            const auto it = self->pending_.find(j["id"].get<std::string>());
+            if (it != self->pending_.end()) {
+              self->ack_ms.push_back(perception::msSince(it->second));
+              self->pending_.erase(it);
+            }
+          }
+        }
+      }
+      self->buffer_.consume(self->buffer_.size());
+      self->read();
+    });
+  }
+
+  websocket::stream<beast::tcp_stream> ws_;
+  net::steady_timer timer_;
+  beast::flat_buffer buffer_;
+  std::deque<std::string> out_;
+  int port_;
+  std::string hello_, subscribe_;
+  bool operator_;
+  bool closing_ = false;
+  std::map<std::string, Clock::time_point> pending_;
+};
+
+struct Phase {
+  double jitter_p99 = 0, jitter_max = 0;
+  std::uint64_t overruns = 0;
+};
+
+Phase measurePhase(server::Service& service, double seconds) {
+  const server::LoopStats before = service.control().stats();
+  std::this_thread::sleep_for(std::chrono::duration<double>(seconds));
+  const server::LoopStats after = service.control().stats();
+  const std::size_t n = static_cast<std::size_t>(after.cycles - before.cycles);
+  std::vector<double> jitter(after.jitter_ms.end() - static_cast<long>(std::min(n, after.jitter_ms.size())),
+                             after.jitter_ms.end());
+  Phase p;
+  p.jitter_p99 = perception::percentile(jitter, 0.99);
+  p.jitter_max = perception::percentile(jitter, 1.0);
+  p.overruns = after.overruns - before.overruns;
+  return p;
+}
+
+}  // namespace
+
+Report benchServer(const std::string& config_file, const std::string& scene_file, int viewers, double seconds,
+                   int realtime_priority) {
+  server::ServeOptions o;
+  o.config_file = config_file;
+  o.sim = true;
+  o.scene_file = scene_file;
+  o.port = 0;
+  o.log_level = "warning";
+  server::ServerConfig config = server::resolveServeConfig(o);
+  config.realtime_priority = realtime_priority;
+  config.max_sessions = std::max<std::size_t>(config.max_sessions, static_cast<std::size_t>(viewers) + 8);
+  server::Service service(config);
+  service.start();
+  const int port = service.port();
+
+  std::fprintf(stderr, "  warm-up and mapping (3 s) ...\n");
+  std::this_thread::sleep_for(std::chrono::seconds(3));
+  const double rss_idle = rssMiB();
+  std::fprintf(stderr, "  without clients (%.0f s) ...\n", seconds / 2);
+  const Phase quiet = measurePhase(service, seconds / 2);
+
+  net::io_context ioc(1);
+  const std::string viewer_hello =
+      nlohmann::json({{"type", "hello"}, {"role", "viewer"}, {"token", config.viewer_tokens.front()}}).dump();
+  const std::string operator_hello =
+      nlohmann::json({{"type", "hello"}, {"role", "operator"}, {"token", config.operator_tokens.front()}}).dump();
+  const std::string subscribe_all =
+      R"({"type":"subscribe","id":"sub","streams":{"status":{"rate_hz":10},"horizon":{"rate_hz":5},)"
+      R"("reference":{"rate_hz":1},"map":{"rate_hz":1,"radius":12},"edf_slice":{"rate_hz":1,"z":1.0}}})";
+  std::vector<std::shared_ptr<Client>> clients;
+  for (int i = 0; i < viewers; ++i) {
+    clients.push_back(std::make_shared<Client>(ioc, port, viewer_hello, subscribe_all, false));
+    clients.back()->start();
+  }
+  auto op = std::make_shared<Client>(ioc, port, operator_hello, R"({"type":"subscribe","id":"sub","streams":{"status":{"rate_hz":10}}})", true);
+  op->start();
+  std::thread io([&] { ioc.run(); });
+
+  std::fprintf(stderr, "  %d viewers subscribed to everything, one operator sending goals (%.0f s) ...\n", viewers,
+               seconds);
+  std::this_thread::sleep_for(std::chrono::seconds(1));  // connections up
+  const auto loaded_start = Clock::now();
+  const double t_start = std::chrono::duration<double>(loaded_start.time_since_epoch()).count();
+  // Goals alternate between two reachable poses of the open yard every 4 s (each also
+  // re-plans, so the planner thread works under the load too).
+  std::atomic<bool> done{false};
+  std::thread goals([&] {
+    int k = 0;
+    while (!done.load()) {
+      const bool a = (k % 2) == 0;
+      net::post(ioc, [op, k, a] { op->sendGoal("g" + std::to_string(k), a ? 4.0 : 5.5, a ? 2.5 : -1.0, 1.5); });
+      ++k;
+      for (int i = 0; i < 40 && !done.load(); ++i) std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    }
+  });
+  const Phase loaded = measurePhase(service, seconds);
+  const double t_end = std::chrono::duration<double>(Clock::now().time_since_epoch()).count();
+  const double rss_loaded = rssMiB();
+  done = true;
+  goals.join();
+  for (auto& c : clients) c->close();
+  op->close();
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  ioc.stop();
+  io.join();
+  const server::NetworkStats net_stats = service.network();
+  service.shutdown();
+
+  // Status delivery per viewer over the loaded window (1 s margins at both ends).
+  double rate_min = 1e9, rate_sum = 0;
+  int failed = 0;
+  long bytes = 0;
+  for (const auto& c : clients) {
+    if (c->failed) ++failed;
+    const long n = std::count_if(c->status_times.begin(), c->status_times.end(),
+                                 [&](double t) { return t >= t_start + 1 && t <= t_end - 1; });
+    const double rate = static_cast<double>(n) / (t_end - t_start - 2);
+    rate_min = std::min(rate_min, rate);
+    rate_sum += rate;
+    bytes += c->bytes.load();
+  }
+  if (clients.empty()) rate_min = 0;
+
+  Report r;
+  r.add("ack_ms_p50", perception::percentile(op->ack_ms, 0.5), "goal sent -> its ack, under load (loopback)");
+  r.add("ack_ms_p99", perception::percentile(op->ack_ms, 0.99), "target <= 20 ms");
+  r.add("ack_count", static_cast<double>(op->ack_ms.size()), "goals acknowledged during the loaded phase");
+  r.add("status_rate_hz_min", rate_min, "slowest viewer's status rate (target 10 Hz)");
+  r.add("status_rate_hz_mean", clients.empty() ? 0 : rate_sum / static_cast<double>(clients.size()), "mean over viewers");
+  r.add("viewers", viewers, "viewer connections subscribed to status 10 Hz, horizon 5 Hz, map, edf_slice, reference");
+  r.add("viewer_failures", failed, "viewer connections that failed");
+  r.add("control_jitter_ms_p99", loaded.jitter_p99, "control-cycle start lateness with the clients (target <= 5 ms)");
+  r.add("control_jitter_ms_max", loaded.jitter_max, "... its maximum");
+  r.add("control_overruns", static_cast<double>(loaded.overruns), "cycles that ran into the next slot, with clients");
+  r.add("control_jitter_ms_p99_no_clients", quiet.jitter_p99, "the same without clients");
+  r.add("control_overruns_no_clients", static_cast<double>(quiet.overruns), "overruns without clients");
+  r.add("rss_mib_idle", rss_idle, "process memory before the clients (server only)");
+  r.add("rss_mib_loaded", rss_loaded, "process memory with the clients (server and the benchmark's clients)");
+  r.add("client_mib_per_s", static_cast<double>(bytes) / (1024.0 * 1024.0) / (t_end - t_start),
+        "bytes delivered to all viewers per second");
+  r.add("slow_clients_closed", static_cast<double>(net_stats.closed_slow), "sessions closed for not reading");
+  return r;
+}
+
+}  // namespace craneassist::bench

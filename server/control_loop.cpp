@@ -1,0 +1,315 @@
+#include "server/control_loop.hpp"
+
+#include <pthread.h>
+#include <sched.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+
+#include "control/crane/collision_spheres.hpp"
+#include "control/crane/dynamics.hpp"
+#include "control/crane/kinematics.hpp"
+#include "perception/stopwatch.hpp"
+#include "server/log.hpp"
+
+namespace craneassist::server {
+
+using namespace craneassist::crane;
+using assist::NavigatorState;
+
+namespace {
+
+// Clearance of each link on the field at q: min over its spheres of distance - radius.
+std::array<double, 3> fieldClearance(const CraneModel& m, const perception::DistanceFieldSnapshot* field,
+                                     const JointVectorD& q) {
+  std::array<double, 3> out;
+  if (!field) {
+    out.fill(0);
+    return out;
+  }
+  const SphereSet<double> s = collisionSpheres(m, q);
+  for (int link = 0; link < kLinks; ++link) {
+    double best = field->maxDistance();
+    for (int k = 0; k < s.count[link]; ++k) best = std::min(best, field->distance(s.center[link][k]) - s.radius[link][k]);
+    out[link] = best;
+  }
+  return out;
+}
+
+protocol::Pose toPose(const GripperPose& g) { return {g.x, g.y, g.z, g.yaw}; }
+
+template <int N, class V>
+std::array<double, N> toArray(const V& v) {
+  std::array<double, N> a;
+  for (int i = 0; i < N; ++i) a[i] = v[i];
+  return a;
+}
+
+}  // namespace
+
+ControlLoop::ControlLoop(Backend& backend, const mpc::MpcConfig& mpc_config, const assist::NavigatorConfig& nav_config,
+                         const LoopSettings& settings, FieldSource field, PlannerWorker& planner, Publisher publish)
+    : backend_(backend),
+      model_(backend.model()),
+      nav_config_(nav_config),
+      navigator_(backend.model(), mpc_config, nav_config),
+      settings_(settings),
+      ts_(mpc_config.step),
+      field_(std::move(field)),
+      planner_(planner),
+      publish_(std::move(publish)) {
+  const std::size_t window = static_cast<std::size_t>(std::ceil(60.0 * settings_.rate_hz));
+  jitter_window_.reserve(window);
+  work_window_.reserve(window);
+  inbox_.reserve(64);
+  work_.reserve(64);
+}
+
+ControlLoop::~ControlLoop() { stop(); }
+
+void ControlLoop::start() {
+  if (running_.exchange(true)) return;
+  thread_ = std::thread([this] { run(); });
+  if (settings_.realtime_priority > 0) {
+    sched_param p{};
+    p.sched_priority = settings_.realtime_priority;
+    const int rc = pthread_setschedparam(thread_.native_handle(), SCHED_FIFO, &p);
+    if (rc != 0) {
+      log::write(log::kWarning, "control", "SCHED_FIFO priority %d refused (%s): normal scheduling",
+                 settings_.realtime_priority, std::strerror(rc));
+    } else {
+      log::write(log::kInfo, "control", "control thread on SCHED_FIFO priority %d", settings_.realtime_priority);
+    }
+  }
+}
+
+void ControlLoop::stop() {
+  if (!running_.exchange(false)) return;
+  thread_.join();
+  backend_.neutral();
+}
+
+void ControlLoop::submit(ControlCommand command) {
+  std::lock_guard lock(inbox_mutex_);
+  inbox_.push_back(std::move(command));
+}
+
+LoopStats ControlLoop::stats() const {
+  std::lock_guard lock(stats_mutex_);
+  LoopStats s = stats_;
+  s.jitter_ms.clear();
+  const std::size_t n = jitter_window_.size();
+  for (std::size_t i = 0; i < n; ++i) s.jitter_ms.push_back(jitter_window_[(window_next_ + i) % n]);
+  return s;
+}
+
+protocol::Event ControlLoop::event(double t, const std::string& kind, const std::string& text, const std::string& code,
+                                   const std::string& session) const {
+  protocol::Event e;
+  e.time = t;
+  e.kind = kind;
+  e.text = text;
+  e.code = code;
+  e.session = session;
+  return e;
+}
+
+void ControlLoop::run() {
+  const double period = 1.0 / settings_.rate_hz;
+  const double t0 = std::ceil(serviceTime() / period) * period;
+  std::uint64_t k = 0;
+  log::write(log::kInfo, "control", "control loop at %.1f Hz", settings_.rate_hz);
+  while (running_.load()) {
+    const double scheduled = t0 + static_cast<double>(k) * period;
+    std::this_thread::sleep_until(toSteady(scheduled));
+    const double start = serviceTime();
+    cycle(scheduled);
+    const double end = serviceTime();
+    const double jitter_ms = (start - scheduled) * 1e3;
+    const double work_ms = (end - start) * 1e3;
+    ++k;
+    bool overrun = false;
+    std::uint64_t skipped = 0;
+    if (end > t0 + static_cast<double>(k) * period) {
+      overrun = true;
+      const std::uint64_t next = static_cast<std::uint64_t>(std::ceil((end - t0) / period));
+      skipped = next - k;
+      k = next;
+    }
+    {
+      std::lock_guard lock(stats_mutex_);
+      ++stats_.cycles;
+      if (overrun) ++stats_.overruns;
+      stats_.skipped += skipped;
+      if (last_start_ >= 0) stats_.last_period_ms = (start - last_start_) * 1e3;
+      const std::size_t cap = jitter_window_.capacity();
+      if (jitter_window_.size() < cap) {
+        jitter_window_.push_back(jitter_ms);
+        work_window_.push_back(work_ms);
+      } else {
+        jitter_window_[window_next_] = jitter_ms;
+        work_window_[window_next_] = work_ms;
+        window_next_ = (window_next_ + 1) % cap;
+      }
+      stats_.jitter_ms_max = std::max(stats_.jitter_ms_max, jitter_ms);
+      // p99 once a second (the window sort is not free)
+      if (stats_.cycles % static_cast<std::uint64_t>(std::max(1.0, settings_.rate_hz)) == 0) {
+        stats_.jitter_ms_p99 = perception::percentile(jitter_window_, 0.99);
+        stats_.work_ms_p99 = perception::percentile(work_window_, 0.99);
+      }
+    }
+    if (overrun) {
+      log::write(log::kWarning, "control", "cycle overran: %.1f ms of work in a %.0f ms period (%llu slots skipped)",
+                 work_ms, period * 1e3, static_cast<unsigned long long>(skipped));
+    }
+    last_start_ = start;
+  }
+}
+
+void ControlLoop::cycle(double scheduled) {
+  const double now = serviceTime();
+  auto snap = std::make_shared<ControlSnapshot>();
+  std::vector<protocol::Event>& events = snap->events;
+
+  {
+    std::lock_guard lock(inbox_mutex_);
+    work_.swap(inbox_);
+  }
+  for (const ControlCommand& c : work_) {
+    if (const auto* g = std::get_if<GoalCommand>(&c)) {
+      navigator_.setGoal(g->pose);
+      operator_goal_ = true;
+    } else if (const auto* s = std::get_if<StopCommand>(&c)) {
+      navigator_.requestStop(s->code);
+    } else if (std::holds_alternative<ResumeCommand>(c)) {
+      if (navigator_.resume()) operator_goal_ = true;
+    }
+  }
+  work_.clear();
+
+  // Watchdogs.
+  const JointFeedback fb = backend_.joints();
+  const bool stale = fb.stamp < 0 || now - fb.stamp > settings_.joint_feedback_s;
+  if (stale && !feedback_stale_) {
+    navigator_.requestStop("joint_feedback_stale");
+    log::write(log::kWarning, "control", "joint feedback %s: valves neutral",
+               fb.stamp < 0 ? "never received" : "stale");
+  } else if (!stale && feedback_stale_) {
+    log::write(log::kInfo, "control", "joint feedback back");
+  }
+  feedback_stale_ = stale;
+  const NavigatorState state = navigator_.state();
+  const bool moving_on_goal = operator_goal_ && (state == NavigatorState::kMoving || state == NavigatorState::kPlanning);
+  if (moving_on_goal && now - heartbeat_.load() > settings_.heartbeat_s) {
+    navigator_.requestStop("operator_link_lost");
+    operator_goal_ = false;
+    log::write(log::kWarning, "control", "operator heartbeat missed for %.2f s: stopping", now - heartbeat_.load());
+  }
+
+  // Planner answers (taken before the cycle so that they count this cycle).
+  if (std::optional<PlannedAnswer> a = planner_.take()) {
+    if (a->answer.ok) pending_reference_ = a->preview;
+    navigator_.planAnswer(a->answer);
+    events.push_back(event(now, "plan",
+                           a->answer.ok ? "Planned a path to the goal (" + std::to_string(static_cast<int>(a->planning_ms)) + " ms)."
+                                        : "Planning failed: " + a->answer.error_message,
+                           a->answer.ok ? "" : a->answer.error_code));
+  }
+
+  assist::CycleInput in;
+  in.time = now;
+  in.q = fb.q;
+  in.qd = fb.qd;
+  in.field = field_();
+  assist::CycleOutput out;
+  if (fb.stamp >= 0) {
+    out = navigator_.cycle(in);
+    if (out.plan_request) planner_.request(*out.plan_request);
+  } else {
+    out.status.state = navigator_.state();
+    out.status.stop_reason = assist::stopReason("joint_feedback_stale", "(no joint reading received yet)");
+  }
+  if (stale) {
+    backend_.neutral();
+  } else {
+    backend_.command(out.command);
+  }
+  // A preview becomes the followed reference when the navigator moves on it.
+  if (pending_reference_ && out.status.state == NavigatorState::kMoving) {
+    reference_ = pending_reference_;
+    pending_reference_.reset();
+  }
+
+  // Events for state and stop-reason changes.
+  const std::string state_name = assist::toString(out.status.state);
+  const std::string reason = out.status.stop_reason ? out.status.stop_reason->code : "";
+  if (state_name != last_state_) {
+    events.push_back(event(now, "state", "State: " + state_name + "."));
+    log::write(log::kInfo, "control", "state %s -> %s", last_state_.empty() ? "(start)" : last_state_.c_str(),
+               state_name.c_str());
+  }
+  if (!reason.empty() && reason != last_reason_) {
+    events.push_back(event(now, "stop", out.status.stop_reason->text, reason));
+    log::write(log::kWarning, "control", "stop: %s (%s)", reason.c_str(), out.status.stop_reason->text.c_str());
+  }
+  last_state_ = state_name;
+  last_reason_ = reason;
+
+  // The status record.
+  protocol::Status& st = snap->status;
+  st.seq = ++seq_;
+  st.time = now;
+  st.state = state_name;
+  st.mode = "auto";
+  if (out.status.stop_reason) st.stop_reason = protocol::StopReasonInfo{out.status.stop_reason->code, out.status.stop_reason->text};
+  st.q = toArray<7>(fb.q);
+  st.qd = toArray<7>(fb.qd);
+  st.gripper = toPose(gripperPose(model_, fb.q));
+  const PassiveVectorD rest = passiveEquilibrium(model_, fb.q.head<kActuated>());
+  st.sway_angles = {fb.q[kSwayPitch] - rest[0], fb.q[kSwayRoll] - rest[1]};
+  st.sway_rates = {fb.qd[kSwayPitch], fb.qd[kSwayRoll]};
+  st.clearance = fieldClearance(model_, in.field.get(), fb.q);
+  const mpc::MpcSolution& sol = out.status.mpc;
+  st.solve_ms = sol.solve_ms;
+  st.iterations = sol.iterations;
+  st.solver_status = fb.stamp >= 0 ? mpc::toString(sol.status) : "not_run";
+  st.progress = out.status.progress;
+  st.eta = out.status.eta;
+  st.progress_rate = out.status.progress_rate;
+  if (navigator_.goal()) st.goal = toPose(*navigator_.goal());
+  if (in.field) {
+    st.map_age = std::max(0.0, now - in.field->stamp());
+    st.map_version = in.field->version();
+  } else {
+    st.map_age = now;  // never mapped
+  }
+  {
+    std::lock_guard lock(stats_mutex_);
+    st.loop_period_ms = stats_.last_period_ms;
+    st.loop_jitter_ms = stats_.jitter_ms_p99;
+    st.loop_overruns = stats_.overruns;
+  }
+  (void)scheduled;
+
+  // The horizon as skeleton points.
+  snap->horizon.time = now;
+  for (std::size_t k = 0; k < sol.horizon.skeleton.size(); ++k) {
+    protocol::Frame f;
+    f.t = static_cast<double>(k) * ts_;
+    for (const Eigen::Vector3d& p : sol.horizon.skeleton[k]) f.points.push_back({p.x(), p.y(), p.z()});
+    snap->horizon.frames.push_back(std::move(f));
+  }
+  for (int l = 0; l < kLinks; ++l) {
+    snap->horizon.min_clearance[l] = std::isfinite(sol.min_clearance[l]) ? sol.min_clearance[l] : (in.field ? in.field->maxDistance() : 0.0);
+  }
+  snap->reference = reference_;
+  snap->field = in.field;
+  snap->at_rest = fb.stamp >= 0 && fb.qd.head<kActuated>().cwiseAbs().maxCoeff() < nav_config_.stopped_velocity;
+
+  std::shared_ptr<const ControlSnapshot> published = std::move(snap);
+  latest_.store(published);
+  publish_(std::move(published));
+}
+
+}  // namespace craneassist::server

@@ -1,0 +1,132 @@
+// The control loop: a thread at a fixed rate (10 Hz by default) that steps the
+// navigator on the latest joint feedback and distance field, runs the watchdogs, sends
+// the command to the backend and publishes one immutable snapshot per cycle (status,
+// horizon, plan preview, new events). It never waits for the network or a client:
+// commands arrive through a short inbox, heartbeats through an atomic, and snapshots
+// leave through the publish callback (which must not block; the service posts them to
+// the network thread).
+//
+// Deadline monitor: cycles are scheduled at t0 + k T. Jitter is how late a cycle starts
+// against its slot; an overrun is a cycle whose work runs into the next slot (the missed
+// slots are skipped, not run late in a burst). Both are counted and reported.
+//
+// Watchdogs (each a stop with its reason): joint feedback older than joint_feedback_s
+// (joint_feedback_stale: the valves go neutral, as no closed loop is possible without
+// feedback), the operator's heartbeat older than heartbeat_s while the crane moves on an
+// operator's goal (operator_link_lost), and the navigator's own map_stale.
+#pragma once
+
+#include <atomic>
+#include <functional>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <thread>
+#include <variant>
+#include <vector>
+
+#include "control/assist/navigator.hpp"
+#include "control/mpc/mpc_config.hpp"
+#include "protocol/messages.hpp"
+#include "server/backend.hpp"
+#include "server/planner_worker.hpp"
+
+namespace craneassist::server {
+
+struct LoopSettings {
+  double rate_hz = 10;
+  double heartbeat_s = 0.5;
+  double joint_feedback_s = 0.2;
+  int realtime_priority = 0;  // SCHED_FIFO priority, 0 = normal scheduling
+};
+
+struct LoopStats {
+  std::uint64_t cycles = 0;
+  std::uint64_t overruns = 0;      // cycles whose work ran into the next slot
+  std::uint64_t skipped = 0;       // slots skipped after overruns
+  double last_period_ms = 0;       // between the last two cycle starts
+  double jitter_ms_p99 = 0;        // start lateness over the last 60 s
+  double jitter_ms_max = 0;        // ... and its maximum
+  double work_ms_p99 = 0;          // cycle work over the last 60 s
+  std::vector<double> jitter_ms;   // the window's samples (oldest first), for the benchmark
+};
+
+// Everything a client may be sent about one cycle; immutable once published.
+struct ControlSnapshot {
+  protocol::Status status;         // authority_holder is the network's to fill
+  protocol::Horizon horizon;
+  std::shared_ptr<const protocol::Reference> reference;  // the plan being followed (null before the first)
+  std::vector<protocol::Event> events;                   // raised in this cycle
+  std::shared_ptr<const perception::DistanceFieldSnapshot> field;
+  bool at_rest = false;            // actuated joints below the navigator's stopped velocity
+};
+
+struct GoalCommand {
+  crane::GripperPose pose;
+  std::string session;
+};
+struct StopCommand {
+  std::string code;     // operator_stop | service_shutdown | ...
+  std::string session;
+};
+struct ResumeCommand {
+  std::string session;
+};
+using ControlCommand = std::variant<GoalCommand, StopCommand, ResumeCommand>;
+
+class ControlLoop {
+ public:
+  using Publisher = std::function<void(std::shared_ptr<const ControlSnapshot>)>;
+
+  ControlLoop(Backend& backend, const mpc::MpcConfig& mpc_config, const assist::NavigatorConfig& nav_config,
+              const LoopSettings& settings, FieldSource field, PlannerWorker& planner, Publisher publish);
+  ~ControlLoop();
+  void start();
+  // Ends the thread after its current cycle and puts the valves to neutral.
+  void stop();
+
+  void submit(ControlCommand command);               // any thread
+  void heartbeat(double service_s) { heartbeat_.store(service_s); }  // any thread
+  std::shared_ptr<const ControlSnapshot> latest() const { return latest_.load(); }
+  LoopStats stats() const;
+
+ private:
+  void run();
+  void cycle(double scheduled);
+  protocol::Event event(double t, const std::string& kind, const std::string& text, const std::string& code = "",
+                        const std::string& session = "") const;
+
+  Backend& backend_;
+  const crane::CraneModel& model_;
+  assist::NavigatorConfig nav_config_;
+  assist::Navigator navigator_;
+  LoopSettings settings_;
+  double ts_;  // the MPC's stage length, s
+  FieldSource field_;
+  PlannerWorker& planner_;
+  Publisher publish_;
+
+  std::mutex inbox_mutex_;  // held only to push or swap
+  std::vector<ControlCommand> inbox_, work_;
+  std::atomic<double> heartbeat_{-1e9};
+  std::atomic<std::shared_ptr<const ControlSnapshot>> latest_;
+  std::atomic<bool> running_{false};
+  std::thread thread_;
+
+  // Control thread only.
+  bool operator_goal_ = false;
+  bool feedback_stale_ = false;
+  std::string last_state_;
+  std::string last_reason_;
+  std::shared_ptr<const protocol::Reference> reference_;
+  std::shared_ptr<const protocol::Reference> pending_reference_;
+  std::uint64_t seq_ = 0;
+  double last_start_ = -1;
+
+  mutable std::mutex stats_mutex_;
+  LoopStats stats_;
+  std::vector<double> jitter_window_, work_window_;  // rings of the last 60 s
+  std::size_t window_next_ = 0;
+};
+
+}  // namespace craneassist::server

@@ -1,0 +1,88 @@
+#include "server/perception_worker.hpp"
+
+#include <chrono>
+
+#include "perception/stopwatch.hpp"
+#include "protocol/messages.hpp"
+#include "server/log.hpp"
+
+namespace craneassist::server {
+
+PerceptionWorker::PerceptionWorker(Backend& backend, const perception::PerceptionConfig& config, double map_preview_hz,
+                                   std::size_t map_voxels_max)
+    : backend_(backend), pipeline_(backend.model(), config), map_period_(1.0 / map_preview_hz),
+      map_voxels_max_(map_voxels_max) {}
+
+PerceptionWorker::~PerceptionWorker() { stop(); }
+
+void PerceptionWorker::start() {
+  if (running_.exchange(true)) return;
+  thread_ = std::thread([this] { loop(); });
+}
+
+void PerceptionWorker::stop() {
+  if (!running_.exchange(false)) return;
+  thread_.join();
+}
+
+PerceptionStats PerceptionWorker::stats() const {
+  std::lock_guard lock(stats_mutex_);
+  return stats_;
+}
+
+void PerceptionWorker::loop() {
+  while (running_.load()) {
+    std::optional<perception::PointCloud> scan = backend_.nextScan(0.2);
+    if (!scan) continue;
+    // The self-filter places the crane where the joints were read; at 500 Hz feedback the
+    // reading is at most a few ms from the scan.
+    const JointFeedback fb = backend_.joints();
+    const auto start = std::chrono::steady_clock::now();
+    pipeline_.process(*scan, fb.q);
+    const double ms = perception::msSince(start);
+    if (map_radius_.load() > 0 && scan->stamp - last_map_ >= map_period_ - 1e-6) {
+      last_map_ = scan->stamp;
+      buildMap(scan->stamp);
+    }
+    std::lock_guard lock(stats_mutex_);
+    ++stats_.scans;
+    if (step_ms_.size() >= 100) step_ms_.erase(step_ms_.begin());
+    step_ms_.push_back(ms);
+    stats_.step_ms_p50 = perception::percentile(step_ms_, 0.5);
+    stats_.step_ms_max = perception::percentile(step_ms_, 1.0);
+  }
+}
+
+void PerceptionWorker::buildMap(double stamp) {
+  // Occupied cells of the field within the radius, the ground layer left out (the display
+  // draws the ground plane itself).
+  const perception::GridSpec& g = pipeline_.grid();
+  const perception::DistanceField& field = pipeline_.field();
+  const double radius = map_radius_.load();
+  const double ground_top = backend_.groundZ() + 1.5 * g.resolution;
+  protocol::MapVoxels m;
+  const auto snapshot = pipeline_.snapshot();
+  m.version = snapshot ? snapshot->version() : 0;
+  m.stamp = stamp;
+  m.resolution = g.resolution;
+  for (int z = 0; z < g.size.z() && !m.truncated; ++z) {
+    const double cz = g.min_corner.z() + (z + 0.5) * g.resolution;
+    if (cz < ground_top) continue;
+    for (int y = 0; y < g.size.y() && !m.truncated; ++y) {
+      const double cy = g.min_corner.y() + (y + 0.5) * g.resolution;
+      for (int x = 0; x < g.size.x(); ++x) {
+        if (!field.occupied(g.index(x, y, z))) continue;
+        const double cx = g.min_corner.x() + (x + 0.5) * g.resolution;
+        if (cx * cx + cy * cy > radius * radius) continue;
+        if (m.centres.size() >= map_voxels_max_) {
+          m.truncated = true;
+          break;
+        }
+        m.centres.push_back({static_cast<float>(cx), static_cast<float>(cy), static_cast<float>(cz)});
+      }
+    }
+  }
+  map_.store(std::make_shared<const std::string>(protocol::mapJson(m)));
+}
+
+}  // namespace craneassist::server

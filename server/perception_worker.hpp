@@ -1,0 +1,58 @@
+// The perception thread: each scan from the backend goes through the pipeline
+// (self-filter, OctoMap, incremental distance field) and is published as a snapshot for
+// the control loop and the planner. It also builds the occupied-voxel preview for the
+// `map` stream, at most map_preview_hz and only while someone subscribes.
+#pragma once
+
+#include <atomic>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "perception/perception_config.hpp"
+#include "perception/perception_pipeline.hpp"
+#include "server/backend.hpp"
+
+namespace craneassist::server {
+
+struct PerceptionStats {
+  std::uint64_t scans = 0;
+  double step_ms_p50 = 0, step_ms_max = 0;  // over the last 100 scans
+};
+
+class PerceptionWorker {
+ public:
+  PerceptionWorker(Backend& backend, const perception::PerceptionConfig& config, double map_preview_hz,
+                   std::size_t map_voxels_max);
+  ~PerceptionWorker();
+  void start();
+  void stop();
+
+  std::shared_ptr<const perception::DistanceFieldSnapshot> field() const { return pipeline_.snapshot(); }
+  // The latest `map` message (JSON text) and its field version; null before the first.
+  std::shared_ptr<const std::string> mapMessage() const { return map_.load(); }
+  // Horizontal radius around the column the map preview covers; 0 stops building it.
+  void wantMap(double radius) { map_radius_.store(radius); }
+  PerceptionStats stats() const;
+
+ private:
+  void loop();
+  void buildMap(double stamp);
+
+  Backend& backend_;
+  perception::PerceptionPipeline pipeline_;
+  double map_period_;
+  std::size_t map_voxels_max_;
+  std::atomic<double> map_radius_{0};
+  std::atomic<std::shared_ptr<const std::string>> map_;
+  double last_map_ = -1e9;
+  std::atomic<bool> running_{false};
+  std::thread thread_;
+  mutable std::mutex stats_mutex_;
+  PerceptionStats stats_;
+  std::vector<double> step_ms_;
+};
+
+}  // namespace craneassist::server

@@ -1,0 +1,121 @@
+#include "server/planner_worker.hpp"
+
+#include "control/crane/dynamics.hpp"
+#include "control/crane/kinematics.hpp"
+#include "perception/stopwatch.hpp"
+#include "planning/collision_checker.hpp"
+#include "server/log.hpp"
+
+namespace craneassist::server {
+
+using namespace craneassist::crane;
+
+std::vector<protocol::Point> skeletonPoints(const CraneModel& model, const JointVectorD& q) {
+  const BodyFrames<double> f = bodyFrames(model, q);
+  const Eigen::Vector3d grapple = pointInWorld(f, kGripperBody, model.tcp);
+  std::vector<protocol::Point> out;
+  for (const Eigen::Vector3d& p : {f.position[kBoomBody], f.position[kArmBody], f.position[kTelescopeBody], grapple}) {
+    out.push_back({p.x(), p.y(), p.z()});
+  }
+  return out;
+}
+
+protocol::Reference referencePreview(const CraneModel& model, const planning::CubicSpline& plan, std::uint64_t plan_id,
+                                     const GripperPose& goal, double step) {
+  protocol::Reference r;
+  r.plan_id = plan_id;
+  r.duration = plan.duration();
+  r.goal = {goal.x, goal.y, goal.z, goal.yaw};
+  const int n = std::max(1, static_cast<int>(std::ceil(plan.duration() / step)));
+  for (int k = 0; k <= n; ++k) {
+    const double t = std::min(k * step, plan.duration());
+    JointVectorD q;
+    q.head<kActuated>() = plan.evaluate(t).position;
+    q.tail<kPassive>() = passiveEquilibrium(model, q.head<kActuated>());
+    r.frames.push_back({t, skeletonPoints(model, q)});
+  }
+  return r;
+}
+
+PlannerWorker::PlannerWorker(const CraneModel& model, const planning::PlannerOptions& options, FieldSource field)
+    : model_(model), options_(options), field_(std::move(field)) {}
+
+PlannerWorker::~PlannerWorker() { stop(); }
+
+void PlannerWorker::start() {
+  std::lock_guard lock(mutex_);
+  if (running_) return;
+  running_ = true;
+  thread_ = std::thread([this] { loop(); });
+}
+
+void PlannerWorker::stop() {
+  {
+    std::lock_guard lock(mutex_);
+    if (!running_) return;
+    running_ = false;
+  }
+  wake_.notify_all();
+  thread_.join();
+}
+
+void PlannerWorker::request(const assist::PlanRequest& request) {
+  {
+    std::lock_guard lock(mutex_);
+    pending_ = request;
+  }
+  wake_.notify_one();
+}
+
+std::optional<PlannedAnswer> PlannerWorker::take() {
+  std::lock_guard lock(mutex_);
+  std::optional<PlannedAnswer> out = std::move(done_);
+  done_.reset();
+  return out;
+}
+
+void PlannerWorker::loop() {
+  std::unique_lock lock(mutex_);
+  for (;;) {
+    wake_.wait(lock, [&] { return pending_.has_value() || !running_; });
+    if (!running_) return;
+    const assist::PlanRequest request = *pending_;
+    pending_.reset();
+    lock.unlock();
+
+    const auto start = std::chrono::steady_clock::now();
+    PlannedAnswer out;
+    out.answer.id = request.id;
+    const auto field = field_();
+    if (!field) {
+      out.answer.ok = false;
+      out.answer.error_code = "map_stale";
+      out.answer.error_message = "No distance field yet.";
+    } else {
+      const planning::PlanResult r =
+          planning::planToPose(model_, planning::SnapshotDistance(field), request.start, request.goal, options_);
+      out.answer.ok = r.ok;
+      out.answer.error_code = r.ok ? "" : planning::toString(r.error);
+      out.answer.error_message = r.message;
+      if (r.ok) {
+        auto spline = std::make_shared<planning::CubicSpline>(r.reference);
+        out.answer.reference = spline;
+        out.preview = std::make_shared<protocol::Reference>(referencePreview(model_, *spline, request.id, request.goal));
+      }
+    }
+    out.planning_ms = perception::msSince(start);
+    if (!out.answer.ok) {
+      const auto& q = request.start;
+      log::write(log::kInfo, "planner", "failed plan from q = [%.4f %.4f %.4f %.4f %.4f %.4f %.4f] to (%.2f, %.2f, %.2f, %.2f)",
+                 q[0], q[1], q[2], q[3], q[4], q[5], q[6], request.goal.x, request.goal.y, request.goal.z,
+                 request.goal.yaw);
+    }
+    log::write(log::kInfo, "planner", "plan %llu%s: %s in %.0f ms%s%s", static_cast<unsigned long long>(request.id),
+               request.replan ? " (re-plan)" : "", out.answer.ok ? "ok" : out.answer.error_code.c_str(),
+               out.planning_ms, out.answer.ok ? "" : ": ", out.answer.ok ? "" : out.answer.error_message.c_str());
+    lock.lock();
+    done_ = std::move(out);
+  }
+}
+
+}  // namespace craneassist::server

@@ -1,0 +1,158 @@
+#include "server/server_config.hpp"
+
+#include <filesystem>
+
+#include <nlohmann/json.hpp>
+
+#include "control/crane/json_reader.hpp"
+
+namespace craneassist::server {
+
+namespace fs = std::filesystem;
+using config::fail;
+using config::Reader;
+
+namespace {
+
+std::string resolve(const std::string& base_dir, const std::string& path) {
+  if (path.empty()) return path;
+  const fs::path p(path);
+  return p.is_absolute() ? p.string() : (fs::path(base_dir) / p).lexically_normal().string();
+}
+
+std::string existingFile(Reader& r, const std::string& key, const std::string& base_dir) {
+  const std::string path = resolve(base_dir, r.string(key));
+  if (!fs::is_regular_file(path)) fail(r.pathOf(key), "no such file '" + path + "'");
+  return path;
+}
+
+std::vector<std::string> stringList(Reader& r, const std::string& key, bool allow_empty) {
+  const nlohmann::json& v = r.at(key);
+  if (!v.is_array()) fail(r.pathOf(key), "must be an array of strings");
+  std::vector<std::string> out;
+  for (std::size_t i = 0; i < v.size(); ++i) {
+    if (!v[i].is_string() || v[i].get<std::string>().empty()) {
+      fail(r.pathOf(key) + "[" + std::to_string(i) + "]", "must be a non-empty string");
+    }
+    out.push_back(v[i].get<std::string>());
+  }
+  if (out.empty() && !allow_empty) fail(r.pathOf(key), "must not be empty");
+  return out;
+}
+
+double rate(Reader& r, const std::string& key, double max) {
+  const double v = r.positive(key);
+  if (v > max) fail(r.pathOf(key), "must be <= " + Reader::fmt(max) + " (got " + Reader::fmt(v) + ")");
+  return v;
+}
+
+std::size_t count(Reader& r, const std::string& key, double min, double max) {
+  const double v = r.number(key);
+  if (v != std::floor(v) || v < min || v > max) {
+    fail(r.pathOf(key), "must be a whole number in [" + Reader::fmt(min) + ", " + Reader::fmt(max) + "]");
+  }
+  return static_cast<std::size_t>(v);
+}
+
+}  // namespace
+
+ServerConfig parseServerConfig(const nlohmann::json& j, const std::string& base_dir) {
+  Reader r(j, "server");
+  ServerConfig c;
+  c.bind_address = r.string("bind_address");
+  c.port = static_cast<int>(count(r, "port", 0, 65535));
+  c.allowed_origins = stringList(r, "allowed_origins", true);
+  c.web_root = resolve(base_dir, r.string("web_root"));
+  {
+    const nlohmann::json& t = r.at("tokens");
+    Reader tr(t, r.pathOf("tokens"));
+    c.operator_tokens = stringList(tr, "operator", false);
+    c.viewer_tokens = stringList(tr, "viewer", true);
+    for (const auto& list : {c.operator_tokens, c.viewer_tokens}) {
+      for (const std::string& token : list) {
+        if (token.size() < 16) fail(r.pathOf("tokens"), "every token must have at least 16 characters");
+      }
+    }
+    for (const std::string& a : c.operator_tokens) {
+      for (const std::string& b : c.viewer_tokens) {
+        if (a == b) fail(r.pathOf("tokens"), "a token must not open both roles");
+      }
+    }
+  }
+  {
+    Reader rr(r.at("rates"), r.pathOf("rates"));
+    c.control_hz = rate(rr, "control_hz", 100);
+    c.status_hz = rate(rr, "status_hz", 50);
+    c.max_stream_hz = rate(rr, "max_stream_hz", 50);
+    c.map_preview_hz = rate(rr, "map_preview_hz", 10);
+    if (c.status_hz > c.max_stream_hz) fail(rr.pathOf("status_hz"), "must not exceed max_stream_hz");
+  }
+  {
+    Reader w(r.at("watchdogs"), r.pathOf("watchdogs"));
+    c.operator_heartbeat_s = w.positive("operator_heartbeat_s");
+    c.joint_feedback_s = w.positive("joint_feedback_s");
+    c.hello_timeout_s = w.positive("hello_timeout_s");
+    c.authority_lease_s = w.positive("authority_lease_s");
+    c.shutdown_timeout_s = w.positive("shutdown_timeout_s");
+    if (c.authority_lease_s < c.operator_heartbeat_s) {
+      fail(w.pathOf("authority_lease_s"), "must be at least operator_heartbeat_s");
+    }
+  }
+  {
+    Reader l(r.at("limits"), r.pathOf("limits"));
+    c.message_bytes = count(l, "message_bytes", 1024, 16 * 1024 * 1024);
+    c.commands_per_s = l.positive("commands_per_s");
+    c.command_burst = l.positive("command_burst");
+    c.frames_per_s = l.positive("frames_per_s");
+    c.frame_burst = l.positive("frame_burst");
+    c.queue_messages = count(l, "queue_messages", 8, 100000);
+    c.max_sessions = count(l, "max_sessions", 1, 10000);
+    c.map_voxels_max = count(l, "map_voxels_max", 100, 10000000);
+  }
+  {
+    Reader b(r.at("backend"), r.pathOf("backend"));
+    c.backend = b.string("kind");
+    if (c.backend != "sim" && c.backend != "crane") fail(b.pathOf("kind"), "must be \"sim\" or \"crane\"");
+    c.crane_file = existingFile(b, "crane", base_dir);
+    c.mpc_file = existingFile(b, "mpc", base_dir);
+    c.navigator_file = existingFile(b, "navigator", base_dir);
+    c.perception_file = existingFile(b, "perception", base_dir);
+    c.planner_time_budget = b.positive("planner_time_budget_s");
+    {
+      Reader s(b.at("sim"), b.pathOf("sim"));
+      if (s.has("scene")) c.scene_file = existingFile(s, "scene", base_dir);
+      if (s.has("start_q") && s.has("start_ee")) fail(s.pathOf("start_q"), "give start_q or start_ee, not both");
+      if (s.has("start_q")) {
+        const auto q = s.vector<7>("start_q");
+        c.sim_start_q = std::array<double, 7>{q[0], q[1], q[2], q[3], q[4], q[5], q[6]};
+      }
+      if (s.has("start_ee")) {
+        const auto e = s.vector<4>("start_ee");
+        c.sim_start_ee = std::array<double, 4>{e[0], e[1], e[2], e[3]};
+      }
+      c.sim_seed = count(s, "seed", 0, 1e15);
+    }
+    {
+      Reader cr(b.at("crane_io"), b.pathOf("crane_io"));
+      c.replay_dir = resolve(base_dir, cr.string("replay_dir"));
+      c.replay_hz = rate(cr, "replay_hz", 50);
+    }
+  }
+  c.log_level = r.string("log_level");
+  if (c.log_level != "debug" && c.log_level != "info" && c.log_level != "warning" && c.log_level != "error") {
+    fail(r.pathOf("log_level"), "must be debug, info, warning or error");
+  }
+  c.realtime_priority = static_cast<int>(count(r, "realtime_priority", 0, 99));
+  return c;
+}
+
+ServerConfig loadServerConfig(const std::string& path) {
+  const nlohmann::json j = config::readJsonFile(path, "server configuration");
+  try {
+    return parseServerConfig(j, fs::absolute(path).parent_path().string());
+  } catch (const crane::ConfigError& e) {
+    throw crane::ConfigError(path + ": " + e.what());
+  }
+}
+
+}  // namespace craneassist::server

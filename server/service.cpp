@@ -1,0 +1,262 @@
+#include "server/service.hpp"
+
+#include <csignal>
+#include <filesystem>
+#include <thread>
+
+#include <nlohmann/json.hpp>
+
+#include "control/crane/inverse_kinematics.hpp"
+#include "control/crane/json_reader.hpp"
+#include "control/crane/parameters.hpp"
+#include "control/mpc/mpc_config.hpp"
+#include "perception/perception_config.hpp"
+#include "perception/scene.hpp"
+#include "server/control_loop.hpp"
+#include "server/crane_backend.hpp"
+#include "server/log.hpp"
+#include "server/paths.hpp"
+#include "server/perception_worker.hpp"
+#include "server/planner_worker.hpp"
+#include "server/sim_backend.hpp"
+#include "server/ws_server.hpp"
+
+#ifndef CRANEASSIST_VERSION
+#define CRANEASSIST_VERSION "0.0.0"
+#endif
+
+namespace craneassist::server {
+
+using namespace craneassist::crane;
+
+namespace {
+
+perception::Scene loadScene(const std::string& file) {
+  if (file.empty()) return perception::Scene{};
+  const nlohmann::json j = config::readJsonFile(file, "scene");
+  try {
+    return perception::parseScene(j);
+  } catch (const perception::SceneError& e) {
+    throw ConfigError(file + ": " + e.what());
+  }
+}
+
+JointVectorD simStart(const CraneModel& m, const ServerConfig& c, double ground_z) {
+  if (c.sim_start_q) {
+    JointVectorD q;
+    for (int i = 0; i < kJoints; ++i) q[i] = (*c.sim_start_q)[i];
+    for (int i = 0; i < kActuated; ++i) {
+      if (q[i] < m.limits[i].min || q[i] > m.limits[i].max) {
+        throw ConfigError("server.backend.sim.start_q[" + std::to_string(i) + "]: " + kJointNames[i] +
+                          " outside its limits");
+      }
+    }
+    return q;
+  }
+  if (!c.sim_start_ee) throw ConfigError("server.backend.sim: give start_q or start_ee");
+  const auto& e = *c.sim_start_ee;
+  JointVectorD seed = JointVectorD::Zero();
+  seed[kBoom] = 0.5 * (m.limits[kBoom].min + m.limits[kBoom].max);
+  seed[kArm] = 0.5 * (m.limits[kArm].min + m.limits[kArm].max);
+  IkOptions ik;
+  ik.ground_z = ground_z;
+  const IkResult r = solveInverseKinematics(m, {e[0], e[1], e[2], e[3]}, seed, ik);
+  if (!r.ok) throw ConfigError("server.backend.sim.start_ee: " + r.message);
+  return r.q;
+}
+
+protocol::CraneDescription describe(const CraneModel& m) {
+  protocol::CraneDescription d;
+  d.name = m.name;
+  for (int i = 0; i < kJoints; ++i) {
+    protocol::JointDescription j;
+    j.name = kJointNames[i];
+    j.unit = i == kTelescope ? "m" : "rad";
+    j.actuated = i < kActuated;
+    if (i < kActuated) {
+      j.min = m.limits[i].min;
+      j.max = m.limits[i].max;
+      j.max_velocity = m.limits[i].max_velocity;
+    } else {
+      j.min = m.passive[i - kActuated].min;
+      j.max = m.passive[i - kActuated].max;
+    }
+    d.joints.push_back(j);
+  }
+  d.links = {"boom", "arm", "gripper"};
+  d.skeleton_points = {"boom_pivot", "arm_pivot", "telescope_tip", "grapple_centre"};
+  d.boom_length = m.boom_length;
+  d.arm_length = m.arm_length;
+  d.rotator_offset = m.rotator_offset;
+  d.boom_pivot = {m.boom_pivot.x(), m.boom_pivot.y(), m.boom_pivot.z()};
+  d.boom_radius = m.collision.boom_radius;
+  d.arm_radius = m.collision.arm_radius;
+  d.telescope_radius = m.collision.telescope_radius;
+  d.reach = m.boom_pivot.head<2>().norm() + m.boom_length + m.arm_length + m.limits[kTelescope].max;
+  return d;
+}
+
+}  // namespace
+
+ServerConfig resolveServeConfig(const ServeOptions& o) {
+  const std::string file = o.config_file.empty() ? findDataFile("config/server.json") : o.config_file;
+  ServerConfig c = loadServerConfig(file);
+  if (o.sim) c.backend = "sim";
+  if (!o.scene_file.empty()) {
+    if (!std::filesystem::is_regular_file(o.scene_file)) throw ConfigError("--scene: no such file '" + o.scene_file + "'");
+    c.scene_file = std::filesystem::absolute(o.scene_file).string();
+  }
+  if (o.port) {
+    if (*o.port < 0 || *o.port > 65535) throw ConfigError("--port: must be in [0, 65535]");
+    c.port = *o.port;
+  }
+  if (o.log_level) c.log_level = *o.log_level;
+  return c;
+}
+
+struct Service::Parts {
+  CraneModel model;
+  perception::PerceptionConfig perception_config;
+  mpc::MpcConfig mpc_config;
+  assist::NavigatorConfig nav_config;
+  double ground_z = 0;
+  std::unique_ptr<Backend> backend;
+  SimBackend* sim = nullptr;
+  std::unique_ptr<PerceptionWorker> perception;
+  std::unique_ptr<PlannerWorker> planner;
+  std::unique_ptr<ControlLoop> control;
+  std::unique_ptr<NetworkServer> network;
+  bool started = false, stopped = false;
+};
+
+Service::Service(const ServerConfig& config) : config_(config), parts_(std::make_unique<Parts>()) {
+  Parts& p = *parts_;
+  p.model = loadCraneModel(config_.crane_file);
+  p.perception_config = perception::loadPerceptionConfig(config_.perception_file);
+  p.mpc_config = mpc::loadMpcConfig(config_.mpc_file);
+  p.nav_config = assist::loadNavigatorConfig(config_.navigator_file);
+  if (config_.backend == "sim") {
+    const perception::Scene scene = loadScene(config_.scene_file);
+    p.ground_z = scene.ground_z;
+    auto sim = std::make_unique<SimBackend>(p.model, p.perception_config, scene, simStart(p.model, config_, p.ground_z),
+                                            config_.sim_seed);
+    p.sim = sim.get();
+    p.backend = std::move(sim);
+  } else {
+    p.backend = std::make_unique<CraneBackend>(p.model, config_.replay_dir, config_.replay_hz, p.ground_z);
+  }
+  p.perception = std::make_unique<PerceptionWorker>(*p.backend, p.perception_config, config_.map_preview_hz,
+                                                    config_.map_voxels_max);
+  planning::PlannerOptions planner_options;
+  planner_options.ground_z = p.ground_z;
+  planner_options.time_budget = config_.planner_time_budget;
+  PerceptionWorker* perception = p.perception.get();
+  FieldSource field = [perception] { return perception->field(); };
+  p.planner = std::make_unique<PlannerWorker>(p.backend->model(), planner_options, field);
+
+  LoopSettings loop;
+  loop.rate_hz = config_.control_hz;
+  loop.heartbeat_s = config_.operator_heartbeat_s;
+  loop.joint_feedback_s = config_.joint_feedback_s;
+  loop.realtime_priority = config_.realtime_priority;
+  // The network is made after the loop (it needs the loop); the loop publishes only after
+  // start(), by which time it exists.
+  Parts* parts = &p;
+  p.control = std::make_unique<ControlLoop>(*p.backend, p.mpc_config, p.nav_config, loop, field, *p.planner,
+                                            [parts](std::shared_ptr<const ControlSnapshot> s) {
+                                              parts->network->publish(std::move(s));
+                                            });
+  protocol::Welcome w;
+  w.backend = p.backend->kind();
+  w.server = std::string("craneassist ") + CRANEASSIST_VERSION;
+  w.modes = {"auto"};
+  w.streams = {"status", "reference", "horizon", "map", "edf_slice"};
+  w.heartbeat_period = std::min(0.2, config_.operator_heartbeat_s / 2);
+  w.status_rate_hz = config_.status_hz;
+  w.crane = describe(p.backend->model());
+  NetworkContext ctx{config_, w, p.backend->model(), p.ground_z, *p.control, *p.perception, p.sim};
+  p.network = std::make_unique<NetworkServer>(ctx);
+}
+
+Service::~Service() { shutdown(); }
+
+void Service::start() {
+  Parts& p = *parts_;
+  if (p.started) return;
+  p.started = true;
+  log::write(log::kInfo, "service", "starting on the %s backend (crane '%s')", p.backend->kind().c_str(),
+             p.model.name.c_str());
+  p.backend->start();
+  p.perception->start();
+  p.planner->start();
+  p.network->start();
+  p.control->start();
+}
+
+int Service::port() const { return parts_->network->port(); }
+
+void Service::shutdown() {
+  Parts& p = *parts_;
+  if (!p.started || p.stopped) return;
+  p.stopped = true;
+  log::write(log::kInfo, "service", "shutting down: bringing the crane to rest");
+  p.network->beginShutdown();
+  p.control->submit(StopCommand{"service_shutdown", ""});
+  const double deadline = serviceTime() + config_.shutdown_timeout_s;
+  // Wait for at least one cycle to take the stop, then for rest.
+  std::this_thread::sleep_for(std::chrono::duration<double>(2.0 / config_.control_hz));
+  for (;;) {
+    const auto s = p.control->latest();
+    const bool stale = s && s->status.stop_reason && s->status.stop_reason->code == "joint_feedback_stale";
+    const bool moving = s && (s->status.state == "moving" || s->status.state == "planning" ||
+                              s->status.state == "stopping");
+    if (!s || stale || (!moving && s->at_rest)) break;
+    if (serviceTime() > deadline) {
+      log::write(log::kWarning, "service", "the crane was not at rest after %.0f s: valves to neutral anyway",
+                 config_.shutdown_timeout_s);
+      break;
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  p.control->stop();  // valves neutral
+  p.network->stop();
+  p.planner->stop();
+  p.perception->stop();
+  p.backend->stop();
+  const auto s = p.control->latest();
+  log::write(log::kInfo, "service", "stopped (%s)", s ? s->status.state.c_str() : "never cycled");
+}
+
+SimBackend* Service::sim() { return parts_->sim; }
+ControlLoop& Service::control() { return *parts_->control; }
+PerceptionWorker& Service::perception() { return *parts_->perception; }
+NetworkStats Service::network() const { return parts_->network->stats(); }
+
+int runServeCommand(const ServeOptions& options) {
+  // Signals are taken by sigwait on this thread; every thread started later inherits the mask.
+  sigset_t signals;
+  sigemptyset(&signals);
+  sigaddset(&signals, SIGINT);
+  sigaddset(&signals, SIGTERM);
+  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+
+  const ServerConfig config = resolveServeConfig(options);
+  log::setLevel(log::parseLevel(config.log_level));
+  log::startWriter();
+  int code = 0;
+  try {
+    Service service(config);
+    service.start();
+    int signal = 0;
+    sigwait(&signals, &signal);
+    log::write(log::kInfo, "service", "%s received", signal == SIGINT ? "SIGINT" : "SIGTERM");
+    service.shutdown();
+  } catch (const std::exception& e) {
+    log::write(log::kError, "service", "%s", e.what());
+    code = 2;
+  }
+  log::stopWriter();
+  return code;
+}
+
+}  // namespace craneassist::server

@@ -1,0 +1,71 @@
+// The service: one backend (simulated or real crane), the perception thread, the planner
+// thread, the control loop and the network (Boost.Beast HTTP + WebSocket on one Asio
+// thread), wired together. They exchange immutable snapshots: the distance field from
+// perception, plans from the planner, one ControlSnapshot per control cycle. The control
+// loop never waits for the network.
+//
+// Lifecycle: construct (loads and validates every file: throws crane::ConfigError naming
+// the field), start() (listening when it returns), shutdown() (the crane decelerates to
+// rest with service_shutdown, at most shutdown_timeout_s, then the valves go neutral,
+// clients are closed with "going away" and every thread ends).
+#pragma once
+
+#include <memory>
+#include <optional>
+#include <string>
+
+#include "server/server_config.hpp"
+
+namespace craneassist::server {
+
+class ControlLoop;
+class PerceptionWorker;
+class SimBackend;
+class NetworkServer;
+
+struct ServeOptions {
+  std::string config_file;   // default: the shipped deploy/config/server.json
+  bool sim = false;          // force the simulated backend
+  std::string scene_file;    // sim: the yard (overrides the config's)
+  std::optional<int> port;   // overrides the config's
+  std::optional<std::string> log_level;
+};
+
+// The config file with the command line's overrides applied.
+ServerConfig resolveServeConfig(const ServeOptions& options);
+
+struct NetworkStats {
+  std::size_t sessions = 0;              // open WebSocket sessions
+  std::uint64_t accepted = 0, refused = 0, closed_slow = 0;
+  std::uint64_t frames_in = 0, frames_out = 0, bytes_out = 0;
+};
+
+class Service {
+ public:
+  explicit Service(const ServerConfig& config);
+  ~Service();
+  Service(const Service&) = delete;
+  Service& operator=(const Service&) = delete;
+
+  void start();
+  int port() const;  // the bound port (useful with port 0)
+  // Idempotent; call from any thread but the network's.
+  void shutdown();
+
+  const ServerConfig& config() const { return config_; }
+  SimBackend* sim();               // nullptr on the real crane
+  ControlLoop& control();
+  PerceptionWorker& perception();
+  NetworkStats network() const;
+
+ private:
+  struct Parts;
+  ServerConfig config_;
+  std::unique_ptr<Parts> parts_;
+};
+
+// `craneassist serve`: runs until SIGINT or SIGTERM, then shuts down as above. Returns
+// the process exit code.
+int runServeCommand(const ServeOptions& options);
+
+}  // namespace craneassist::server

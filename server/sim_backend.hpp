@@ -1,0 +1,93 @@
+// The simulated crane in real time: the scenario runner's plant (full model plus its
+// deliberate mismatch) on a physics thread, the simulated Livox Avia scanning the scene
+// on the perception thread at 10 Hz, and the sim-only controls of the protocol: pulls on
+// the gripper and obstacles added or removed while the service runs. Fault injection
+// (joint feedback or scans withheld for a while) exercises the watchdogs.
+#pragma once
+
+#include <atomic>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <thread>
+#include <utility>
+#include <variant>
+#include <vector>
+
+#include "control/sim/plant.hpp"
+#include "perception/perception_config.hpp"
+#include "perception/scene.hpp"
+#include "perception/simulated_lidar.hpp"
+#include "server/backend.hpp"
+
+namespace craneassist::server {
+
+struct SceneObject {
+  std::string id;
+  std::variant<perception::Box, perception::Cylinder> shape;
+};
+
+class SimBackend final : public Backend {
+ public:
+  SimBackend(const crane::CraneModel& model, const perception::PerceptionConfig& perception,
+             const perception::Scene& scene, const crane::JointVectorD& q0, std::uint64_t seed);
+  ~SimBackend() override;
+
+  std::string kind() const override { return "sim"; }
+  const crane::CraneModel& model() const override { return model_; }
+  void start() override;
+  void stop() override;
+  JointFeedback joints() override;
+  void command(const crane::ActuatedVectorD& velocities) override;
+  void neutral() override;
+  std::optional<perception::PointCloud> nextScan(double timeout_s) override;
+  double groundZ() const override { return ground_z_; }
+
+  // Sim controls, any thread. add() returns the object's id (the requested one, or a new
+  // "objN"); an id already in use is refused (empty return). remove() is false for an
+  // unknown id.
+  std::string add(const std::string& requested_id, const perception::Box& box);
+  std::string add(const std::string& requested_id, const perception::Cylinder& cylinder);
+  bool remove(const std::string& id);
+  void clear();
+  std::vector<SceneObject> objects() const;
+  // A force on the gripper (world frame, N) from now for duration_s.
+  void disturb(const Eigen::Vector3d& force, double duration_s);
+  // Fault injection: joint feedback / scans stop arriving for duration_s.
+  void withholdJoints(double duration_s);
+  void withholdScans(double duration_s);
+
+  // Ground truth, for the sim's own reporting: the true joint state.
+  crane::JointVectorD trueJoints() const;
+
+ private:
+  void physicsLoop();
+  void publishScene();  // under scene_mutex_
+  bool idFree(const std::string& id) const;
+
+  crane::CraneModel model_;
+  double ground_z_;
+  sim::Plant plant_;            // physics thread only (after start)
+  perception::SimulatedLidar lidar_;  // perception thread only
+
+  mutable std::mutex state_mutex_;    // guards the fields below it
+  JointFeedback feedback_;
+  crane::JointVectorD q_true_ = crane::JointVectorD::Zero();
+  crane::ActuatedVectorD command_ = crane::ActuatedVectorD::Zero();
+  bool neutral_ = true;
+  Eigen::Vector3d force_ = Eigen::Vector3d::Zero();
+  double force_until_ = -1;
+  double joints_withheld_until_ = -1, scans_withheld_until_ = -1;
+
+  mutable std::mutex scene_mutex_;  // guards objects_ and the published scene pointer
+  std::vector<SceneObject> objects_;
+  int next_object_ = 1;
+  std::shared_ptr<const perception::Scene> scene_;
+
+  double time_offset_ = 0;   // service time at plant time 0
+  double next_scan_ = 0;     // service time of the next scan
+  std::atomic<bool> running_{false};
+  std::thread physics_;
+};
+
+}  // namespace craneassist::server

@@ -1,0 +1,55 @@
+// The network side: Boost.Beast HTTP (static files of web/, /health) and WebSocket
+// (/ws, protocol/README.md) on one Asio thread. Beast stays inside ws_server.cpp.
+//
+// Threading: one network thread runs every session's handlers and the hub (sessions,
+// authentication, command authority, subscriptions), so none of that state is locked.
+// Other threads reach it only through publish() and beginShutdown(), which post.
+//
+// Slow clients (one policy, in one place): status, events and acks go into a bounded
+// per-session queue; previews (reference, horizon, map, edf_slice) into latest-only slots
+// that a newer one overwrites; one write outstanding per session; a session whose queue
+// passes queue_messages is closed. Memory per client is therefore bounded.
+#pragma once
+
+#include <memory>
+#include <string>
+
+#include "protocol/messages.hpp"
+#include "server/control_loop.hpp"
+#include "server/server_config.hpp"
+#include "server/service.hpp"
+
+namespace craneassist::server {
+
+class PerceptionWorker;
+class SimBackend;
+
+struct NetworkContext {
+  const ServerConfig& config;
+  protocol::Welcome welcome;       // everything but the session's own fields
+  const crane::CraneModel& model;
+  double ground_z;
+  ControlLoop& control;
+  PerceptionWorker& perception;
+  SimBackend* sim;                 // nullptr on the real crane
+};
+
+class NetworkServer {
+ public:
+  explicit NetworkServer(const NetworkContext& context);
+  ~NetworkServer();
+  // Binds and starts the network thread; throws std::runtime_error naming the address
+  // when the port cannot be bound.
+  void start();
+  int port() const;
+  void publish(std::shared_ptr<const ControlSnapshot> snapshot);  // any thread
+  void beginShutdown();  // any thread: commands are refused with shutting_down from now on
+  void stop();           // closes every session ("going away") and joins the thread
+  NetworkStats stats() const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace craneassist::server
