@@ -219,6 +219,10 @@ struct Event {
   std::string session;  // who caused it, may be empty
 };
 
+// Each builder returns one compact text frame, keys in the order of protocol/README.md
+// ("type" first). Non-finite numbers are never written: status.eta and status.map_age become
+// null; a NaN or infinity anywhere else makes the builder throw std::invalid_argument naming
+// the field ("protocol: status.q[3] is not finite").
 std::string welcomeJson(const Welcome& w);
 std::string ackJson(const std::string& id, const std::optional<ErrorInfo>& error = std::nullopt);
 std::string errorJson(const ErrorInfo& e);  // a refusal without a command id (bad frame, hello)

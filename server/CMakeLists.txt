@@ -8,7 +8,7 @@ target_link_libraries(craneassist_bench_server PUBLIC craneassist_server)
 # The service: backends, workers, control loop, network. Beast is included only by
 # ws_server.cpp (compile time).
 add_library(craneassist_server
-  log.cpp server_config.cpp paths.cpp sim_backend.cpp crane_backend.cpp planner_worker.cpp perception_worker.cpp
+  log.cpp realtime.cpp server_config.cpp paths.cpp sim_backend.cpp crane_backend.cpp planner_worker.cpp perception_worker.cpp
   control_loop.cpp ws_server.cpp service.cpp)
 target_link_libraries(craneassist_server PUBLIC protocol assist crane_sim perception planning mpc Boost::system Threads::Threads)
 target_compile_definitions(craneassist_server PRIVATE CRANEASSIST_VERSION="${PROJECT_VERSION}"
@@ -18,3 +18,8 @@ add_executable(craneassist main.cpp edf_command.cpp plan_command.cpp)
 target_compile_definitions(craneassist PRIVATE CRANEASSIST_SOURCE_DIR="${CRANEASSIST_ROOT}")
 target_link_libraries(craneassist PRIVATE craneassist_server crane_sim perception planning craneassist_bench craneassist_bench_server CLI11::CLI11)
 install(TARGETS craneassist RUNTIME DESTINATION bin)
+
+add_executable(server_test test/server_config_test.cpp)
+target_link_libraries(server_test PRIVATE craneassist_server GTest::gtest_main)
+target_compile_definitions(server_test PRIVATE CRANEASSIST_SOURCE_DIR="${CRANEASSIST_ROOT}")
+gtest_discover_tests(server_test DISCOVERY_TIMEOUT 60)

@@ -1,17 +1,14 @@
 #include "server/control_loop.hpp"
 
-#include <pthread.h>
-#include <sched.h>
-
 #include <algorithm>
 #include <cmath>
-#include <cstring>
 
 #include "control/crane/collision_spheres.hpp"
 #include "control/crane/dynamics.hpp"
 #include "control/crane/kinematics.hpp"
 #include "perception/stopwatch.hpp"
 #include "server/log.hpp"
+#include "server/realtime.hpp"
 
 namespace craneassist::server {
 
@@ -71,17 +68,7 @@ ControlLoop::~ControlLoop() { stop(); }
 void ControlLoop::start() {
   if (running_.exchange(true)) return;
   thread_ = std::thread([this] { run(); });
-  if (settings_.realtime_priority > 0) {
-    sched_param p{};
-    p.sched_priority = settings_.realtime_priority;
-    const int rc = pthread_setschedparam(thread_.native_handle(), SCHED_FIFO, &p);
-    if (rc != 0) {
-      log::write(log::kWarning, "control", "SCHED_FIFO priority %d refused (%s): normal scheduling",
-                 settings_.realtime_priority, std::strerror(rc));
-    } else {
-      log::write(log::kInfo, "control", "control thread on SCHED_FIFO priority %d", settings_.realtime_priority);
-    }
-  }
+  setRealtimePriority(thread_, settings_.realtime_priority, "control");
 }
 
 void ControlLoop::stop() {

@@ -131,6 +131,7 @@ struct Service::Parts {
 
 Service::Service(const ServerConfig& config) : config_(config), parts_(std::make_unique<Parts>()) {
   Parts& p = *parts_;
+  log::setLevel(log::parseLevel(config_.log_level));
   p.model = loadCraneModel(config_.crane_file);
   p.perception_config = perception::loadPerceptionConfig(config_.perception_file);
   p.mpc_config = mpc::loadMpcConfig(config_.mpc_file);
@@ -140,6 +141,8 @@ Service::Service(const ServerConfig& config) : config_(config), parts_(std::make
     p.ground_z = scene.ground_z;
     auto sim = std::make_unique<SimBackend>(p.model, p.perception_config, scene, simStart(p.model, config_, p.ground_z),
                                             config_.sim_seed);
+    // The physics thread plays the crane, which is never late: above the control loop.
+    if (config_.realtime_priority > 0) sim->setRealtimePriority(config_.realtime_priority + 1);
     p.sim = sim.get();
     p.backend = std::move(sim);
   } else {
@@ -241,7 +244,6 @@ int runServeCommand(const ServeOptions& options) {
   pthread_sigmask(SIG_BLOCK, &signals, nullptr);
 
   const ServerConfig config = resolveServeConfig(options);
-  log::setLevel(log::parseLevel(config.log_level));
   log::startWriter();
   int code = 0;
   try {

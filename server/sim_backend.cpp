@@ -4,6 +4,7 @@
 #include <cmath>
 
 #include "perception/perception_pipeline.hpp"
+#include "server/realtime.hpp"
 
 namespace craneassist::server {
 
@@ -51,6 +52,7 @@ void SimBackend::start() {
   time_offset_ = serviceTime();
   next_scan_ = std::ceil(time_offset_ / kScanPeriod) * kScanPeriod;
   physics_ = std::thread([this] { physicsLoop(); });
+  server::setRealtimePriority(physics_, realtime_priority_, "sim");
 }
 
 void SimBackend::stop() {

@@ -32,6 +32,8 @@ class SimBackend final : public Backend {
   SimBackend(const crane::CraneModel& model, const perception::PerceptionConfig& perception,
              const perception::Scene& scene, const crane::JointVectorD& q0, std::uint64_t seed);
   ~SimBackend() override;
+  // SCHED_FIFO priority of the physics thread (0: normal), taken at start().
+  void setRealtimePriority(int priority) { realtime_priority_ = priority; }
 
   std::string kind() const override { return "sim"; }
   const crane::CraneModel& model() const override { return model_; }
@@ -86,6 +88,7 @@ class SimBackend final : public Backend {
 
   double time_offset_ = 0;   // service time at plant time 0
   double next_scan_ = 0;     // service time of the next scan
+  int realtime_priority_ = 0;
   std::atomic<bool> running_{false};
   std::thread physics_;
 };

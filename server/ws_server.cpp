@@ -166,12 +166,22 @@ class Hub {
   void closed(WsSession& s);
   void message(WsSession& s, const std::string& text, bool binary);
   void helloTimedOut(WsSession& s);
-  void snapshot(const std::shared_ptr<const ControlSnapshot>& snap);
+  // Delivers one cycle's snapshot; a builder that refuses a value (non-finite) costs
+  // that cycle's delivery and a log line, never the network thread.
+  void snapshot(const std::shared_ptr<const ControlSnapshot>& snap) {
+    try {
+      deliver(snap);
+    } catch (const std::exception& e) {
+      log::write(log::kError, "network", "snapshot %llu not delivered: %s",
+                 static_cast<unsigned long long>(snap->status.seq), e.what());
+    }
+  }
   void beginShutdown();
   void closeAll();
   std::string health() const;
 
  private:
+  void deliver(const std::shared_ptr<const ControlSnapshot>& snap);
   void hello(WsSession& s, const protocol::Hello& h);
   void command(WsSession& s, const protocol::ClientMessage& m);
   void subscribe(WsSession& s, const protocol::Subscribe& sub);
@@ -671,18 +681,18 @@ void Hub::command(WsSession& s, const protocol::ClientMessage& m) {
           box.center = Eigen::Vector3d(b->center[0], b->center[1], b->center[2]);
           box.size = Eigen::Vector3d(b->size[0], b->size[1], b->size[2]);
           box.yaw = b->yaw;
-          added = ctx_.sim->add(e->object_id, box);
+          added = ctx_.sim->add(e->object_id.empty() ? id : e->object_id, box);
           text = "Box '" + added + "' added";
         } else if (const auto* c = std::get_if<protocol::SceneCylinder>(&e->object)) {
           perception::Cylinder cyl;
           cyl.base = Eigen::Vector3d(c->base[0], c->base[1], c->base[2]);
           cyl.radius = c->radius;
           cyl.height = c->height;
-          added = ctx_.sim->add(e->object_id, cyl);
+          added = ctx_.sim->add(e->object_id.empty() ? id : e->object_id, cyl);
           text = "Cylinder '" + added + "' added";
         }
         if (added.empty()) {
-          refuse(s, id, "object_exists", "An object with id '" + e->object_id + "' exists already.");
+          refuse(s, id, "object_exists", "An object named '" + id + "' exists already.");
           return;
         }
         break;
@@ -757,7 +767,7 @@ Text Hub::edfSlice(const perception::DistanceFieldSnapshot& field, double z) {
   return t;
 }
 
-void Hub::snapshot(const std::shared_ptr<const ControlSnapshot>& snap) {
+void Hub::deliver(const std::shared_ptr<const ControlSnapshot>& snap) {
   latest_ = snap;
   const double now = snap->status.time;
   const double tolerance = 0.5 / config_.control_hz;

@@ -1,0 +1,102 @@
+// The service's configuration: the shipped file loads, and every kind of mistake is
+// refused with the field's path, before anything starts.
+#include <filesystem>
+#include <fstream>
+
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include "control/crane/parameters.hpp"
+#include "server/server_config.hpp"
+
+namespace craneassist::server {
+namespace {
+
+const std::string kConfigDir = std::string(CRANEASSIST_SOURCE_DIR) + "/deploy/config";
+
+nlohmann::json shipped() {
+  std::ifstream in(kConfigDir + "/server.json");
+  return nlohmann::json::parse(in);
+}
+
+// The error message of parsing j, or "" when it parses.
+std::string errorOf(const nlohmann::json& j) {
+  try {
+    parseServerConfig(j, kConfigDir);
+  } catch (const crane::ConfigError& e) {
+    return e.what();
+  }
+  return "";
+}
+
+TEST(ServerConfig, ShippedFileLoadsWithItsDocumentedDefaults) {
+  const ServerConfig c = loadServerConfig(kConfigDir + "/server.json");
+  EXPECT_EQ(c.bind_address, "127.0.0.1");
+  EXPECT_EQ(c.port, 8080);
+  EXPECT_EQ(c.backend, "sim");
+  EXPECT_DOUBLE_EQ(c.control_hz, 10);
+  EXPECT_DOUBLE_EQ(c.operator_heartbeat_s, 0.5);
+  EXPECT_DOUBLE_EQ(c.joint_feedback_s, 0.2);
+  EXPECT_DOUBLE_EQ(c.hello_timeout_s, 2.0);
+  EXPECT_EQ(c.message_bytes, 64u * 1024u);
+  EXPECT_TRUE(std::filesystem::path(c.crane_file).is_absolute());
+  EXPECT_TRUE(std::filesystem::is_regular_file(c.crane_file));
+  ASSERT_FALSE(c.operator_tokens.empty());
+}
+
+TEST(ServerConfig, APortThatIsNotANumberIsNamed) {
+  nlohmann::json j = shipped();
+  j["port"] = "x";
+  EXPECT_NE(errorOf(j).find("server.port: must be a number"), std::string::npos) << errorOf(j);
+  j["port"] = 70000;
+  EXPECT_NE(errorOf(j).find("server.port"), std::string::npos);
+}
+
+TEST(ServerConfig, AnUnknownFieldIsRefusedNotIgnored) {
+  nlohmann::json j = shipped();
+  j["watchdogs"]["heartbeat_timeout"] = 1.0;  // a typo of operator_heartbeat_s
+  EXPECT_NE(errorOf(j).find("server.watchdogs.heartbeat_timeout: unknown field"), std::string::npos) << errorOf(j);
+}
+
+TEST(ServerConfig, ShortOrSharedTokensAreRefused) {
+  nlohmann::json j = shipped();
+  j["tokens"]["operator"] = {"short"};
+  EXPECT_NE(errorOf(j).find("server.tokens: every token must have at least 16 characters"), std::string::npos);
+  j = shipped();
+  j["tokens"]["viewer"] = j["tokens"]["operator"];
+  EXPECT_NE(errorOf(j).find("must not open both roles"), std::string::npos);
+  j = shipped();
+  j["tokens"]["operator"] = nlohmann::json::array();
+  EXPECT_NE(errorOf(j).find("server.tokens.operator: must not be empty"), std::string::npos);
+}
+
+TEST(ServerConfig, MissingFilesAndBadBackendAreNamed) {
+  nlohmann::json j = shipped();
+  j["backend"]["crane"] = "no_such_crane.json";
+  EXPECT_NE(errorOf(j).find("server.backend.crane: no such file"), std::string::npos) << errorOf(j);
+  j = shipped();
+  j["backend"]["kind"] = "simulated";
+  EXPECT_NE(errorOf(j).find("server.backend.kind"), std::string::npos);
+}
+
+TEST(ServerConfig, AuthorityLeaseShorterThanTheHeartbeatWatchdogIsRefused) {
+  nlohmann::json j = shipped();
+  j["watchdogs"]["authority_lease_s"] = 0.2;
+  EXPECT_NE(errorOf(j).find("server.watchdogs.authority_lease_s: must be at least operator_heartbeat_s"),
+            std::string::npos);
+}
+
+TEST(ServerConfig, ABadFileNamesTheFileAndTheLine) {
+  const std::string path = testing::TempDir() + "/broken_server.json";
+  std::ofstream(path) << "{\n  \"port\": 8080,\n  oops\n}\n";
+  try {
+    loadServerConfig(path);
+    FAIL() << "a broken file loaded";
+  } catch (const crane::ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find(path), std::string::npos);
+    EXPECT_NE(std::string(e.what()).find("line 3"), std::string::npos) << e.what();
+  }
+}
+
+}  // namespace
+}  // namespace craneassist::server
