@@ -1,6 +1,7 @@
 #include "planning/vpsto_planner.hpp"
 
 #include <algorithm>
+#include <cstdio>
 #include <chrono>
 #include <cmath>
 #include <limits>
@@ -31,6 +32,8 @@ using Clock = std::chrono::steady_clock;
 double secondsSince(Clock::time_point start) {
   return std::chrono::duration<double>(Clock::now() - start).count();
 }
+
+constexpr double kLimitSlack = 1e-9;  // rad or m
 
 struct Limits {
   JointVector5 velocity, acceleration, lower, upper;
@@ -78,7 +81,11 @@ class Evaluator {
       const JointVector5 q = P.row(k).transpose();
       r.duration = std::max(r.duration, flowPerPathSpeed(m_, q, V.row(k).transpose()) / m_.pump_max_flow);
       for (int j = 0; j < kActuated; ++j) {
-        const double over = std::max(0.0, q[j] - limits_.upper[j]) + std::max(0.0, limits_.lower[j] - q[j]);
+        // Within kLimitSlack of a limit counts as inside: a start or an IK goal exactly on a
+        // limit is reproduced by the basis only to rounding, and 1e-17 beyond it must not
+        // make every candidate infeasible.
+        const double over = std::max(0.0, q[j] - limits_.upper[j] - kLimitSlack) +
+                            std::max(0.0, limits_.lower[j] - kLimitSlack - q[j]);
         r.joint_limits += o_.joint_limit_weight * over * over;
       }
       if (k % o_.collision_stride != 0 && k != P.rows() - 1) continue;

@@ -182,6 +182,16 @@ class Hub {
 
  private:
   void deliver(const std::shared_ptr<const ControlSnapshot>& snap);
+  // The open sessions, copied: sending may close a session, and closing erases it from
+  // sessions_, so no loop may walk the map itself while it sends.
+  std::vector<std::shared_ptr<WsSession>> live() const {
+    std::vector<std::shared_ptr<WsSession>> out;
+    out.reserve(sessions_.size());
+    for (const auto& [id, weak] : sessions_) {
+      if (auto s = weak.lock()) out.push_back(std::move(s));
+    }
+    return out;
+  }
   void hello(WsSession& s, const protocol::Hello& h);
   void command(WsSession& s, const protocol::ClientMessage& m);
   void subscribe(WsSession& s, const protocol::Subscribe& sub);
@@ -540,11 +550,9 @@ void Hub::subscribe(WsSession& s, const protocol::Subscribe& sub) {
 
 void Hub::updateMapWanted() {
   double radius = 0;
-  for (const auto& [id, weak] : sessions_) {
-    if (auto s = weak.lock()) {
-      const auto it = s->streams.find("map");
-      if (s->authenticated && it != s->streams.end() && it->second.rate_hz > 0) radius = std::max(radius, it->second.radius);
-    }
+  for (const auto& s : live()) {
+    const auto it = s->streams.find("map");
+    if (s->authenticated && it != s->streams.end() && it->second.rate_hz > 0) radius = std::max(radius, it->second.radius);
   }
   ctx_.perception.wantMap(radius);
 }
@@ -728,10 +736,8 @@ void Hub::event(const std::string& kind, const std::string& text, const std::str
 
 void Hub::broadcastEvent(const protocol::Event& e) {
   const Text text = makeText(protocol::eventJson(e));
-  for (auto it = sessions_.begin(); it != sessions_.end();) {
-    auto s = it->second.lock();
-    ++it;  // sendQueued may close the session, which erases it from the map
-    if (s && s->authenticated) s->sendQueued(text);
+  for (const auto& s : live()) {
+    if (s->authenticated) s->sendQueued(text);
   }
 }
 
@@ -783,10 +789,8 @@ void Hub::deliver(const std::shared_ptr<const ControlSnapshot>& snap) {
   }
   const Text map_text = ctx_.perception.mapMessage();
 
-  for (auto it = sessions_.begin(); it != sessions_.end();) {
-    auto s = it->second.lock();
-    ++it;
-    if (!s || !s->authenticated) continue;
+  for (const auto& s : live()) {
+    if (!s->authenticated) continue;
     for (const Text& e : events) s->sendQueued(e);
     auto& streams = s->streams;
     if (auto st = streams.find("status"); st != streams.end() && due(st->second, now, tolerance)) {
@@ -824,11 +828,7 @@ void Hub::beginShutdown() {
 }
 
 void Hub::closeAll() {
-  for (auto it = sessions_.begin(); it != sessions_.end();) {
-    auto s = it->second.lock();
-    ++it;
-    if (s) s->closeAfterFlush(websocket::close_code::going_away, "shutting_down");
-  }
+  for (const auto& s : live()) s->closeAfterFlush(websocket::close_code::going_away, "shutting_down");
 }
 
 std::string Hub::health() const {

@@ -172,6 +172,19 @@ TEST(Planner, StartsMarginallyOutsideALimitOrInContactOrAtTheGoalArePlanned) {
   EXPECT_EQ(hold.reference.position(0.05), here.head<5>());
 }
 
+TEST(Planner, AStartOrGoalExactlyOnALimitIsNotAViolationByRounding) {
+  // Seen in the service: the crane standing at (5.5, 0, 2.0) (IK puts the telescope near
+  // its end stop) asked for (4.0, 2.5, 1.5); the basis reproduced a joint exactly on its
+  // (widened) limit 1e-17 beyond it, every candidate carried a joint-limit penalty of
+  // about 1e-33, and the planner reported no collision-free path in open space.
+  const crane::CraneModel& m = defaultCrane();
+  const SnapshotDistance open(perception::sceneSnapshot({}, defaultGrid(), 3.0, 0));
+  crane::JointVectorD start;
+  start << -0.0002, 0.7991, -1.5241, 0.0197, -0.0004, 0.0, 0.0;
+  const PlanResult r = planToPose(m, open, start, {4.0, 2.5, 1.5, 0.0});
+  EXPECT_TRUE(r.ok) << r.message;
+}
+
 TEST(OmplBaseline, FindsAPathAroundTheSameObstacleWithinTheSameLimits) {
   const crane::CraneModel& m = defaultCrane();
   perception::Scene scene;
