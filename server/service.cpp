@@ -177,7 +177,7 @@ Service::Service(const ServerConfig& config) : config_(config), parts_(std::make
   w.heartbeat_period = std::min(0.2, config_.operator_heartbeat_s / 2);
   w.status_rate_hz = config_.status_hz;
   w.crane = describe(p.backend->model());
-  NetworkContext ctx{config_, w, p.backend->model(), p.ground_z, *p.control, *p.perception, p.sim};
+  NetworkContext ctx{config_, w, p.backend->model(), p.ground_z, p.nav_config.map_stale_s, *p.control, *p.perception, p.sim};
   p.network = std::make_unique<NetworkServer>(ctx);
 }
 

@@ -632,6 +632,11 @@ void Hub::command(WsSession& s, const protocol::ClientMessage& m) {
                  r.message);
       return;
     }
+    if (!latest_ || latest_->status.map_version == 0 || latest_->status.map_age > ctx_.map_stale_s) {
+      refuse(s, id, "map_stale",
+             "The obstacle map is not ready (no recent scan), so no path can be planned yet; try again shortly.");
+      return;
+    }
     ctx_.control.submit(GoalCommand{pose, s.name});
     ack(s, id);
     char text[160];

@@ -29,6 +29,7 @@ struct NetworkContext {
   protocol::Welcome welcome;       // everything but the session's own fields
   const crane::CraneModel& model;
   double ground_z;
+  double map_stale_s;              // the navigator's: goals are refused on an older map
   ControlLoop& control;
   PerceptionWorker& perception;
   SimBackend* sim;                 // nullptr on the real crane

@@ -73,3 +73,18 @@ target_compile_definitions(paper_scenarios_test PRIVATE CRANEASSIST_SOURCE_DIR="
 # One at a time: the MPC's budget is wall-clock time, and two closed loops sharing the
 # two cores would each see a slower solver than the crane would.
 gtest_discover_tests(paper_scenarios_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE)
+
+# The WebSocket API against the simulated crane, through real sockets (tests/api_test.cpp).
+# One at a time: each test runs the service's control loop in real time on the two cores.
+add_executable(api_test ws_test_client.cpp api_test.cpp)
+target_link_libraries(api_test PRIVATE craneassist_server GTest::gtest_main Boost::system Threads::Threads)
+target_compile_definitions(api_test PRIVATE CRANEASSIST_SOURCE_DIR="${CRANEASSIST_ROOT}")
+gtest_discover_tests(api_test DISCOVERY_TIMEOUT 60 PROPERTIES RUN_SERIAL TRUE TIMEOUT 300)
+
+# `craneassist serve` as a process: SIGTERM ends it cleanly, a broken config names the field.
+foreach(mode sigterm bad_config)
+  add_test(NAME serve.process_${mode}
+           COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/serve_process_test.sh ${mode} $<TARGET_FILE:craneassist>
+                   ${CRANEASSIST_ROOT} ${CMAKE_CURRENT_BINARY_DIR})
+  set_tests_properties(serve.process_${mode} PROPERTIES RUN_SERIAL TRUE TIMEOUT 120)
+endforeach()

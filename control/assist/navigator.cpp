@@ -60,6 +60,10 @@ NavigatorConfig parseNavigatorConfig(const nlohmann::json& j) {
   c.reached_tolerance = r.positive("reached_tolerance");
   c.joint_limit_tolerance = r.positive("joint_limit_tolerance");
   c.stopped_velocity = r.positive("stopped_velocity");
+  c.stopped_sway_rate = r.positive("stopped_sway_rate");
+  c.goal_integral_gain = r.nonNegative("goal_integral_gain");
+  c.goal_integral_limit = r.nonNegative("goal_integral_limit");
+  c.goal_integral_deadzone = r.nonNegative("goal_integral_deadzone");
   return c;
 }
 
@@ -77,6 +81,7 @@ Navigator::Navigator(const CraneModel& model, const mpc::MpcConfig& mpc_config, 
 
 void Navigator::setGoal(const GripperPose& goal) {
   goal_ = goal;
+  goal_offset_.setZero();
   want_plan_ = true;
   replan_ = false;
   replans_ = 0;
@@ -202,7 +207,31 @@ CycleOutput Navigator::cycle(const CycleInput& in) {
   mi.field = in.field;
   mi.collision = config_.collision;
   const bool follow = (state_ == NavigatorState::kMoving || state_ == NavigatorState::kReached) && plan_;
-  if (follow) {
+  const bool at_plan_end = follow && tau_ >= plan_->duration() - 1e-9;
+  if (at_plan_end) {
+    // Integral action on the hold target: the plan's end plus the integrated error, so
+    // that a static error (valve deadband, gain mismatch) is driven out. Only near the
+    // goal and with the load nearly settled, so sway does not wind it up.
+    const ActuatedVectorD end = plan_->evaluate(plan_->duration()).position;
+    const ActuatedVectorD error = end - in.q.head<kActuated>();
+    const bool settled = in.qd.tail<kPassive>().cwiseAbs().maxCoeff() < 2 * config_.stopped_sway_rate;
+    if (settled) {
+      for (int j = 0; j < kActuated; ++j) {
+        // Per joint, and not within the deadzone: a joint at its target keeps its offset,
+        // so the integrator does not hunt across the valve's deadband.
+        if (std::abs(error[j]) <= config_.goal_integral_deadzone || std::abs(error[j]) > 4 * config_.goal_integral_limit) {
+          continue;
+        }
+        goal_offset_[j] = std::clamp(goal_offset_[j] + config_.goal_integral_gain * ts_ * error[j],
+                                     -config_.goal_integral_limit, config_.goal_integral_limit);
+      }
+    }
+    hold_ = end + goal_offset_;
+    for (int j = 0; j < kActuated; ++j) hold_[j] = std::clamp(hold_[j], model_.limits[j].min, model_.limits[j].max);
+    mi.reference.hold = hold_;
+    mi.tau = tau_;
+    mi.progress = false;
+  } else if (follow) {
     mi.reference.spline = plan_;
     mi.tau = tau_;
     mi.progress = true;
@@ -238,11 +267,14 @@ CycleOutput Navigator::cycle(const CycleInput& in) {
     // No way forward: the progress held near zero short of the plan's end, or the plan's
     // end reached by tau while the crane stands short of the goal (held off by an obstacle).
     const bool standing = in.qd.head<kActuated>().cwiseAbs().maxCoeff() < config_.stopped_velocity;
+    const bool settled = in.qd.tail<kPassive>().cwiseAbs().maxCoeff() < config_.stopped_sway_rate;
     const bool no_way = at_end ? (!at_goal && standing)
                                : (sol.usable && sol.progress_rate < config_.blocked_progress_rate);
-    if (at_end && at_goal) {
+    if (at_end && at_goal && standing && settled) {
       state_ = NavigatorState::kReached;
       blocked_for_ = 0;
+    } else if (at_end && at_goal) {
+      blocked_for_ = 0;  // there, still settling
     } else if (no_way) {
       blocked_for_ += ts_;
       if (blocked_for_ >= config_.blocked_time_s - 1e-9) {
@@ -263,7 +295,12 @@ CycleOutput Navigator::cycle(const CycleInput& in) {
       blocked_for_ = 0;
     }
   } else if (state_ == NavigatorState::kStopping) {
-    if (in.qd.head<kActuated>().cwiseAbs().maxCoeff() < config_.stopped_velocity) state_ = NavigatorState::kStopped;
+    // At rest means the joints still and the load settled: the MPC keeps moving the crane
+    // to damp a swinging load, which an operator must not take for "stopped".
+    if (in.qd.head<kActuated>().cwiseAbs().maxCoeff() < config_.stopped_velocity &&
+        in.qd.tail<kPassive>().cwiseAbs().maxCoeff() < config_.stopped_sway_rate) {
+      state_ = NavigatorState::kStopped;
+    }
   }
   if (state_ == NavigatorState::kReached || state_ == NavigatorState::kMoving) have_hold_ = false;
 

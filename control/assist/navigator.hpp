@@ -5,7 +5,9 @@
 //
 // States: idle (holding, no goal), planning (a plan was requested; holding), moving
 // (the MPC follows the plan), stopping (decelerating within the acceleration limits with
-// a stop reason), stopped (at rest with the reason), reached (holding the goal), fault.
+// a stop reason), stopped (at rest with the reason: joints still and the load settled),
+// reached (at the plan's end, within the tolerance, at rest and settled; holding the goal,
+// with integral action against the valves' static error), fault.
 // Holding and stopping are the MPC too, on a fixed reference with its progress frozen: it
 // damps the sway and keeps clear of obstacles while standing.
 // The supervisor: blocked_by_obstacle (progress rate held near zero short of the goal,
@@ -47,6 +49,13 @@ struct NavigatorConfig {
   double reached_tolerance = 0.1;      // m, grapple centre to the goal at the plan's end
   double joint_limit_tolerance = 0.05; // rad or m beyond a limit: joint_limit
   double stopped_velocity = 0.02;      // rad/s or m/s: at rest
+  double stopped_sway_rate = 0.05;     // rad/s: the load has settled (stopped and reached need it)
+  // At the plan's end the valves' deadband leaves a static error that the MPC (no integral
+  // action) cannot see; the hold reference is shifted by the integral of the actuated
+  // joints' error, at this gain (1/s) and up to this magnitude (rad or m) per joint.
+  double goal_integral_gain = 0.5;
+  double goal_integral_limit = 0.05;
+  double goal_integral_deadzone = 0.002;  // rad or m: a joint this close integrates no further (no hunting)
   bool collision = true;               // the MPC's collision terms
 };
 NavigatorConfig parseNavigatorConfig(const nlohmann::json& j);
@@ -136,6 +145,7 @@ class Navigator {
   int replans_ = 0;
   bool have_hold_ = false;
   crane::ActuatedVectorD hold_ = crane::ActuatedVectorD::Zero();
+  crane::ActuatedVectorD goal_offset_ = crane::ActuatedVectorD::Zero();  // integral action at the plan's end
 
   // State estimate: qdd_A predicted by the model from the last cycle.
   bool have_estimate_ = false;

@@ -143,9 +143,16 @@ TEST(Navigator, OperatorStopDeceleratesWithinTheLimitsAndEndsStopped) {
   for (int i = 0; i < 20; ++i) loop.step();  // at speed, half way
   ASSERT_GT(std::abs(loop.x[kJoints + kSlew]), 0.2);
   loop.nav.operatorStop();
+  // Stopped means the joints still and the load settled (the MPC damps the swing the
+  // braking excited): within 6 s of the stop at speed.
   NavigatorStatus st;
-  for (int i = 0; i < 40; ++i) st = loop.step().status;
+  int cycles = 0;
+  for (; cycles < 60 && st.state != NavigatorState::kStopped; ++cycles) st = loop.step().status;
+  std::printf("stopped %.1f s after the stop\n", 0.1 * cycles);
   EXPECT_EQ(st.state, NavigatorState::kStopped);
+  for (int i = 0; i < 10; ++i) st = loop.step().status;  // and it stays at rest
+  EXPECT_EQ(st.state, NavigatorState::kStopped);
+  EXPECT_LT(loop.x.segment<kPassive>(kJoints + kActuated).cwiseAbs().maxCoeff(), navigatorConfig().stopped_sway_rate);
   ASSERT_TRUE(st.stop_reason);
   EXPECT_EQ(st.stop_reason->code, "operator_stop");
   EXPECT_LT(loop.max_accel_ratio, 1.0 + 1e-6);
@@ -209,7 +216,7 @@ TEST(Navigator, APlanEndingInsideANewObstacleEndsBlockedOnceTheCraneStandsShortO
 
 TEST(Navigator, ConfigErrorsNameTheField) {
   nlohmann::json j = nlohmann::json::parse(R"({"map_stale_s": 1, "blocked_progress_rate": 0.1, "blocked_time_s": 1.5,
-    "replan_tries": 2.5, "reached_tolerance": 0.1, "joint_limit_tolerance": 0.05, "stopped_velocity": 0.02})");
+    "replan_tries": 2.5, "reached_tolerance": 0.1, "joint_limit_tolerance": 0.05, "stopped_velocity": 0.02, "stopped_sway_rate": 0.05, "goal_integral_gain": 0.3, "goal_integral_limit": 0.03, "goal_integral_deadzone": 0.002})");
   try {
     parseNavigatorConfig(j);
     FAIL() << "accepted a fractional replan_tries";

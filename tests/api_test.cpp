@@ -1,0 +1,972 @@
+// API tests: the WebSocket protocol (protocol/README.md, DESIGN.md "WebSocket protocol")
+// against the service on the simulated crane, through real sockets on 127.0.0.1.
+//
+// Each test starts its own Service (port 0) from the shipped deploy/config/server.json,
+// on the open yard unless it says otherwise, and talks to it with WsTestClient. The crane
+// moves in real time, so the tests that drive it take their seconds; the expected numbers
+// come from the configuration files (rates, limits, watchdog periods), read here on their
+// own rather than taken from the code under test.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <atomic>
+#include <cmath>
+#include <fstream>
+#include <functional>
+#include <iostream>
+#include <limits>
+#include <map>
+#include <memory>
+#include <set>
+#include <sstream>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "control/crane/collision_spheres.hpp"
+#include "perception/scene.hpp"
+#include "server/server_config.hpp"
+#include "server/service.hpp"
+#include "server/sim_backend.hpp"
+#include "tests/ws_test_client.hpp"
+
+namespace craneassist::tests {
+namespace {
+
+using nlohmann::json;
+using server::ServerConfig;
+using server::Service;
+
+const std::string kRoot = CRANEASSIST_SOURCE_DIR;
+const std::string kHost = "127.0.0.1";
+
+// ---- small helpers ------------------------------------------------------------------------
+
+double secondsSince(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
+
+json readJson(const std::string& path) {
+  std::ifstream in(path);
+  EXPECT_TRUE(in.good()) << "cannot read " << path;
+  return json::parse(in);
+}
+
+std::string stopCode(const json& status) {
+  const json& r = status.at("stop_reason");
+  return r.is_null() ? std::string() : r.at("code").get<std::string>();
+}
+
+double distanceToGoal(const json& status, double x, double y, double z) {
+  const json& g = status.at("gripper");
+  return std::hypot(g.at("x").get<double>() - x, g.at("y").get<double>() - y, g.at("z").get<double>() - z);
+}
+
+double maxActuatedSpeed(const json& status) {
+  double v = 0;
+  for (int i = 0; i < 5; ++i) v = std::max(v, std::abs(status.at("qd")[i].get<double>()));
+  return v;
+}
+
+// The distinct states in order ("planning", "moving", ...), consecutive repeats merged.
+std::vector<std::string> stateSequence(const std::vector<json>& statuses) {
+  std::vector<std::string> out;
+  for (const json& s : statuses) {
+    const std::string st = s.at("state").get<std::string>();
+    if (out.empty() || out.back() != st) out.push_back(st);
+  }
+  return out;
+}
+
+std::string joined(const std::vector<std::string>& v) {
+  std::string s;
+  for (const std::string& x : v) s += (s.empty() ? "" : " -> ") + x;
+  return s;
+}
+
+// True when `wanted` appears in `seq` in this order (not necessarily adjacent).
+bool inOrder(const std::vector<std::string>& seq, const std::vector<std::string>& wanted) {
+  std::size_t k = 0;
+  for (const std::string& s : seq) {
+    if (k < wanted.size() && s == wanted[k]) ++k;
+  }
+  return k == wanted.size();
+}
+
+struct StatusRun {
+  std::vector<json> seen;  // every status read, in order, the matching one last
+  bool matched = false;
+};
+
+// Reads the status stream in order until `until` holds for one (or the time is up).
+StatusRun readStatusesUntil(WsTestClient& c, const std::function<bool(const json&)>& until, double timeout_s) {
+  StatusRun run;
+  const Clock::time_point start = Clock::now();
+  while (secondsSince(start) < timeout_s) {
+    std::optional<json> s = c.next("status", timeout_s - secondsSince(start));
+    if (!s) break;
+    run.seen.push_back(*s);
+    if (until(*s)) {
+      run.matched = true;
+      break;
+    }
+  }
+  return run;
+}
+
+std::function<bool(const json&)> stateIs(const std::string& state) {
+  return [state](const json& s) { return s.at("state") == state; };
+}
+std::function<bool(const json&)> stopCodeIs(const std::string& code) {
+  return [code](const json& s) { return stopCode(s) == code; };
+}
+
+// Reads the status stream until the actuated joints have stayed below `speed` for 1 s
+// (10 frames at 10 Hz).
+StatusRun readUntilAtRest(WsTestClient& c, double speed, double timeout_s) {
+  int still = 0;
+  return readStatusesUntil(
+      c,
+      [&](const json& s) {
+        still = maxActuatedSpeed(s) < speed ? still + 1 : 0;
+        return still >= 10;
+      },
+      timeout_s);
+}
+
+double vmRssMiB() {
+  std::ifstream in("/proc/self/status");
+  std::string line;
+  while (std::getline(in, line)) {
+    if (line.rfind("VmRSS:", 0) == 0) {
+      std::istringstream is(line.substr(6));
+      double kb = 0;
+      is >> kb;
+      return kb / 1024.0;
+    }
+  }
+  return -1;
+}
+
+// The actuated joints' acceleration limits, read from the crane file itself.
+std::array<double, 5> accelerationLimits(const std::string& crane_file) {
+  const json crane = readJson(crane_file);
+  const char* names[5] = {"slew", "boom", "arm", "telescope", "rotator"};
+  std::array<double, 5> a{};
+  for (int i = 0; i < 5; ++i) a[i] = crane.at("joints").at(names[i]).at("max_acceleration").get<double>();
+  return a;
+}
+
+// ---- the fixture ------------------------------------------------------------------------
+
+class Api : public ::testing::Test {
+ protected:
+  // The shipped config with the test's changes: open yard, short shutdown wait.
+  static ServerConfig baseConfig() {
+    ServerConfig c = server::resolveServeConfig(
+        {.config_file = kRoot + "/deploy/config/server.json", .sim = true, .scene_file = "", .port = 0, .log_level = {}});
+    c.scene_file = kRoot + "/deploy/scenes/yard_open.json";
+    c.shutdown_timeout_s = 5;
+    return c;
+  }
+
+  void start(const std::function<void(ServerConfig&)>& adjust = nullptr) {
+    config_ = baseConfig();
+    if (adjust) adjust(config_);
+    service_ = std::make_unique<Service>(config_);
+    service_->start();
+    ASSERT_GT(service_->port(), 0);
+  }
+
+  void TearDown() override {
+    if (service_) service_->shutdown();
+    service_.reset();
+  }
+
+  int port() const { return service_->port(); }
+  const std::string& operatorToken() const { return config_.operator_tokens.front(); }
+  const std::string& viewerToken() const { return config_.viewer_tokens.front(); }
+
+  // A connected client that said hello and got its welcome (stored in *welcome).
+  std::unique_ptr<WsTestClient> join(const std::string& role, json* welcome = nullptr) {
+    auto c = std::make_unique<WsTestClient>();
+    const ConnectResult r = c->connect(kHost, port());
+    EXPECT_TRUE(r.ok) << r.error;
+    if (!r.ok) return c;
+    c->send(msg::hello(role, role == "operator" ? operatorToken() : viewerToken()));
+    std::optional<json> w = c->next("welcome", 3.0);
+    EXPECT_TRUE(w.has_value()) << "no welcome for the " << role;
+    if (w && welcome) *welcome = *w;
+    if (role == "operator") c->setHeartbeat(true);
+    return c;
+  }
+
+  // Waits until the control loop runs on a distance field (a goal sent before the first
+  // map ends in map_stale at once).
+  static void waitForMap(WsTestClient& c) {
+    const StatusRun run = readStatusesUntil(
+        c, [](const json& s) { return s.at("map_version").get<std::uint64_t>() >= 1 && s.at("map_age").get<double>() < 0.5; },
+        10.0);
+    ASSERT_TRUE(run.matched) << "no distance field 10 s after the start";
+  }
+
+  // Sends a goal as the operator, expects ok, and waits until the crane moves on it.
+  void driveTo(WsTestClient& op, const std::string& id, double x, double y, double z) {
+    ASSERT_NO_FATAL_FAILURE(waitForMap(op));
+    ASSERT_TRUE(op.send(msg::goal(id, x, y, z, 0.0)));
+    const std::optional<json> a = op.ack(id, 3.0);
+    ASSERT_TRUE(a.has_value()) << "no ack for goal " << id;
+    ASSERT_TRUE(a->at("ok").get<bool>()) << a->dump();
+    const StatusRun run = readStatusesUntil(op, stateIs("moving"), 15.0);
+    ASSERT_TRUE(run.matched) << "never moving; states " << joined(stateSequence(run.seen));
+  }
+
+  ServerConfig config_;
+  std::unique_ptr<Service> service_;
+};
+
+// The goal of the moving tests: on the open side of the yard, 2.2 m from the start pose
+// (server.json's start_ee [5.5, 0, 2, 0]), well inside the reach.
+constexpr double kGoalX = 4.0, kGoalY = 2.5, kGoalZ = 1.5;
+
+// ---- 1. welcome and status ----------------------------------------------------------------
+
+TEST_F(Api, ViewerIsWelcomedWithTheCraneAndGetsStatusAtTenHertz) {
+  // The welcome describes the crane of deploy/config/crane.json in the joint order of
+  // DESIGN.md; status then arrives at server.json's status_hz (10 Hz): 20 frames in 2 s,
+  // within +-3 for scheduling, with an increasing seq.
+  start();
+  json welcome;
+  auto viewer = join("viewer", &welcome);
+  ASSERT_TRUE(viewer->isOpen());
+  EXPECT_EQ(welcome.at("role"), "viewer");
+  EXPECT_EQ(welcome.at("protocol"), 1);
+  EXPECT_EQ(welcome.at("authority"), false);
+  EXPECT_EQ(welcome.at("backend"), "sim");
+  EXPECT_FALSE(welcome.at("session").get<std::string>().empty());
+
+  const json& joints = welcome.at("crane").at("joints");
+  ASSERT_EQ(joints.size(), 7u);
+  const std::vector<std::string> order = {"slew", "boom", "arm", "telescope", "rotator", "sway_pitch", "sway_roll"};
+  const json crane = readJson(config_.crane_file);
+  for (int i = 0; i < 7; ++i) {
+    const json& j = joints[i];
+    EXPECT_EQ(j.at("name"), order[i]) << "joint " << i;
+    EXPECT_EQ(j.at("actuated").get<bool>(), i < 5) << order[i];
+    EXPECT_EQ(j.at("unit"), i == 3 ? "m" : "rad") << order[i];
+    const json& file = crane.at("joints").at(order[i]);
+    EXPECT_DOUBLE_EQ(j.at("min").get<double>(), file.at("min").get<double>()) << order[i];
+    EXPECT_DOUBLE_EQ(j.at("max").get<double>(), file.at("max").get<double>()) << order[i];
+    if (i < 5) {
+      EXPECT_DOUBLE_EQ(j.at("max_velocity").get<double>(), file.at("max_velocity").get<double>()) << order[i];
+    }
+  }
+
+  // Sync on one status, then count what arrives in 2 s.
+  ASSERT_TRUE(viewer->next("status", 2.0).has_value());
+  const std::size_t before = viewer->countOf("status");
+  viewer->pump(2.0);
+  const std::size_t in_window = viewer->countOf("status") - before;
+  EXPECT_GE(in_window, 17u);
+  EXPECT_LE(in_window, 23u);
+
+  const std::vector<json> all = viewer->allOf("status");
+  for (std::size_t k = 1; k < all.size(); ++k) {
+    EXPECT_GT(all[k].at("seq").get<std::uint64_t>(), all[k - 1].at("seq").get<std::uint64_t>()) << "frame " << k;
+    EXPECT_GT(all[k].at("time").get<double>(), all[k - 1].at("time").get<double>()) << "frame " << k;
+  }
+  EXPECT_EQ(all.back().at("q").size(), 7u);
+  EXPECT_EQ(all.back().at("qd").size(), 7u);
+  EXPECT_EQ(all.back().at("clearance").size(), 3u);
+  // The sim starts at server.json's start_ee [5.5, 0, 2, 0], hanging at rest.
+  EXPECT_LT(distanceToGoal(all.back(), 5.5, 0.0, 2.0), 0.05) << all.back().at("gripper").dump();
+}
+
+// ---- 2. hello ------------------------------------------------------------------------------
+
+TEST_F(Api, SilentConnectionGetsHelloTimeoutAfterTheConfiguredTimeAndIsClosed) {
+  start();
+  WsTestClient c;
+  ASSERT_TRUE(c.connect(kHost, port()).ok);
+  const Clock::time_point t0 = Clock::now();
+  const std::optional<json> e = c.next("error", config_.hello_timeout_s + 2.0);
+  const double waited = secondsSince(t0);
+  ASSERT_TRUE(e.has_value()) << "no error within hello_timeout_s + 2 s";
+  EXPECT_EQ(e->at("code"), "hello_timeout");
+  // Not before the configured timeout (server.json: 2 s), not much after it.
+  EXPECT_GE(waited, 0.9 * config_.hello_timeout_s);
+  EXPECT_LE(waited, config_.hello_timeout_s + 1.0);
+  EXPECT_TRUE(c.waitClosed(2.0).has_value()) << "still open after the hello_timeout error";
+  EXPECT_EQ(c.countOf("welcome"), 0u);
+}
+
+TEST_F(Api, WrongTokenGetsBadTokenAndIsClosed) {
+  start();
+  {
+    WsTestClient c;
+    ASSERT_TRUE(c.connect(kHost, port()).ok);
+    c.send(msg::hello("operator", "not-the-token-0123456789"));
+    const std::optional<json> e = c.next("error", 3.0);
+    ASSERT_TRUE(e.has_value());
+    EXPECT_EQ(e->at("code"), "bad_token");
+    EXPECT_TRUE(c.waitClosed(2.0).has_value());
+    EXPECT_EQ(c.countOf("welcome"), 0u);
+    EXPECT_EQ(c.countOf("status"), 0u);
+  }
+  {
+    // The viewer's token does not open the operator role.
+    WsTestClient c;
+    ASSERT_TRUE(c.connect(kHost, port()).ok);
+    c.send(msg::hello("operator", viewerToken()));
+    const std::optional<json> e = c.next("error", 3.0);
+    ASSERT_TRUE(e.has_value());
+    EXPECT_EQ(e->at("code"), "bad_token");
+    EXPECT_TRUE(c.waitClosed(2.0).has_value());
+    EXPECT_EQ(c.countOf("welcome"), 0u);
+  }
+}
+
+TEST_F(Api, CommandBeforeHelloGetsHelloRequiredAndIsClosed) {
+  start();
+  WsTestClient c;
+  ASSERT_TRUE(c.connect(kHost, port()).ok);
+  c.send(msg::goal("g1", kGoalX, kGoalY, kGoalZ, 0));
+  const std::optional<json> e = c.next("error", 3.0);
+  ASSERT_TRUE(e.has_value());
+  EXPECT_EQ(e->at("code"), "hello_required");
+  EXPECT_TRUE(c.waitClosed(2.0).has_value());
+  EXPECT_EQ(c.countOf("ack"), 0u) << "a goal before hello must not be acked";
+}
+
+TEST_F(Api, HelloWithAnotherProtocolVersionGetsUnsupportedProtocolAndIsClosed) {
+  start();
+  WsTestClient c;
+  ASSERT_TRUE(c.connect(kHost, port()).ok);
+  json hello = msg::hello("viewer", viewerToken());
+  hello["protocol"] = 2;
+  c.send(hello);
+  const std::optional<json> e = c.next("error", 3.0);
+  ASSERT_TRUE(e.has_value());
+  EXPECT_EQ(e->at("code"), "unsupported_protocol");
+  EXPECT_TRUE(c.waitClosed(2.0).has_value());
+  EXPECT_EQ(c.countOf("welcome"), 0u);
+}
+
+// ---- 3. viewers are read-only ------------------------------------------------------------
+
+TEST_F(Api, ViewerGoalIsForbiddenAndTheConnectionStays) {
+  start();
+  auto viewer = join("viewer");
+  ASSERT_TRUE(viewer->send(msg::goal("v1", kGoalX, kGoalY, kGoalZ, 0)));
+  const std::optional<json> a = viewer->ack("v1", 3.0);
+  ASSERT_TRUE(a.has_value());
+  EXPECT_EQ(a->at("ok"), false);
+  EXPECT_EQ(a->at("error").at("code"), "forbidden");
+
+  // Still connected, still streaming, and the crane took no goal.
+  const std::size_t before = viewer->countOf("status");
+  viewer->pump(1.0);
+  EXPECT_FALSE(viewer->closed().has_value()) << viewer->closed()->reason;
+  EXPECT_GE(viewer->countOf("status") - before, 8u);
+  const std::vector<json> all = viewer->allOf("status");
+  EXPECT_TRUE(all.back().at("goal").is_null()) << all.back().at("goal").dump();
+  EXPECT_EQ(all.back().at("state"), "idle");
+}
+
+// ---- 4. a goal, end to end -------------------------------------------------------------
+
+TEST_F(Api, OperatorGoalIsAckedPlannedFollowedAndReachedWithin5Centimetres) {
+  start();
+  json welcome;
+  auto op = join("operator", &welcome);
+  EXPECT_EQ(welcome.at("role"), "operator");
+  EXPECT_EQ(welcome.at("authority"), true) << "the only operator should hold command authority";
+  ASSERT_NO_FATAL_FAILURE(waitForMap(*op));
+
+  ASSERT_TRUE(op->send(msg::goal("g1", kGoalX, kGoalY, kGoalZ, 0)));
+  const std::optional<json> a = op->ack("g1", 3.0);
+  ASSERT_TRUE(a.has_value());
+  EXPECT_EQ(a->at("id"), "g1");
+  EXPECT_EQ(a->at("ok"), true) << a->dump();
+  EXPECT_FALSE(a->contains("error"));
+
+  const StatusRun run = readStatusesUntil(*op, stateIs("reached"), 45.0);
+  const std::vector<std::string> states = stateSequence(run.seen);
+  ASSERT_TRUE(run.matched) << "not reached in 45 s; states " << joined(states) << "; last "
+                           << (run.seen.empty() ? "-" : run.seen.back().dump());
+  EXPECT_TRUE(inOrder(states, {"planning", "moving", "reached"})) << joined(states);
+  for (const std::string& s : states) {
+    EXPECT_TRUE(s == "idle" || s == "planning" || s == "moving" || s == "reached") << "unexpected state " << s;
+  }
+  const json& goal = run.seen.back().at("goal");
+  ASSERT_FALSE(goal.is_null());
+  EXPECT_NEAR(goal.at("x").get<double>(), kGoalX, 1e-9);
+  EXPECT_NEAR(goal.at("y").get<double>(), kGoalY, 1e-9);
+  EXPECT_NEAR(goal.at("z").get<double>(), kGoalZ, 1e-9);
+
+  // Held for 5 s (2.5 pendulum periods): the gripper then within 5 cm of the goal. While
+  // the state says "reached" the gripper is at the goal (status.schema.json), so within
+  // navigator.json's reached_tolerance (+2 cm for the sim's noise and the residual sway).
+  const json navigator = readJson(config_.navigator_file);
+  const double reached_tolerance = navigator.at("reached_tolerance").get<double>();
+  const Clock::time_point reached_at = Clock::now();
+  const StatusRun settle = readStatusesUntil(*op, [&](const json&) { return secondsSince(reached_at) >= 5.0; }, 6.0);
+  std::ostringstream track;  // distance to the goal, sway and speed since "reached", for failure messages
+  double worst_reached = distanceToGoal(run.seen.back(), kGoalX, kGoalY, kGoalZ);
+  for (const json& s : settle.seen) {
+    if (s.at("state") == "reached") worst_reached = std::max(worst_reached, distanceToGoal(s, kGoalX, kGoalY, kGoalZ));
+    track << "\n  seq " << s.at("seq") << " " << s.at("state").get<std::string>() << " d "
+          << distanceToGoal(s, kGoalX, kGoalY, kGoalZ) << " sway " << s.at("sway_angles").dump() << " |qd_A| "
+          << maxActuatedSpeed(s);
+  }
+  ASSERT_TRUE(settle.matched) << "status stopped coming" << track.str();
+  const json last = settle.seen.back();
+  EXPECT_EQ(last.at("state"), "reached");
+  EXPECT_LT(distanceToGoal(last, kGoalX, kGoalY, kGoalZ), 0.05) << "at rest at " << last.at("gripper").dump() << track.str();
+  EXPECT_LE(worst_reached, reached_tolerance + 0.02) << "state reached with the gripper that far from the goal"
+                                                     << track.str();
+  EXPECT_TRUE(last.at("stop_reason").is_null()) << last.at("stop_reason").dump();
+}
+
+// ---- 5. out of reach ------------------------------------------------------------------------
+
+TEST_F(Api, GoalOutOfReachIsRefusedAsGoalUnreachable) {
+  // 14 m from the column: beyond crane.json's reach (0.25 + 4.2 + 3.1 + 2.0 = 9.55 m).
+  start();
+  auto op = join("operator");
+  ASSERT_TRUE(op->send(msg::goal("far", 14.0, 0.0, 1.5, 0.0)));
+  const std::optional<json> a = op->ack("far", 5.0);
+  ASSERT_TRUE(a.has_value());
+  EXPECT_EQ(a->at("ok"), false);
+  EXPECT_EQ(a->at("error").at("code"), "goal_unreachable") << a->dump();
+  op->pump(0.5);
+  EXPECT_NE(op->allOf("status").back().at("state"), "moving");
+  EXPECT_NE(op->allOf("status").back().at("state"), "planning");
+}
+
+// ---- 6. command authority ---------------------------------------------------------------
+
+TEST_F(Api, SecondOperatorIsToldWhoHoldsAuthorityAndItsGoalIsRefused) {
+  start();
+  json first_welcome, second_welcome;
+  auto first = join("operator", &first_welcome);
+  ASSERT_EQ(first_welcome.at("authority"), true);
+  const std::string holder = first_welcome.at("session").get<std::string>();
+
+  auto second = join("operator", &second_welcome);
+  EXPECT_EQ(second_welcome.at("authority"), false);
+  const std::string named = second_welcome.at("authority_holder").get<std::string>();
+  EXPECT_NE(named.find(holder), std::string::npos) << "authority_holder '" << named << "' does not name " << holder;
+  EXPECT_NE(second_welcome.at("session"), first_welcome.at("session"));
+
+  first->pump(0.2);  // the holder's heartbeats keep its lease
+  ASSERT_TRUE(second->send(msg::goal("g2", kGoalX, kGoalY, kGoalZ, 0)));
+  const std::optional<json> a = second->ack("g2", 3.0);
+  ASSERT_TRUE(a.has_value());
+  EXPECT_EQ(a->at("ok"), false);
+  EXPECT_EQ(a->at("error").at("code"), "authority_held");
+  const std::string message = a->at("error").at("message").get<std::string>();
+  EXPECT_NE(message.find(holder), std::string::npos) << "'" << message << "' does not name " << holder;
+
+  // The holder still commands.
+  ASSERT_NO_FATAL_FAILURE(waitForMap(*first));
+  ASSERT_TRUE(first->send(msg::goal("g1", kGoalX, kGoalY, kGoalZ, 0)));
+  const std::optional<json> b = first->ack("g1", 3.0);
+  ASSERT_TRUE(b.has_value());
+  EXPECT_EQ(b->at("ok"), true) << b->dump();
+}
+
+// ---- 7. operator link watchdog -------------------------------------------------------------
+
+TEST_F(Api, OperatorSilentMidMoveStopsTheCraneWithOperatorLinkLost) {
+  start();
+  auto op = join("operator");
+  ASSERT_NO_FATAL_FAILURE(driveTo(*op, "g1", kGoalX, kGoalY, kGoalZ));
+  op->pump(1.0);
+  op->setHeartbeat(false);
+  const Clock::time_point silent = Clock::now();
+
+  const StatusRun lost = readStatusesUntil(*op, stopCodeIs("operator_link_lost"), 3.0);
+  const double after_s = secondsSince(silent);
+  ASSERT_TRUE(lost.matched) << "no operator_link_lost; states " << joined(stateSequence(lost.seen));
+  // server.json: operator_heartbeat_s 0.5, plus one control cycle and the last heartbeat's age.
+  EXPECT_LE(after_s, config_.operator_heartbeat_s + 0.6);
+  const std::string state_then = lost.seen.back().at("state").get<std::string>();
+  EXPECT_TRUE(state_then == "stopping" || state_then == "stopped") << state_then;
+
+  const StatusRun rest = readStatusesUntil(*op, stateIs("stopped"), 10.0);
+  std::vector<json> all = lost.seen;
+  all.insert(all.end(), rest.seen.begin(), rest.seen.end());
+  ASSERT_TRUE(rest.matched) << "not stopped in 10 s; states " << joined(stateSequence(all));
+  EXPECT_TRUE(inOrder(stateSequence(all), {"moving", "stopping", "stopped"})) << joined(stateSequence(all));
+  EXPECT_EQ(stopCode(rest.seen.back()), "operator_link_lost");
+  // Comes to rest (navigator.json's stopped_velocity 0.02, plus the sim's velocity noise)
+  // and stays stopped: the goal is not taken up again.
+  const StatusRun still = readUntilAtRest(*op, 0.03, 8.0);
+  ASSERT_TRUE(still.matched) << "not at rest 8 s after stopped";
+  EXPECT_EQ(still.seen.back().at("state"), "stopped");
+  EXPECT_EQ(stopCode(still.seen.back()), "operator_link_lost");
+}
+
+// ---- 8. malformed input -----------------------------------------------------------------------
+
+TEST_F(Api, MalformedInputIsRefusedAndNeverDisturbsOtherClients) {
+  start();
+  BackgroundViewer watcher(kHost, port(), viewerToken());
+  ASSERT_TRUE(watcher.started()) << watcher.failure();
+  const Clock::time_point watching = Clock::now();
+
+  auto bad = join("viewer");
+  // Not JSON: error bad_json, and the connection stays.
+  ASSERT_TRUE(bad->send("{\"type\": \"goal\", "));
+  std::optional<json> r = bad->nextRefusal("bad_json", 2.0);
+  ASSERT_TRUE(r.has_value());
+  EXPECT_EQ(r->at("type"), "error");
+  // A readable id with a wrong type inside: a failed ack naming the field.
+  ASSERT_TRUE(bad->send(R"({"type":"goal","id":"b1","pose":{"x":"far","y":0,"z":1,"yaw":0}})"));
+  r = bad->ack("b1", 2.0);
+  ASSERT_TRUE(r.has_value());
+  EXPECT_EQ(r->at("ok"), false);
+  EXPECT_EQ(r->at("error").at("code"), "bad_message");
+  EXPECT_NE(r->at("error").at("message").get<std::string>().find("pose.x"), std::string::npos) << r->dump();
+  // No id: an error frame.
+  ASSERT_TRUE(bad->send(R"({"type":"goal","pose":5})"));
+  r = bad->nextRefusal("bad_message", 2.0);
+  ASSERT_TRUE(r.has_value());
+  EXPECT_EQ(r->at("type"), "error");
+  ASSERT_TRUE(bad->send(R"([1,2,3])"));
+  r = bad->nextRefusal("bad_message", 2.0);
+  ASSERT_TRUE(r.has_value()) << "a JSON array";
+  ASSERT_TRUE(bad->send(R"({"type":5})"));
+  r = bad->nextRefusal("bad_message", 2.0);
+  ASSERT_TRUE(r.has_value()) << "a numeric type";
+  // Unknown types, without and with an id.
+  ASSERT_TRUE(bad->send(R"({"type":"dance"})"));
+  r = bad->nextRefusal("unknown_type", 2.0);
+  ASSERT_TRUE(r.has_value());
+  EXPECT_EQ(r->at("type"), "error");
+  ASSERT_TRUE(bad->send(R"({"type":"dance","id":"d1"})"));
+  r = bad->nextRefusal("unknown_type", 2.0);
+  ASSERT_TRUE(r.has_value());
+  if (r->at("type") == "ack") {
+    EXPECT_EQ(r->at("id"), "d1");
+  }
+  // After all that, the connection is open and still streaming.
+  const std::size_t before = bad->countOf("status");
+  bad->pump(0.5);
+  EXPECT_FALSE(bad->closed().has_value()) << bad->closed()->reason;
+  EXPECT_GE(bad->countOf("status") - before, 3u);
+
+  // A 1 MiB text frame (limit: server.json's message_bytes, 64 KiB): closed.
+  {
+    auto big = join("viewer");
+    big->queue(std::string(1 << 20, 'x'));
+    const std::optional<CloseInfo> closed = big->waitClosed(5.0);
+    ASSERT_TRUE(closed.has_value()) << "a 1 MiB frame did not close the connection";
+    std::cout << "[ info ] 1 MiB frame: closed with code " << closed->code << " (" << closed->reason << ")\n";
+    if (closed->code != 0) {
+      EXPECT_EQ(closed->code, 1009) << closed->reason;  // RFC 6455: message too big
+    }
+  }
+  // Binary garbage: refused with an error, or closed.
+  {
+    auto bin = join("viewer");
+    std::string garbage(512, '\0');
+    for (std::size_t i = 0; i < garbage.size(); ++i) garbage[i] = static_cast<char>((i * 131 + 7) & 0xff);
+    bin->sendBinary(garbage);
+    const std::optional<json> e = bin->waitFor([](const json& j) { return j.at("type") == "error"; }, 2.0);
+    EXPECT_TRUE(e.has_value() || bin->closed().has_value()) << "binary garbage neither refused nor closed";
+    std::cout << "[ info ] binary garbage: " << (e ? e->dump() : std::string("no error frame"))
+              << (bin->closed() ? ", closed" : ", open") << "\n";
+  }
+  // Binary before hello: not a hello, so closed.
+  {
+    WsTestClient raw;
+    ASSERT_TRUE(raw.connect(kHost, port()).ok);
+    raw.sendBinary(std::string("\x01\x02\x03\x04", 4));
+    EXPECT_TRUE(raw.waitClosed(3.0).has_value());
+    EXPECT_EQ(raw.countOf("welcome"), 0u);
+  }
+
+  // The watcher saw status at 10 Hz throughout (4 s at least, so that +-15 % is more
+  // than a frame or two), and new clients still get in.
+  bad->pump(std::max(0.5, 4.0 - secondsSince(watching)));
+  watcher.stop();
+  EXPECT_LE(watcher.longestStatusGap(), 0.5);
+  EXPECT_NEAR(watcher.statusRate(), config_.status_hz, 0.15 * config_.status_hz);
+  EXPECT_FALSE(watcher.client().closed().has_value());
+  auto late = join("viewer");
+  EXPECT_TRUE(late->next("status", 1.0).has_value());
+}
+
+// ---- 9. scene edits ----------------------------------------------------------------------------
+
+// Samples the sim's true joints on its own thread and keeps the smallest distance of any
+// collision sphere of the crane to a box (true geometry, not the map).
+class TrueClearanceMonitor {
+ public:
+  TrueClearanceMonitor(server::SimBackend& sim, const perception::Box& box) : sim_(sim), box_(box) {
+    thread_ = std::thread([this] {
+      while (!stop_.load()) {
+        sample();
+        std::this_thread::sleep_for(std::chrono::milliseconds(10));
+      }
+    });
+  }
+  ~TrueClearanceMonitor() { stop(); }
+  void stop() {
+    if (thread_.joinable()) {
+      stop_.store(true);
+      thread_.join();
+    }
+  }
+  double minimum() const { return min_.load(); }
+  int samples() const { return samples_.load(); }
+
+ private:
+  void sample() {
+    const crane::JointVectorD q = sim_.trueJoints();
+    const crane::SphereSet<double> s = crane::collisionSpheres(sim_.model(), q);
+    double d = std::numeric_limits<double>::infinity();
+    for (int link = 0; link < crane::kLinks; ++link) {
+      for (int k = 0; k < s.count[link]; ++k) {
+        d = std::min(d, perception::distanceToBox(box_, s.center[link][k]) - s.radius[link][k]);
+      }
+    }
+    if (d < min_.load()) min_.store(d);
+    ++samples_;
+  }
+  server::SimBackend& sim_;
+  perception::Box box_;
+  std::atomic<double> min_{std::numeric_limits<double>::infinity()};
+  std::atomic<int> samples_{0};
+  std::atomic<bool> stop_{false};
+  std::thread thread_;
+};
+
+TEST_F(Api, BoxAddedAcrossThePathIsNeverHitAndTheGoalIsReachedOrTheCraneStopsBlocked) {
+  start();
+  ASSERT_NE(service_->sim(), nullptr);
+  auto op = join("operator");
+  // A 2 m tall wall on the arc from the start (5.5, 0) to the goal (4, 2.5): radially
+  // from 4.3 m to 5.9 m at 16 degrees, where the gripper passes at about 5.1 m, 1.75 m up.
+  const double angle = 16.0 * M_PI / 180.0;
+  const std::array<double, 3> center = {5.1 * std::cos(angle), 5.1 * std::sin(angle), 1.0};
+  const std::array<double, 3> size = {1.6, 0.3, 2.0};
+  perception::Box box;
+  box.center = Eigen::Vector3d(center[0], center[1], center[2]);
+  box.size = Eigen::Vector3d(size[0], size[1], size[2]);
+  box.yaw = angle;
+  ASSERT_NO_FATAL_FAILURE(waitForMap(*op));
+  const double clearance_before = op->allOf("status").back().at("clearance")[2].get<double>();
+  ASSERT_TRUE(op->send(msg::sceneAddBox("wall", center, size, angle)));
+  const std::optional<json> added = op->ack("wall", 3.0);
+  ASSERT_TRUE(added.has_value());
+  ASSERT_EQ(added->at("ok"), true) << added->dump();
+
+  // Let the LiDAR see it (10 Hz scans) before planning.
+  const std::uint64_t version = op->allOf("status").back().at("map_version").get<std::uint64_t>();
+  const StatusRun mapped = readStatusesUntil(
+      *op, [&](const json& s) { return s.at("map_version").get<std::uint64_t>() >= version + 10; }, 5.0);
+  ASSERT_TRUE(mapped.matched) << "the map did not update";
+  // The wall is in the map: the gripper's clearance on it drops from the ground's (grapple
+  // 2 m up, lowest sphere 0.22 m: about 1.8 m) to the wall's (about 1.0-1.2 m: 1.37 m from
+  // the wall's face, minus the grapple spheres).
+  const double clearance_after = mapped.seen.back().at("clearance")[2].get<double>();
+  EXPECT_LT(clearance_after, clearance_before - 0.3) << "the wall does not seem to be in the map";
+  TrueClearanceMonitor monitor(*service_->sim(), box);
+
+  ASSERT_TRUE(op->send(msg::goal("g1", kGoalX, kGoalY, kGoalZ, 0)));
+  const std::optional<json> a = op->ack("g1", 3.0);
+  ASSERT_TRUE(a.has_value());
+  ASSERT_EQ(a->at("ok"), true) << a->dump();
+
+  const StatusRun run = readStatusesUntil(
+      *op,
+      [](const json& s) {
+        return s.at("state") == "reached" || s.at("state") == "stopped" || s.at("state") == "fault";
+      },
+      60.0);
+  monitor.stop();
+  const std::vector<std::string> states = stateSequence(run.seen);
+  ASSERT_TRUE(run.matched) << "neither reached nor stopped in 60 s; states " << joined(states);
+  const json& end = run.seen.back();
+  if (end.at("state") == "reached") {
+    EXPECT_LT(distanceToGoal(end, kGoalX, kGoalY, kGoalZ), 0.1);
+  } else {
+    EXPECT_EQ(end.at("state"), "stopped") << joined(states);
+    EXPECT_EQ(stopCode(end), "blocked_by_obstacle") << end.at("stop_reason").dump();
+  }
+  std::cout << "[ info ] wall test: states " << joined(states) << ", true clearance min " << monitor.minimum()
+            << " m over " << monitor.samples() << " samples\n";
+  EXPECT_GT(monitor.samples(), 100);
+  EXPECT_GT(monitor.minimum(), 0.0) << "a collision sphere of the crane entered the wall";
+  for (const json& s : run.seen) {
+    const json& g = s.at("gripper");
+    const Eigen::Vector3d p(g.at("x").get<double>(), g.at("y").get<double>(), g.at("z").get<double>());
+    EXPECT_GT(perception::distanceToBox(box, p), 0.0) << "grapple centre inside the wall at seq " << s.at("seq");
+  }
+}
+
+TEST_F(Api, SceneObjectIsNamedByTheAddCommandsIdAndRemovedByIt) {
+  // scene.schema.json: "an object added by scene add is named by that add's command id".
+  start();
+  auto op = join("operator");
+  ASSERT_TRUE(op->send(msg::sceneAddBox("crate", {3.0, -3.0, 0.5}, {1.0, 1.0, 1.0})));
+  std::optional<json> a = op->ack("crate", 3.0);
+  ASSERT_TRUE(a.has_value());
+  ASSERT_EQ(a->at("ok"), true) << a->dump();
+  std::set<std::string> ids;
+  for (const server::SceneObject& o : service_->sim()->objects()) ids.insert(o.id);
+  EXPECT_EQ(ids.count("crate"), 1u) << "objects in the sim: " << ids.size();
+
+  ASSERT_TRUE(op->send(msg::sceneRemove("rm1", "crate")));
+  a = op->ack("rm1", 3.0);
+  ASSERT_TRUE(a.has_value());
+  EXPECT_EQ(a->at("ok"), true) << a->dump();
+
+  ASSERT_TRUE(op->send(msg::sceneRemove("rm2", "no-such-object")));
+  a = op->ack("rm2", 3.0);
+  ASSERT_TRUE(a.has_value());
+  EXPECT_EQ(a->at("ok"), false);
+  EXPECT_EQ(a->at("error").at("code"), "unknown_object");
+}
+
+// ---- 10. stop -------------------------------------------------------------------------------------
+
+TEST_F(Api, StopMidMoveBrakesToRestWithinTheAccelerationLimits) {
+  start();
+  const std::array<double, 5> a_max = accelerationLimits(config_.crane_file);
+  auto op = join("operator");
+  ASSERT_NO_FATAL_FAILURE(driveTo(*op, "g1", kGoalX, kGoalY, kGoalZ));
+  op->pump(2.0);
+  const std::size_t moving_from = op->allOf("status").size();  // statuses before the stop, for the velocity check
+
+  ASSERT_TRUE(op->send(msg::stop("s1")));
+  const std::optional<json> a = op->ack("s1", 2.0);
+  ASSERT_TRUE(a.has_value());
+  EXPECT_EQ(a->at("ok"), true) << a->dump();
+
+  const StatusRun run = readStatusesUntil(*op, stateIs("stopped"), 10.0);
+  ASSERT_TRUE(run.matched) << "not stopped in 10 s; states " << joined(stateSequence(run.seen));
+  EXPECT_EQ(stopCode(run.seen.back()), "operator_stop");
+  op->pump(0.5);
+
+  const std::vector<json> all = op->allOf("status");
+  const std::vector<json> around(all.begin() + static_cast<long>(std::max<std::size_t>(moving_from, 10) - 10), all.end());
+  const std::vector<std::string> states = stateSequence(around);
+  EXPECT_TRUE(inOrder(states, {"moving", "stopping", "stopped"})) << joined(states);
+
+  // It was moving, so that braking means something.
+  double peak = 0;
+  for (const json& s : around) peak = std::max(peak, maxActuatedSpeed(s));
+  EXPECT_GT(peak, 0.05) << "the crane hardly moved before the stop";
+
+  // No velocity jump: between consecutive status frames each actuated joint's velocity
+  // changes by at most its crane.json max_acceleration x dt, with 50 % for the plant's
+  // deliberate actuator mismatch and 0.015 for the sim's velocity noise (sigma 0.002).
+  for (std::size_t k = 1; k < around.size(); ++k) {
+    const double dt = around[k].at("time").get<double>() - around[k - 1].at("time").get<double>();
+    for (int i = 0; i < 5; ++i) {
+      const double dv = std::abs(around[k].at("qd")[i].get<double>() - around[k - 1].at("qd")[i].get<double>());
+      EXPECT_LE(dv, a_max[i] * dt * 1.5 + 0.015)
+          << "joint " << i << " between seq " << around[k - 1].at("seq") << " and " << around[k].at("seq") << " ("
+          << around[k - 1].at("state") << " -> " << around[k].at("state") << ")";
+    }
+  }
+  // And it comes to rest, still stopped for the operator.
+  const StatusRun still = readUntilAtRest(*op, 0.03, 8.0);
+  ASSERT_TRUE(still.matched) << "not at rest 8 s after the stop";
+  EXPECT_EQ(still.seen.back().at("state"), "stopped");
+  EXPECT_EQ(stopCode(still.seen.back()), "operator_stop");
+}
+
+TEST_F(Api, CraneStandsStillOnceTheStateSaysStopped) {
+  // status.schema.json: "stopped: held after a stop". Once the state says stopped, the
+  // actuated joints stay below navigator.json's stopped_velocity (the very test that
+  // ends "stopping"), plus 0.015 for the sim's velocity noise, for the next 3 s. The load
+  // is set swinging first (a 400 N sideways pull for 0.4 s on the ~315 kg gripper: about
+  // 0.5 m/s), so that the stop comes with the sway a real load has.
+  start();
+  const double stopped_velocity = readJson(config_.navigator_file).at("stopped_velocity").get<double>();
+  auto op = join("operator");
+  ASSERT_NO_FATAL_FAILURE(driveTo(*op, "g1", kGoalX, kGoalY, kGoalZ));
+  op->pump(1.5);
+  ASSERT_TRUE(op->send(msg::disturb("pull", {0.0, 400.0, 0.0}, 0.4)));
+  const std::optional<json> pulled = op->ack("pull", 2.0);
+  ASSERT_TRUE(pulled.has_value());
+  ASSERT_EQ(pulled->at("ok"), true) << pulled->dump();
+  op->pump(0.5);
+  ASSERT_TRUE(op->send(msg::stop("s1")));
+  const StatusRun run = readStatusesUntil(*op, stateIs("stopped"), 10.0);
+  ASSERT_TRUE(run.matched) << "not stopped in 10 s; states " << joined(stateSequence(run.seen));
+  const Clock::time_point stopped_at = Clock::now();
+  const StatusRun held = readStatusesUntil(*op, [&](const json&) { return secondsSince(stopped_at) >= 3.0; }, 4.0);
+  double worst = 0;
+  std::ostringstream track;
+  for (const json& s : held.seen) {
+    worst = std::max(worst, maxActuatedSpeed(s));
+    EXPECT_EQ(s.at("state"), "stopped") << "seq " << s.at("seq");
+    track << "\n  seq " << s.at("seq") << " " << s.at("state").get<std::string>() << " |qd_A| " << maxActuatedSpeed(s)
+          << " sway rates " << s.at("sway_rates").dump();
+  }
+  EXPECT_LT(worst, stopped_velocity + 0.015) << "the crane moves while stopped:" << track.str();
+}
+
+// ---- 11. watchdogs by fault injection --------------------------------------------------------
+
+TEST_F(Api, JointFeedbackWithheldMidMoveStopsWithJointFeedbackStale) {
+  start();
+  auto op = join("operator");
+  ASSERT_NO_FATAL_FAILURE(driveTo(*op, "g1", kGoalX, kGoalY, kGoalZ));
+  op->pump(1.0);
+  service_->sim()->withholdJoints(1.0);
+  const Clock::time_point t0 = Clock::now();
+  const StatusRun run = readStatusesUntil(*op, stopCodeIs("joint_feedback_stale"), 3.0);
+  ASSERT_TRUE(run.matched) << "no joint_feedback_stale; states " << joined(stateSequence(run.seen));
+  // server.json: joint_feedback_s 0.2, plus a control cycle and delivery.
+  EXPECT_LE(secondsSince(t0), config_.joint_feedback_s + 0.4);
+  // Feedback returns after 1 s; the crane is then held, not driven on.
+  const StatusRun rest = readStatusesUntil(*op, stateIs("stopped"), 8.0);
+  ASSERT_TRUE(rest.matched) << "not stopped; states " << joined(stateSequence(rest.seen));
+  EXPECT_EQ(stopCode(rest.seen.back()), "joint_feedback_stale");
+}
+
+TEST_F(Api, ScansWithheldMidMoveStopWithMapStale) {
+  start();
+  const json navigator = readJson(config_.navigator_file);
+  const double map_stale_s = navigator.at("map_stale_s").get<double>();
+  auto op = join("operator");
+  ASSERT_NO_FATAL_FAILURE(driveTo(*op, "g1", kGoalX, kGoalY, kGoalZ));
+  op->pump(1.0);
+  service_->sim()->withholdScans(2.0);
+  const Clock::time_point t0 = Clock::now();
+  const StatusRun run = readStatusesUntil(*op, stopCodeIs("map_stale"), map_stale_s + 2.0);
+  ASSERT_TRUE(run.matched) << "no map_stale; states " << joined(stateSequence(run.seen));
+  const double after_s = secondsSince(t0);
+  std::cout << "[ info ] map_stale " << after_s << " s after the scans stopped\n";
+  EXPECT_LE(after_s, map_stale_s + 0.6);
+  const std::string st = run.seen.back().at("state").get<std::string>();
+  EXPECT_TRUE(st == "stopping" || st == "stopped") << st;
+}
+
+// ---- 12. Origin ------------------------------------------------------------------------------------
+
+TEST_F(Api, HandshakeFromAForeignOriginIsRefusedWith403) {
+  start();
+  ASSERT_FALSE(config_.allowed_origins.empty());
+  {
+    WsTestClient c;
+    const ConnectResult r = c.connect(kHost, port(), "/ws", std::string("http://evil.example"));
+    EXPECT_FALSE(r.ok);
+    EXPECT_EQ(r.http_status, 403) << r.error;
+  }
+  {
+    WsTestClient c;
+    const ConnectResult r = c.connect(kHost, port(), "/ws", config_.allowed_origins.front());
+    ASSERT_TRUE(r.ok) << r.error;
+    c.send(msg::hello("viewer", viewerToken()));
+    EXPECT_TRUE(c.next("welcome", 3.0).has_value());
+  }
+  {
+    WsTestClient c;  // no Origin: a non-browser client
+    const ConnectResult r = c.connect(kHost, port(), "/ws");
+    ASSERT_TRUE(r.ok) << r.error;
+    c.send(msg::hello("viewer", viewerToken()));
+    EXPECT_TRUE(c.next("welcome", 3.0).has_value());
+  }
+}
+
+// ---- 13. rate limit ---------------------------------------------------------------------------------
+
+TEST_F(Api, CommandBurstBeyondTheBucketIsRateLimitedAndEveryCommandIsAckedOnce) {
+  start();
+  auto op = join("operator");
+  constexpr int kBurst = 50;
+  // (ids built by append: GCC 12 gives a false -Wrestrict for "r" + std::to_string(i))
+  const auto burstId = [](int i) {
+    std::string id = "r";
+    id += std::to_string(i);
+    return id;
+  };
+  for (int i = 0; i < kBurst; ++i) op->queue(msg::stop(burstId(i)).dump());
+  op->waitFor([&](const json&) { return op->countOf("ack") >= static_cast<std::size_t>(kBurst); }, 5.0);
+  op->pump(0.5);  // anything extra would arrive now
+
+  std::map<std::string, int> acks;
+  int ok = 0, limited = 0;
+  for (const json& a : op->allOf("ack")) {
+    ++acks[a.at("id").get<std::string>()];
+    if (a.at("ok") == true) {
+      ++ok;
+    } else {
+      EXPECT_EQ(a.at("error").at("code"), "rate_limited") << a.dump();
+      if (a.at("error").at("code") == "rate_limited") ++limited;
+    }
+  }
+  for (int i = 0; i < kBurst; ++i) EXPECT_EQ(acks[burstId(i)], 1) << "acks of r" << i;
+  EXPECT_EQ(acks.size(), static_cast<std::size_t>(kBurst));
+  // server.json: a bucket of command_burst (20) refilled at commands_per_s (10/s); the
+  // burst is written within milliseconds, so about the bucket passes.
+  EXPECT_GE(ok, static_cast<int>(config_.command_burst));
+  EXPECT_LE(ok, static_cast<int>(config_.command_burst) + 3);
+  EXPECT_EQ(ok + limited, kBurst);
+  EXPECT_FALSE(op->closed().has_value());
+}
+
+// ---- 14. slow client ------------------------------------------------------------------------------
+
+TEST_F(Api, ClientThatNeverReadsIsClosedWhileMemoryAndOtherClientsStayFine) {
+  // queue_messages lowered from 256 to 32 so that the close comes within the test's time
+  // (it takes queue_messages status frames after the socket buffers are full).
+  start([](ServerConfig& c) { c.queue_messages = 32; });
+  const double hz = config_.max_stream_hz;
+  const json everything = {{"status", {{"rate_hz", hz}}},
+                           {"horizon", {{"rate_hz", hz}}},
+                           {"reference", {{"rate_hz", hz}}},
+                           {"map", {{"rate_hz", hz}, {"radius", 12}}},
+                           {"edf_slice", {{"rate_hz", hz}, {"z", 1.0}}}};
+  // A reading viewer subscribed to everything, and the operator driving, so that every
+  // stream has something to send; memory is measured from once all of that runs.
+  BackgroundViewer watcher(kHost, port(), viewerToken(), msg::subscribe("all", everything));
+  ASSERT_TRUE(watcher.started()) << watcher.failure();
+  auto op = join("operator");
+  ASSERT_NO_FATAL_FAILURE(driveTo(*op, "g1", kGoalX, kGoalY, kGoalZ));
+  op->pump(2.0);
+  const double rss0 = vmRssMiB();
+
+  // Handshake, hello and the same subscription, then it never reads again (its
+  // io_context is never run), with a 4 KiB receive window.
+  WsTestClient slow;
+  ConnectOptions o;
+  o.receive_buffer_bytes = 4096;
+  ASSERT_TRUE(slow.connect(kHost, port(), o).ok);
+  ASSERT_TRUE(slow.send(msg::hello("viewer", viewerToken())));
+  ASSERT_TRUE(slow.send(msg::subscribe("all", everything)));
+
+  const Clock::time_point t0 = Clock::now();
+  double rss_max = rss0;
+  double closed_after = -1;
+  std::ostringstream rss_track;
+  while (secondsSince(t0) < 20.0) {
+    op->pump(0.25);
+    const double rss = vmRssMiB();
+    rss_max = std::max(rss_max, rss);
+    rss_track << " " << static_cast<int>(rss);
+    if (closed_after < 0 && service_->network().closed_slow >= 1) closed_after = secondsSince(t0);
+    if (closed_after >= 0 && secondsSince(t0) >= 10.0) break;
+  }
+  watcher.stop();
+  std::cout << "[ info ] slow client closed after " << closed_after << " s; VmRSS " << rss0 << " -> max " << rss_max
+            << " MiB; every 0.25 s:" << rss_track.str() << "\n";
+  EXPECT_GE(closed_after, 0.0) << "the slow client was not closed in 20 s";
+  EXPECT_LT(rss_max - rss0, 50.0);
+  EXPECT_LE(watcher.longestStatusGap(), 0.5);
+  EXPECT_FALSE(watcher.client().closed().has_value()) << "the reading viewer was closed too";
+  EXPECT_NEAR(watcher.statusRate(), config_.status_hz, 0.15 * config_.status_hz);
+  auto late = join("viewer");
+  EXPECT_TRUE(late->next("status", 1.0).has_value());
+}
+
+}  // namespace
+}  // namespace craneassist::tests

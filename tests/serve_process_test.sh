@@ -1,0 +1,88 @@
+#!/bin/sh
+# `craneassist serve` as a process (registered in tests/CMakeLists.txt).
+#
+#   serve_process_test.sh sigterm    CRANEASSIST REPO_ROOT WORK_DIR
+#     starts `serve --sim --port 0` (any free port), waits for "listening on" on stderr, sends
+#     SIGTERM, and expects exit code 0 within 20 s with the shutdown in the log.
+#   serve_process_test.sh bad_config CRANEASSIST REPO_ROOT WORK_DIR
+#     writes server.json with "port": "x" into WORK_DIR and expects
+#     `serve --config` to exit non-zero with a message naming server.port.
+set -u
+
+mode=$1
+cli=$2
+root=$3
+work=$4
+mkdir -p "$work"
+
+fail() {
+  echo "FAIL: $*" >&2
+  exit 1
+}
+
+case "$mode" in
+sigterm)
+  log="$work/serve_sigterm.stderr"
+  : > "$log"
+  # --port 0: any free port; the log names the one bound.
+  "$cli" serve --sim --port 0 2> "$log" > "$work/serve_sigterm.stdout" &
+  pid=$!
+  # Listening within 60 s (the service loads the crane, the MPC and the first scans).
+  waited=0
+  while ! grep -q "listening on" "$log"; do
+    if ! kill -0 "$pid" 2>/dev/null; then
+      cat "$log" >&2
+      fail "serve exited before listening"
+    fi
+    if [ $waited -ge 600 ]; then
+      kill -KILL "$pid" 2>/dev/null
+      cat "$log" >&2
+      fail "no 'listening on' within 60 s"
+    fi
+    sleep 0.1
+    waited=$((waited + 1))
+  done
+  port=$(sed -n 's/.*listening on 127\.0\.0\.1:\([0-9][0-9]*\).*/\1/p' "$log" | head -1)
+  [ -n "$port" ] && [ "$port" -gt 0 ] || { cat "$log" >&2; fail "the log does not name the bound port"; }
+  sleep 1
+  kill -TERM "$pid"
+  # Exit within 20 s.
+  waited=0
+  while kill -0 "$pid" 2>/dev/null; do
+    if [ $waited -ge 200 ]; then
+      kill -KILL "$pid" 2>/dev/null
+      cat "$log" >&2
+      fail "still running 20 s after SIGTERM"
+    fi
+    sleep 0.1
+    waited=$((waited + 1))
+  done
+  wait "$pid"
+  code=$?
+  [ "$code" -eq 0 ] || { cat "$log" >&2; fail "exit code $code after SIGTERM, expected 0"; }
+  grep -q "SIGTERM" "$log" || { cat "$log" >&2; fail "the log does not mention SIGTERM"; }
+  grep -qi "shut" "$log" || { cat "$log" >&2; fail "the log does not mention the shutdown"; }
+  echo "serve: listening on $port, SIGTERM, exit 0 after $((waited / 10)).$((waited % 10)) s"
+  ;;
+bad_config)
+  config_dir="$root/deploy/config"
+  broken="$work/server_bad_port.json"
+  # The shipped config with a string port; its relative paths made absolute so that
+  # nothing but the port is wrong.
+  sed -e 's|"port": 8080|"port": "x"|' \
+      -e "s|\"\\([a-z_]*\\.json\\)\"|\"$config_dir/\\1\"|g" \
+      -e "s|\"\\.\\./|\"$config_dir/../|g" \
+      "$config_dir/server.json" > "$broken"
+  grep -q '"port": "x"' "$broken" || fail "could not write the broken config"
+  out="$work/serve_bad_config.out"
+  timeout 20 "$cli" serve --config "$broken" > "$out" 2>&1
+  code=$?
+  [ "$code" -ne 0 ] || { cat "$out" >&2; fail "exit code 0 for a config with \"port\": \"x\""; }
+  [ "$code" -ne 124 ] || { cat "$out" >&2; fail "serve did not exit within 20 s on a broken config"; }
+  grep -q "server\.port" "$out" || { cat "$out" >&2; fail "the message does not name server.port"; }
+  echo "serve --config (port \"x\"): exit $code: $(grep "server\.port" "$out" | head -1)"
+  ;;
+*)
+  fail "unknown mode '$mode'"
+  ;;
+esac
