@@ -283,8 +283,8 @@ void ControlLoop::cycle(double scheduled) {
   snap->horizon.time = now;
   for (std::size_t k = 0; k < sol.horizon.skeleton.size(); ++k) {
     protocol::Frame f;
-    f.t = static_cast<double>(k) * ts_;
-    for (const Eigen::Vector3d& p : sol.horizon.skeleton[k]) f.points.push_back({p.x(), p.y(), p.z()});
+    f.t = std::round(static_cast<double>(k) * ts_ * 1e3) / 1e3;
+    for (const Eigen::Vector3d& p : sol.horizon.skeleton[k]) f.points.push_back(previewPoint(p));
     snap->horizon.frames.push_back(std::move(f));
   }
   for (int l = 0; l < kLinks; ++l) {

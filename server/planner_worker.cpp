@@ -1,5 +1,11 @@
 #include "server/planner_worker.hpp"
 
+#include <sys/resource.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <cstring>
+
 #include "control/crane/dynamics.hpp"
 #include "control/crane/kinematics.hpp"
 #include "perception/stopwatch.hpp"
@@ -10,12 +16,16 @@ namespace craneassist::server {
 
 using namespace craneassist::crane;
 
+protocol::Point previewPoint(const Eigen::Vector3d& p) {
+  return {std::round(p.x() * 1e3) / 1e3, std::round(p.y() * 1e3) / 1e3, std::round(p.z() * 1e3) / 1e3};
+}
+
 std::vector<protocol::Point> skeletonPoints(const CraneModel& model, const JointVectorD& q) {
   const BodyFrames<double> f = bodyFrames(model, q);
   const Eigen::Vector3d grapple = pointInWorld(f, kGripperBody, model.tcp);
   std::vector<protocol::Point> out;
   for (const Eigen::Vector3d& p : {f.position[kBoomBody], f.position[kArmBody], f.position[kTelescopeBody], grapple}) {
-    out.push_back({p.x(), p.y(), p.z()});
+    out.push_back(previewPoint(p));
   }
   return out;
 }
@@ -28,7 +38,7 @@ protocol::Reference referencePreview(const CraneModel& model, const planning::Cu
   r.goal = {goal.x, goal.y, goal.z, goal.yaw};
   const int n = std::max(1, static_cast<int>(std::ceil(plan.duration() / step)));
   for (int k = 0; k <= n; ++k) {
-    const double t = std::min(k * step, plan.duration());
+    const double t = std::round(std::min(k * step, plan.duration()) * 1e3) / 1e3;
     JointVectorD q;
     q.head<kActuated>() = plan.evaluate(t).position;
     q.tail<kPassive>() = passiveEquilibrium(model, q.head<kActuated>());
@@ -37,8 +47,9 @@ protocol::Reference referencePreview(const CraneModel& model, const planning::Cu
   return r;
 }
 
-PlannerWorker::PlannerWorker(const CraneModel& model, const planning::PlannerOptions& options, FieldSource field)
-    : model_(model), options_(options), field_(std::move(field)) {}
+PlannerWorker::PlannerWorker(const CraneModel& model, const planning::PlannerOptions& options, FieldSource field,
+                             int nice)
+    : model_(model), options_(options), field_(std::move(field)), nice_(nice) {}
 
 PlannerWorker::~PlannerWorker() { stop(); }
 
@@ -75,6 +86,10 @@ std::optional<PlannedAnswer> PlannerWorker::take() {
 }
 
 void PlannerWorker::loop() {
+  // Linux applies nice values per thread (PRIO_PROCESS with the thread's id).
+  if (nice_ != 0 && setpriority(PRIO_PROCESS, static_cast<id_t>(gettid()), nice_) != 0) {
+    log::write(log::kWarning, "planner", "nice %d refused: %s", nice_, std::strerror(errno));
+  }
   std::unique_lock lock(mutex_);
   for (;;) {
     wake_.wait(lock, [&] { return pending_.has_value() || !running_; });

@@ -27,6 +27,10 @@ struct PlannedAnswer {
 
 using FieldSource = std::function<std::shared_ptr<const perception::DistanceFieldSnapshot>()>;
 
+// A point for the previews, rounded to the millimetre (drawing needs no more, and the
+// shortest decimal of a rounded value is a third of the bytes on the wire).
+protocol::Point previewPoint(const Eigen::Vector3d& p);
+
 // Skeleton points (welcome's skeleton_points: boom pivot, arm pivot, telescope tip,
 // grapple centre) at q.
 std::vector<protocol::Point> skeletonPoints(const crane::CraneModel& model, const crane::JointVectorD& q);
@@ -36,7 +40,9 @@ protocol::Reference referencePreview(const crane::CraneModel& model, const plann
 
 class PlannerWorker {
  public:
-  PlannerWorker(const crane::CraneModel& model, const planning::PlannerOptions& options, FieldSource field);
+  // `nice`: the thread's nice value (0 = as the process).
+  PlannerWorker(const crane::CraneModel& model, const planning::PlannerOptions& options, FieldSource field,
+                int nice = 0);
   ~PlannerWorker();
   void start();
   void stop();
@@ -50,6 +56,7 @@ class PlannerWorker {
   const crane::CraneModel& model_;
   planning::PlannerOptions options_;
   FieldSource field_;
+  int nice_;
   std::mutex mutex_;
   std::condition_variable wake_;
   std::optional<assist::PlanRequest> pending_;

@@ -118,6 +118,7 @@ ServerConfig parseServerConfig(const nlohmann::json& j, const std::string& base_
     c.navigator_file = existingFile(b, "navigator", base_dir);
     c.perception_file = existingFile(b, "perception", base_dir);
     c.planner_time_budget = b.positive("planner_time_budget_s");
+    c.planner_nice = static_cast<int>(count(b, "planner_nice", 0, 19));
     {
       Reader s(b.at("sim"), b.pathOf("sim"));
       if (s.has("scene")) c.scene_file = existingFile(s, "scene", base_dir);
@@ -142,7 +143,11 @@ ServerConfig parseServerConfig(const nlohmann::json& j, const std::string& base_
   if (c.log_level != "debug" && c.log_level != "info" && c.log_level != "warning" && c.log_level != "error") {
     fail(r.pathOf("log_level"), "must be debug, info, warning or error");
   }
-  c.realtime_priority = static_cast<int>(count(r, "realtime_priority", 0, 99));
+  c.realtime_priority = static_cast<int>(count(r, "realtime_priority", 0, 98));
+  c.network_realtime_priority = static_cast<int>(count(r, "network_realtime_priority", 0, 98));
+  if (c.network_realtime_priority > 0 && c.network_realtime_priority >= c.realtime_priority) {
+    fail(r.pathOf("network_realtime_priority"), "must be below realtime_priority (the control loop comes first)");
+  }
   return c;
 }
 

@@ -58,7 +58,9 @@ struct ServerConfig {
   // Process.
   std::string log_level = "info";
   int realtime_priority = 0;             // SCHED_FIFO priority of the control thread, 0 = normal scheduling
+  int network_realtime_priority = 0;     // SCHED_FIFO priority of the network thread (below the control loop's), 0 = normal
   double planner_time_budget = 1.0;      // s per global plan
+  int planner_nice = 10;                 // the planner thread's nice value: it yields to perception and the network
 };
 
 // `base_dir` resolves the relative file names in the config (the config file's folder).

@@ -155,7 +155,7 @@ Service::Service(const ServerConfig& config) : config_(config), parts_(std::make
   planner_options.time_budget = config_.planner_time_budget;
   PerceptionWorker* perception = p.perception.get();
   FieldSource field = [perception] { return perception->field(); };
-  p.planner = std::make_unique<PlannerWorker>(p.backend->model(), planner_options, field);
+  p.planner = std::make_unique<PlannerWorker>(p.backend->model(), planner_options, field, config_.planner_nice);
 
   LoopSettings loop;
   loop.rate_hz = config_.control_hz;

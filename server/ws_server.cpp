@@ -22,6 +22,7 @@
 
 #include "control/crane/inverse_kinematics.hpp"
 #include "server/log.hpp"
+#include "server/realtime.hpp"
 #include "server/perception_worker.hpp"
 #include "server/sim_backend.hpp"
 
@@ -312,6 +313,12 @@ void WsSession::closeAfterFlush(websocket::close_code code, const std::string& r
   closing_ = true;
   close_reason_ = websocket::close_reason(code, reason);
   for (Text& s : slots_) s.reset();
+  // A peer that never answers the close (or never reads) does not keep its session: 2 s
+  // for the flush and the close handshake, then the socket is closed.
+  hello_timer_.expires_after(std::chrono::seconds(2));
+  hello_timer_.async_wait([self = shared_from_this()](beast::error_code ec) {
+    if (!ec && !self->finished_) self->abort();
+  });
   doWrite();
 }
 
@@ -1056,6 +1063,7 @@ void NetworkServer::start() {
       }
     }
   });
+  setRealtimePriority(im.thread, im.ctx.config.network_realtime_priority, "network");
   log::write(log::kInfo, "network", "listening on %s:%d (WebSocket /ws, web files from %s)",
              im.ctx.config.bind_address.c_str(), im.port, im.ctx.config.web_root.c_str());
 }

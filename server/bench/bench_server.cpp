@@ -23,6 +23,7 @@
 
 #include "perception/stopwatch.hpp"
 #include "server/control_loop.hpp"
+#include "server/realtime.hpp"
 #include "server/service.hpp"
 
 namespace craneassist::bench {
@@ -75,6 +76,11 @@ class Client : public std::enable_shared_from_this<Client> {
     pending_[id] = Clock::now();
     send(g.dump());
   }
+  // A cheap command (mode auto, acked at once): the network thread's responsiveness.
+  void sendMode(const std::string& id) {
+    pending_[id] = Clock::now();
+    send(nlohmann::json({{"type", "mode"}, {"id", id}, {"mode", "auto"}}).dump());
+  }
   void close() {
     closing_ = true;
     net::post(ws_.get_executor(), [self = shared_from_this()] {
@@ -86,7 +92,8 @@ class Client : public std::enable_shared_from_this<Client> {
   std::atomic<long> status_count{0};
   std::atomic<long> frames{0};
   std::atomic<long> bytes{0};
-  std::vector<double> ack_ms;       // io thread only until the run ends
+  std::vector<double> ack_ms;       // goals; io thread only until the run ends
+  std::vector<double> mode_ack_ms;  // mode commands
   std::vector<double> status_times; // io thread only: arrival times of status frames
   bool failed = false;
   std::string failure;
@@ -139,7 +146,7 @@ class Client : public std::enable_shared_from_this<Client> {
           if (j.is_object() && j.contains("id")) {
             const auto it = self->pending_.find(j["id"].get<std::string>());
             if (it != self->pending_.end()) {
-              self->ack_ms.push_back(perception::msSince(it->second));
+              (it->first[0] == 'g' ? self->ack_ms : self->mode_ack_ms).push_back(perception::msSince(it->second));
               self->pending_.erase(it);
             }
           }
@@ -180,6 +187,27 @@ Phase measurePhase(server::Service& service, double seconds) {
   return p;
 }
 
+// A thread that only sleeps to its slots, with the control loop's priority and period:
+// how late this machine wakes a thread with nothing else of ours running.
+Phase bareThreadJitter(int priority, double period, double seconds) {
+  std::vector<double> late;
+  std::thread t([&] {
+    auto next = Clock::now();
+    const auto step = std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(period));
+    for (int k = 0; k < static_cast<int>(seconds / period); ++k) {
+      next += step;
+      std::this_thread::sleep_until(next);
+      late.push_back(std::chrono::duration<double, std::milli>(Clock::now() - next).count());
+    }
+  });
+  server::setRealtimePriority(t, priority, "bench");
+  t.join();
+  Phase p;
+  p.jitter_p99 = perception::percentile(late, 0.99);
+  p.jitter_max = perception::percentile(late, 1.0);
+  return p;
+}
+
 }  // namespace
 
 Report benchServer(const std::string& config_file, const std::string& scene_file, int viewers, double seconds,
@@ -193,6 +221,8 @@ Report benchServer(const std::string& config_file, const std::string& scene_file
   server::ServerConfig config = server::resolveServeConfig(o);
   config.realtime_priority = realtime_priority;
   config.max_sessions = std::max<std::size_t>(config.max_sessions, static_cast<std::size_t>(viewers) + 8);
+  std::fprintf(stderr, "  the machine's own wake-up jitter (bare thread, 10 s) ...\n");
+  const Phase bare = bareThreadJitter(config.realtime_priority, 1.0 / config.control_hz, 10.0);
   server::Service service(config);
   service.start();
   const int port = service.port();
@@ -225,16 +255,21 @@ Report benchServer(const std::string& config_file, const std::string& scene_file
   std::this_thread::sleep_for(std::chrono::seconds(1));  // connections up
   const auto loaded_start = Clock::now();
   const double t_start = std::chrono::duration<double>(loaded_start.time_since_epoch()).count();
-  // Goals alternate between two reachable poses of the open yard every 4 s (each also
-  // re-plans, so the planner thread works under the load too).
+  // Goals alternate between two reachable poses of the open yard every 2 s (each one
+  // re-plans, so the planner thread works under the load too), and a mode command every
+  // 125 ms between them, at moments unrelated to the control cycle.
   std::atomic<bool> done{false};
   std::thread goals([&] {
     int k = 0;
-    while (!done.load()) {
-      const bool a = (k % 2) == 0;
-      net::post(ioc, [op, k, a] { op->sendGoal("g" + std::to_string(k), a ? 4.0 : 5.5, a ? 2.5 : -1.0, 1.5); });
-      ++k;
-      for (int i = 0; i < 40 && !done.load(); ++i) std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    for (int tick = 0; !done.load(); ++tick) {
+      if (tick % 16 == 0) {
+        const bool a = (k % 2) == 0;
+        net::post(ioc, [op, k, a] { op->sendGoal("g" + std::to_string(k), a ? 4.0 : 5.5, a ? 2.5 : -1.0, 1.5); });
+        ++k;
+      } else {
+        net::post(ioc, [op, tick] { op->sendMode("m" + std::to_string(tick)); });
+      }
+      std::this_thread::sleep_for(std::chrono::microseconds(125000 + 7919 * (tick % 5)));
     }
   });
   const Phase loaded = measurePhase(service, seconds);
@@ -269,6 +304,12 @@ Report benchServer(const std::string& config_file, const std::string& scene_file
   r.add("ack_ms_p50", perception::percentile(op->ack_ms, 0.5), "goal sent -> its ack, under load (loopback)");
   r.add("ack_ms_p99", perception::percentile(op->ack_ms, 0.99), "target <= 20 ms");
   r.add("ack_count", static_cast<double>(op->ack_ms.size()), "goals acknowledged during the loaded phase");
+  r.add("command_ack_ms_p50", perception::percentile(op->mode_ack_ms, 0.5), "mode command -> its ack, under load");
+  r.add("command_ack_ms_p99", perception::percentile(op->mode_ack_ms, 0.99), "");
+  r.add("command_ack_count", static_cast<double>(op->mode_ack_ms.size()), "");
+  r.add("machine_wake_jitter_ms_p99", bare.jitter_p99,
+        "a bare thread (same priority, period, no work) on this machine before the service starts: the floor");
+  r.add("machine_wake_jitter_ms_max", bare.jitter_max, "");
   r.add("status_rate_hz_min", rate_min, "slowest viewer's status rate (target 10 Hz)");
   r.add("status_rate_hz_mean", clients.empty() ? 0 : rate_sum / static_cast<double>(clients.size()), "mean over viewers");
   r.add("viewers", viewers, "viewer connections subscribed to status 10 Hz, horizon 5 Hz, map, edf_slice, reference");
