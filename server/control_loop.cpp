@@ -292,6 +292,7 @@ void ControlLoop::cycle(double scheduled) {
   }
   snap->reference = reference_;
   snap->field = in.field;
+  snap->feedback_fresh = !stale;
   snap->at_rest = fb.stamp >= 0 && fb.qd.head<kActuated>().cwiseAbs().maxCoeff() < nav_config_.stopped_velocity;
 
   std::shared_ptr<const ControlSnapshot> published = std::move(snap);

@@ -59,6 +59,7 @@ struct ControlSnapshot {
   std::vector<protocol::Event> events;                   // raised in this cycle
   std::shared_ptr<const perception::DistanceFieldSnapshot> field;
   bool at_rest = false;            // actuated joints below the navigator's stopped velocity
+  bool feedback_fresh = false;     // joint feedback younger than joint_feedback_s
 };
 
 struct GoalCommand {

@@ -51,22 +51,28 @@ void CraneBackend::neutral() {
 }
 
 std::optional<perception::PointCloud> CraneBackend::nextScan(double timeout_s) {
-  double due;
+  double due = 0;
   fs::path file;
+  bool wait_only = false;
   {
+    // Never sleep under the lock: the control loop takes it to command the valves.
     std::lock_guard lock(mutex_);
     if (!running_ || files_.empty()) {
-      std::this_thread::sleep_for(std::chrono::duration<double>(timeout_s));
-      return std::nullopt;
+      wait_only = true;
+    } else {
+      due = next_scan_;
+      if (due > serviceTime() + timeout_s) {
+        wait_only = true;
+      } else {
+        file = files_[next_file_];
+        next_file_ = (next_file_ + 1) % files_.size();
+        next_scan_ = std::max(due + period_, serviceTime());
+      }
     }
-    due = next_scan_;
-    if (due > serviceTime() + timeout_s) {
-      std::this_thread::sleep_for(std::chrono::duration<double>(timeout_s));
-      return std::nullopt;
-    }
-    file = files_[next_file_];
-    next_file_ = (next_file_ + 1) % files_.size();
-    next_scan_ = std::max(due + period_, serviceTime());
+  }
+  if (wait_only) {
+    std::this_thread::sleep_for(std::chrono::duration<double>(timeout_s));
+    return std::nullopt;
   }
   std::this_thread::sleep_until(toSteady(due));
   try {

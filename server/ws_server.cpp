@@ -639,6 +639,10 @@ void Hub::command(WsSession& s, const protocol::ClientMessage& m) {
                  r.message);
       return;
     }
+    if (latest_ && !latest_->feedback_fresh) {
+      refuse(s, id, "joint_feedback_stale", "No current joint readings from the crane, so it cannot be moved.");
+      return;
+    }
     if (!latest_ || latest_->status.map_version == 0 || latest_->status.map_age > ctx_.map_stale_s) {
       refuse(s, id, "map_stale",
              "The obstacle map is not ready (no recent scan), so no path can be planned yet; try again shortly.");

@@ -11,6 +11,7 @@
 #include <algorithm>
 #include <atomic>
 #include <cmath>
+#include <filesystem>
 #include <fstream>
 #include <functional>
 #include <iostream>
@@ -26,7 +27,11 @@
 #include <nlohmann/json.hpp>
 
 #include "control/crane/collision_spheres.hpp"
+#include "perception/perception_config.hpp"
+#include "perception/perception_pipeline.hpp"
+#include "perception/point_cloud_io.hpp"
 #include "perception/scene.hpp"
+#include "perception/simulated_lidar.hpp"
 #include "server/server_config.hpp"
 #include "server/service.hpp"
 #include "server/sim_backend.hpp"
@@ -966,6 +971,55 @@ TEST_F(Api, ClientThatNeverReadsIsClosedWhileMemoryAndOtherClientsStayFine) {
   EXPECT_NEAR(watcher.statusRate(), config_.status_hz, 0.15 * config_.status_hz);
   auto late = join("viewer");
   EXPECT_TRUE(late->next("status", 1.0).has_value());
+}
+
+// ---- the real-crane backend -----------------------------------------------------------------
+
+TEST_F(Api, CraneBackendMapsFromReplayedCloudsAndRefusesGoalsWithoutJointFeedback) {
+  // Five scans of the tall-obstacle yard by the simulated Avia, written as .pcd files (world
+  // frame, sensor position in VIEWPOINT) as the replay directory expects them.
+  const std::string dir = ::testing::TempDir() + "/craneassist_replay";
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir);
+  {
+    const crane::CraneModel model = crane::loadCraneModel(kRoot + "/deploy/config/crane.json");
+    const perception::PerceptionConfig pc = perception::loadPerceptionConfig(kRoot + "/deploy/config/perception.json");
+    perception::SimulatedLidar lidar(model, perception::lidarMount(model.lidar_mount), perception::lidarConfig(pc));
+    const perception::Scene scene = perception::parseScene(readJson(kRoot + "/deploy/scenes/yard_tall_obstacle.json"));
+    crane::JointVectorD q = crane::JointVectorD::Zero();
+    q[crane::kBoom] = 0.6;
+    q[crane::kArm] = -1.6;
+    for (int k = 0; k < 5; ++k) {
+      perception::writePointCloud(dir + "/scan_" + std::to_string(k) + ".pcd", lidar.scan(scene, q, 0.1 * k));
+    }
+  }
+  start([&](ServerConfig& c) {
+    c.backend = "crane";
+    c.replay_dir = dir;
+  });
+  json welcome;
+  auto viewer = join("viewer", &welcome);
+  EXPECT_EQ(welcome.at("backend"), "crane");
+  // The replayed clouds build the map; the joints are never read (no CAN yet), so the
+  // loop reports joint_feedback_stale and does not run the MPC.
+  const StatusRun run = readStatusesUntil(*viewer, [](const json& s) { return s.at("map_version").get<std::uint64_t>() >= 3; }, 10.0);
+  ASSERT_TRUE(run.matched) << "the replayed clouds built no map";
+  const json& s = run.seen.back();
+  ASSERT_FALSE(s.at("stop_reason").is_null());
+  EXPECT_EQ(s.at("stop_reason").at("code"), "joint_feedback_stale");
+  EXPECT_EQ(s.at("solver_status"), "not_run");
+
+  auto op = join("operator");
+  ASSERT_TRUE(op->send(msg::goal("g1", kGoalX, kGoalY, kGoalZ, 0.0)));
+  const std::optional<json> a = op->ack("g1", 3.0);
+  ASSERT_TRUE(a.has_value());
+  EXPECT_EQ(a->at("ok"), false);
+  EXPECT_EQ(a->at("error").at("code"), "joint_feedback_stale") << a->dump();
+  // Sim-only commands are refused on the real crane.
+  ASSERT_TRUE(op->send(R"({"type":"disturb","id":"d1","force":[300,0,0],"duration":0.3})"));
+  const std::optional<json> d = op->ack("d1", 3.0);
+  ASSERT_TRUE(d.has_value());
+  EXPECT_EQ(d->at("error").at("code"), "not_simulated");
 }
 
 }  // namespace
