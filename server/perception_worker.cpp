@@ -5,6 +5,7 @@
 #include "perception/stopwatch.hpp"
 #include "protocol/messages.hpp"
 #include "server/log.hpp"
+#include "server/realtime.hpp"
 
 namespace craneassist::server {
 
@@ -18,6 +19,7 @@ PerceptionWorker::~PerceptionWorker() { stop(); }
 void PerceptionWorker::start() {
   if (running_.exchange(true)) return;
   thread_ = std::thread([this] { loop(); });
+  server::setRealtimePriority(thread_, realtime_priority_, "perception");
 }
 
 void PerceptionWorker::stop() {

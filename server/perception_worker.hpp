@@ -27,6 +27,8 @@ class PerceptionWorker {
   PerceptionWorker(Backend& backend, const perception::PerceptionConfig& config, double map_preview_hz,
                    std::size_t map_voxels_max);
   ~PerceptionWorker();
+  // SCHED_FIFO priority of the thread (0: normal), taken at start().
+  void setRealtimePriority(int priority) { realtime_priority_ = priority; }
   void start();
   void stop();
 
@@ -48,6 +50,7 @@ class PerceptionWorker {
   std::atomic<double> map_radius_{0};
   std::atomic<std::shared_ptr<const std::string>> map_;
   double last_map_ = -1e9;
+  int realtime_priority_ = 0;
   std::atomic<bool> running_{false};
   std::thread thread_;
   mutable std::mutex stats_mutex_;

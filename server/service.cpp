@@ -150,6 +150,9 @@ Service::Service(const ServerConfig& config) : config_(config), parts_(std::make
   }
   p.perception = std::make_unique<PerceptionWorker>(*p.backend, p.perception_config, config_.map_preview_hz,
                                                     config_.map_voxels_max);
+  // The map's freshness is a watchdog (map_stale): perception must not wait behind the
+  // planner or the network.
+  p.perception->setRealtimePriority(config_.perception_realtime_priority);
   planning::PlannerOptions planner_options;
   planner_options.ground_z = p.ground_z;
   planner_options.time_budget = config_.planner_time_budget;
