@@ -43,14 +43,14 @@ set(CRANEASSIST_SHARE ${CMAKE_INSTALL_DATADIR}/craneassist)
 install(DIRECTORY deploy/config/ DESTINATION ${CRANEASSIST_SHARE}/config)
 install(DIRECTORY deploy/scenes/ DESTINATION ${CRANEASSIST_SHARE}/scenes)
 install(DIRECTORY deploy/scenarios/ DESTINATION ${CRANEASSIST_SHARE}/scenarios)
-install(DIRECTORY web/ DESTINATION ${CRANEASSIST_SHARE}/web
-        PATTERN node_modules EXCLUDE PATTERN "*.md" EXCLUDE PATTERN test EXCLUDE)
+# The built web files (web/dist/, made by `npx vite build` in web/; deploy/run.sh does it).
+install(DIRECTORY web/dist/ DESTINATION ${CRANEASSIST_SHARE}/web OPTIONAL)
 install(FILES README.md DESTINATION ${CMAKE_INSTALL_DOCDIR})
 install(FILES deploy/craneassist.service DESTINATION lib/systemd/system)
 # In the installed tree the web files sit beside config/, not two folders up.
 install(CODE "
   set(f \"\$ENV{DESTDIR}\${CMAKE_INSTALL_PREFIX}/${CRANEASSIST_SHARE}/config/server.json\")
   file(READ \"\${f}\" text)
-  string(REPLACE \"\\\"web_root\\\": \\\"../../web\\\"\" \"\\\"web_root\\\": \\\"../web\\\"\" text \"\${text}\")
+  string(REPLACE \"\\\"web_root\\\": \\\"../../web/dist\\\"\" \"\\\"web_root\\\": \\\"../web\\\"\" text \"\${text}\")
   file(WRITE \"\${f}\" \"\${text}\")
 ")

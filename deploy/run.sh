@@ -7,4 +7,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 deploy/install-deps.sh
 deploy/build.sh
+# The web files (cab display, dashboard): npm packages pinned by web/package-lock.json,
+# built by Vite into web/dist/ (the server's web_root).
+(cd web && npm ci --no-audit --no-fund && npx vite build)
 exec build/server/craneassist serve --sim "$@"

@@ -1,0 +1,85 @@
+// Pieces both pages share: theme, the status banner, the event list, the token prompt.
+import { stopReasonText } from './protocol.js';
+
+export function initTheme(button) {
+  let theme = 'day';
+  try { theme = localStorage.getItem('craneassist.theme') || 'day'; } catch { /* none */ }
+  const q = new URLSearchParams(location.search).get('theme');
+  if (q === 'day' || q === 'night') theme = q;
+  const listeners = [];
+  const apply = (t) => {
+    theme = t;
+    document.documentElement.dataset.theme = t;
+    if (button) button.textContent = t === 'day' ? 'Night' : 'Day';
+    try { localStorage.setItem('craneassist.theme', t); } catch { /* none */ }
+    listeners.forEach((f) => f(t));
+  };
+  if (button) button.addEventListener('click', () => apply(theme === 'day' ? 'night' : 'day'));
+  apply(theme);
+  return { get theme() { return theme; }, set: apply, onChange: (f) => { listeners.push(f); f(theme); } };
+}
+
+const STATE_WORDS = { idle: 'Idle', planning: 'Planning', moving: 'Moving', stopping: 'Stopping', stopped: 'Stopped', reached: 'Reached', fault: 'Fault' };
+
+// The banner shows the connection first: without a fresh status the crane is stopping
+// (the server's operator-link watchdog), whatever the last status said.
+export function renderBanner(el, { connState, connReason, status, role }) {
+  const stateEl = el.querySelector('.state'), reasonEl = el.querySelector('.reason'), connEl = el.querySelector('.conn');
+  let cls, stateText, reasonText;
+  if (connState !== 'connected') {
+    cls = 'lost';
+    if (connState === 'refused') { stateText = 'Refused'; reasonText = `Not connected: ${connReason || 'token refused'}`; }
+    else if (connState === 'connecting') { stateText = 'Connecting'; reasonText = 'Not connected yet — the crane does not move without this display'; }
+    else { stateText = 'No link'; reasonText = role === 'operator' ? 'Not connected — crane stopping' : 'Not connected — no live data'; }
+    connEl.textContent = connState === 'connecting' ? 'connecting…' : 'NOT CONNECTED';
+  } else {
+    const s = status ? status.state : 'idle';
+    cls = s;
+    stateText = STATE_WORDS[s] || s;
+    const sr = status && status.stop_reason;
+    if (sr) reasonText = `${stopReasonText(sr)} (${sr.code})`;
+    else if (status && status.state === 'moving') reasonText = status.eta !== null && status.eta !== undefined ? `To the goal, about ${Math.max(0, status.eta).toFixed(0)} s left` : 'To the goal';
+    else if (status && status.state === 'reached') reasonText = 'At the goal';
+    else if (status && status.state === 'planning') reasonText = 'Planning a path';
+    else reasonText = status ? `Mode ${status.mode}` : 'Waiting for status';
+    connEl.textContent = 'CONNECTED';
+  }
+  el.className = `s-${cls}`;
+  document.body.classList.toggle('lost', connState !== 'connected');
+  stateEl.textContent = stateText;
+  reasonEl.textContent = reasonText;
+  el.dataset.state = cls;
+}
+
+export class EventList {
+  constructor(ul, max = 100) { this.ul = ul; this.max = max; this.items = []; }
+  add(ev) {
+    this.items.unshift(ev);
+    if (this.items.length > this.max) this.items.pop();
+    const li = document.createElement('li');
+    li.className = `k-${ev.kind}`;
+    const t = document.createElement('span');
+    t.className = 't';
+    t.textContent = Number.isFinite(ev.time) ? ev.time.toFixed(1) + ' s' : '';
+    li.appendChild(t);
+    li.appendChild(document.createTextNode(`${ev.kind}: ${ev.text}${ev.code ? ` [${ev.code}]` : ''}`));
+    this.ul.prepend(li);
+    while (this.ul.children.length > this.max) this.ul.lastChild.remove();
+  }
+  addLocal(kind, text) { this.add({ kind, text, time: NaN, code: '' }); }
+}
+
+// Shows the token prompt and resolves with the token typed in.
+export function promptToken(el) {
+  el.style.display = 'flex';
+  const form = el.querySelector('form'), input = el.querySelector('input');
+  input.focus();
+  return new Promise((resolve) => {
+    form.addEventListener('submit', (e) => {
+      e.preventDefault();
+      if (!input.value) return;
+      el.style.display = 'none';
+      resolve(input.value.trim());
+    });
+  });
+}
