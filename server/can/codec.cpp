@@ -1,0 +1,179 @@
+#include "server/can/codec.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <numbers>
+
+namespace craneassist::can {
+
+std::uint32_t j1939Id(const J1939Id& id) {
+  return (static_cast<std::uint32_t>(id.priority & 0x7) << 26) | ((id.pgn & 0x3FFFF) << 8) | id.source_address;
+}
+
+std::optional<J1939Id> parseJ1939Id(std::uint32_t can_id) {
+  if (!(can_id & CAN_EFF_FLAG) || (can_id & (CAN_RTR_FLAG | CAN_ERR_FLAG))) return std::nullopt;
+  std::uint32_t id = can_id & CAN_EFF_MASK;
+  J1939Id out;
+  out.priority = static_cast<int>((id >> 26) & 0x7);
+  std::uint32_t pf = (id >> 16) & 0xFF;
+  out.pgn = (id >> 8) & 0x3FFFF;
+  if (pf < 240) out.pgn &= 0x3FF00;  // PDU1: the low byte is a destination address, not part of the PGN
+  out.source_address = static_cast<std::uint8_t>(id & 0xFF);
+  return out;
+}
+
+namespace {
+
+// Axis k of a joystick message occupies two bytes at `at`:
+//   byte at:   bits 1-2 neutral status, 3-4 negative (left/back) status,
+//              5-6 positive (right/forward) status, 7-8 position bits 0-1
+//   byte at+1: position bits 2-9
+// Position: 10 bits, 0..1000 = 0..100 % deflection in the direction the status names.
+bool decodeAxis(const std::uint8_t* b, int tolerance, double& value, std::string& why) {
+  auto neutral = static_cast<TwoBit>(b[0] & 0x3);
+  auto negative = static_cast<TwoBit>((b[0] >> 2) & 0x3);
+  auto positive = static_cast<TwoBit>((b[0] >> 4) & 0x3);
+  int position = ((b[0] >> 6) & 0x3) | (b[1] << 2);
+  for (auto [s, name] : {std::pair{neutral, "neutral"}, {negative, "negative"}, {positive, "positive"}}) {
+    if (s == TwoBit::kError) { why = std::string(name) + " status is error"; return false; }
+    if (s == TwoBit::kNotAvailable) { why = std::string(name) + " status is not available"; return false; }
+  }
+  if (position > 1000) { why = "position " + std::to_string(position) + " counts > 1000"; return false; }
+  int on = (neutral == TwoBit::kOn) + (negative == TwoBit::kOn) + (positive == TwoBit::kOn);
+  if (on != 1) { why = "status bits inconsistent (" + std::to_string(on) + " of neutral/negative/positive set)"; return false; }
+  if (neutral == TwoBit::kOn) {
+    if (position > tolerance) { why = "neutral set but position " + std::to_string(position) + " counts"; return false; }
+    value = 0.0;
+    return true;
+  }
+  value = (negative == TwoBit::kOn ? -1.0 : 1.0) * position / 1000.0;
+  return true;
+}
+
+std::int64_t readLe(const std::uint8_t* b, int length, bool is_signed) {
+  std::uint32_t u = 0;
+  for (int i = 0; i < length; ++i) u |= static_cast<std::uint32_t>(b[i]) << (8 * i);
+  if (!is_signed) return u;
+  int bits = 8 * length;
+  if (bits < 32 && (u & (1u << (bits - 1)))) return static_cast<std::int64_t>(u) - (std::int64_t{1} << bits);
+  return static_cast<std::int32_t>(u);
+}
+
+}  // namespace
+
+JoystickReading decodeJoystick(const FrameMap& map, int joystick, std::uint32_t pgn, const can_frame& frame) {
+  JoystickReading r;
+  r.joystick = joystick;
+  r.pgn = pgn;
+  r.buttons.fill(TwoBit::kNotAvailable);
+  if (frame.can_dlc != 8) { r.why_invalid = "dlc " + std::to_string(frame.can_dlc) + " (expected 8)"; return r; }
+  const int first = pgn == kPgnBjm1 ? 0 : 2;
+  const int count = pgn == kPgnBjm1 ? 2 : 3;
+  static constexpr const char* kNames[kAxes] = {"x", "y", "grip_x", "grip_y", "theta"};
+  for (int k = 0; k < count; ++k) {
+    std::string why;
+    double v = 0;
+    if (!decodeAxis(&frame.data[2 * k], map.neutral_tolerance_counts, v, why)) {
+      r.why_invalid = std::string("axis ") + kNames[first + k] + ": " + why;
+      return r;
+    }
+    r.axes[first + k] = v;
+    r.has_axis[first + k] = true;
+  }
+  if (pgn == kPgnBjm1) {
+    // bytes 6..8 (index 5..7): buttons 4,3,2,1 | 8,7,6,5 | 12,11,10,9 from bits 1-2 up, so
+    // button 1 is in bits 7-8 of byte 6.
+    for (int k = 0; k < kButtons; ++k) {
+      int byte = 5 + k / 4;
+      int shift = 6 - 2 * (k % 4);
+      r.buttons[k] = static_cast<TwoBit>((frame.data[byte] >> shift) & 0x3);
+    }
+  }
+  r.valid = true;
+  return r;
+}
+
+SensorReading decodeSensor(const FrameMap& map, int index, const can_frame& frame) {
+  SensorReading r;
+  r.frame = index;
+  const SensorFrame& f = map.sensors[index];
+  if (frame.can_dlc != f.dlc) {
+    r.why_invalid = "dlc " + std::to_string(frame.can_dlc) + " (expected " + std::to_string(f.dlc) + ")";
+    return r;
+  }
+  for (const SensorField& field : f.fields) {
+    const std::uint8_t* b = &frame.data[field.start_byte];
+    // J1939 reserves the top of the unsigned range: all ones = not available, the next = error.
+    if (!field.is_signed) {
+      std::uint32_t raw = static_cast<std::uint32_t>(readLe(b, field.length, false));
+      std::uint32_t all = field.length == 4 ? 0xFFFFFFFFu : ((1u << (8 * field.length)) - 1);
+      if (raw == all) { r.why_invalid = field.name + ": not available"; return r; }
+      if (raw == all - 1) { r.why_invalid = field.name + ": error"; return r; }
+    }
+    double v = static_cast<double>(readLe(b, field.length, field.is_signed)) * field.scale + field.offset;
+    if (field.unit == "deg") v *= std::numbers::pi / 180.0;
+    r.joints[field.joint] = v;
+    r.has_joint[field.joint] = true;
+  }
+  r.valid = true;
+  return r;
+}
+
+Decoded decodeFrame(const FrameMap& map, const can_frame& frame) {
+  Decoded d;
+  const bool extended = frame.can_id & CAN_EFF_FLAG;
+  const std::uint32_t id = frame.can_id & (extended ? CAN_EFF_MASK : CAN_SFF_MASK);
+  for (std::size_t i = 0; i < map.sensors.size(); ++i) {
+    if (map.sensors[i].extended == extended && map.sensors[i].id == id) {
+      d.kind = FrameKind::kSensor;
+      d.sensor = decodeSensor(map, static_cast<int>(i), frame);
+      return d;
+    }
+  }
+  if (auto j = parseJ1939Id(frame.can_id); j && (j->pgn == kPgnBjm1 || j->pgn == kPgnEjm1)) {
+    for (int k = 0; k < kJoysticks; ++k) {
+      if (map.joysticks[k].source_address == j->source_address) {
+        d.kind = FrameKind::kJoystick;
+        d.joystick = decodeJoystick(map, k, j->pgn, frame);
+        return d;
+      }
+    }
+  }
+  return d;
+}
+
+std::vector<can_frame> encodeValves(const FrameMap& map, const ValveCommand& command) {
+  std::vector<can_frame> out;
+  out.reserve(map.valves.size());
+  for (const ValveFrame& f : map.valves) {
+    can_frame frame{};
+    frame.can_id = f.id | (f.extended ? CAN_EFF_FLAG : 0);
+    frame.can_dlc = static_cast<std::uint8_t>(f.dlc);
+    for (const ValveSection& s : f.sections) {
+      double u = command.spool[static_cast<int>(s.function)];
+      if (!std::isfinite(u)) u = 0.0;  // never command from a NaN
+      u = std::clamp(u, -1.0, 1.0);
+      auto raw = static_cast<std::int16_t>(std::lround(u * f.full_scale));
+      auto bits = static_cast<std::uint16_t>(raw);
+      frame.data[s.start_byte] = static_cast<std::uint8_t>(bits & 0xFF);
+      frame.data[s.start_byte + 1] = static_cast<std::uint8_t>(bits >> 8);
+    }
+    out.push_back(frame);
+  }
+  return out;
+}
+
+std::vector<can_filter> receiveFilters(const FrameMap& map) {
+  std::vector<can_filter> out;
+  // joystick PGNs: match PGN and source address, any priority
+  const std::uint32_t pgn_sa_mask = (0x3FFFFu << 8) | 0xFF;
+  for (const auto& js : map.joysticks)
+    for (std::uint32_t pgn : {kPgnBjm1, kPgnEjm1})
+      out.push_back({CAN_EFF_FLAG | j1939Id({0, pgn, js.source_address}), CAN_EFF_FLAG | CAN_RTR_FLAG | pgn_sa_mask});
+  for (const auto& s : map.sensors)
+    out.push_back({s.id | (s.extended ? CAN_EFF_FLAG : 0u),
+                   CAN_EFF_FLAG | CAN_RTR_FLAG | (s.extended ? CAN_EFF_MASK : CAN_SFF_MASK)});
+  return out;
+}
+
+}  // namespace craneassist::can

@@ -1,0 +1,72 @@
+// Decoding of CAN frames into typed readings, and encoding of valve commands, with the
+// frame map. Real-time path: no exceptions, no allocation beyond the returned values;
+// an input that fails any check is returned with valid == false and the reason.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <linux/can.h>
+
+#include "server/can/frame_map.hpp"
+
+namespace craneassist::can {
+
+// 29-bit J1939 identifier: priority (3 bits), PGN (18 bits), source address (8 bits).
+struct J1939Id {
+  int priority = 3;
+  std::uint32_t pgn = 0;
+  std::uint8_t source_address = 0;
+};
+std::uint32_t j1939Id(const J1939Id& id);                  // without CAN_EFF_FLAG
+std::optional<J1939Id> parseJ1939Id(std::uint32_t can_id);  // nullopt unless CAN_EFF_FLAG set
+
+// J1939 2-bit states.
+enum class TwoBit : std::uint8_t { kOff = 0, kOn = 1, kError = 2, kNotAvailable = 3 };
+
+struct JoystickReading {
+  int joystick = -1;       // index into FrameMap::joysticks
+  std::uint32_t pgn = 0;   // kPgnBjm1 or kPgnEjm1
+  std::array<double, kAxes> axes{};  // [-1, 1]; only the axes of `pgn` are set
+  std::array<bool, kAxes> has_axis{};
+  std::array<TwoBit, kButtons> buttons{};  // BJM1 only; button k at index k-1
+  bool valid = false;
+  std::string why_invalid;
+};
+
+struct SensorReading {
+  int frame = -1;  // index into FrameMap::sensors
+  std::array<double, kJointSlots> joints{};  // SI: rad or m
+  std::array<bool, kJointSlots> has_joint{};
+  bool valid = false;
+  std::string why_invalid;
+};
+
+// Normalised spool command per function in [-1, 1] (values outside are clipped).
+struct ValveCommand {
+  std::array<double, kFunctions> spool{};
+};
+
+enum class FrameKind { kJoystick, kSensor, kUnknown };
+struct Decoded {
+  FrameKind kind = FrameKind::kUnknown;
+  JoystickReading joystick;
+  SensorReading sensor;
+};
+
+// Decodes one data frame (not an error frame) with the map.
+Decoded decodeFrame(const FrameMap& map, const can_frame& frame);
+// Decodes a joystick message body (BJM1 or EJM1) from the given joystick.
+JoystickReading decodeJoystick(const FrameMap& map, int joystick, std::uint32_t pgn, const can_frame& frame);
+SensorReading decodeSensor(const FrameMap& map, int sensor_frame, const can_frame& frame);
+// One frame per entry of map.valves.
+std::vector<can_frame> encodeValves(const FrameMap& map, const ValveCommand& command);
+
+// CAN ids to pass the receive filter: the joystick PGNs from both source addresses and
+// every sensor frame.
+std::vector<can_filter> receiveFilters(const FrameMap& map);
+
+}  // namespace craneassist::can
