@@ -26,7 +26,6 @@ void stopWriter();
 
 void write(Level level, const char* module, const char* format, ...) __attribute__((format(printf, 3, 4)));
 
-#define CRANEASSIST_LOG(level, module, ...) ::craneassist::server::log::write(level, module, __VA_ARGS__)
 inline constexpr Level kDebug = Level::kDebug;
 inline constexpr Level kInfo = Level::kInfo;
 inline constexpr Level kWarning = Level::kWarning;
