@@ -155,7 +155,8 @@ bool SimBackend::idFree(const std::string& id) const {
   return true;
 }
 
-std::string SimBackend::add(const std::string& requested_id, const perception::Box& box) {
+std::string SimBackend::addObject(const std::string& requested_id,
+                                  std::variant<perception::Box, perception::Cylinder> shape) {
   std::lock_guard lock(scene_mutex_);
   std::string id = requested_id;
   if (id.empty()) {
@@ -164,23 +165,17 @@ std::string SimBackend::add(const std::string& requested_id, const perception::B
   } else if (!idFree(id)) {
     return {};
   }
-  objects_.push_back({id, box});
+  objects_.push_back({id, std::move(shape)});
   publishScene();
   return id;
 }
 
+std::string SimBackend::add(const std::string& requested_id, const perception::Box& box) {
+  return addObject(requested_id, box);
+}
+
 std::string SimBackend::add(const std::string& requested_id, const perception::Cylinder& cylinder) {
-  std::lock_guard lock(scene_mutex_);
-  std::string id = requested_id;
-  if (id.empty()) {
-    do id = "obj" + std::to_string(next_object_++);
-    while (!idFree(id));
-  } else if (!idFree(id)) {
-    return {};
-  }
-  objects_.push_back({id, cylinder});
-  publishScene();
-  return id;
+  return addObject(requested_id, cylinder);
 }
 
 bool SimBackend::remove(const std::string& id) {

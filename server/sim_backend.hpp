@@ -66,6 +66,7 @@ class SimBackend final : public Backend {
   void physicsLoop();
   void publishScene();  // under scene_mutex_
   bool idFree(const std::string& id) const;
+  std::string addObject(const std::string& requested_id, std::variant<perception::Box, perception::Cylinder> shape);
 
   crane::CraneModel model_;
   double ground_z_;

@@ -918,6 +918,20 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
     std::make_shared<WsSession>(stream_.release_socket(), hub_, hub_.nextId(), peer_)->run(std::move(req));
   }
 
+  // Writes a response (kept alive by the handler), then reads the next request on a
+  // kept-alive connection or shuts the sending side down.
+  template <class Response>
+  void send(std::shared_ptr<Response> res) {
+    http::async_write(stream_, *res, [self = shared_from_this(), res](beast::error_code ec, std::size_t) {
+      if (ec) return;
+      if (!res->keep_alive()) {
+        self->stream_.socket().shutdown(tcp::socket::shutdown_send, ec);
+        return;
+      }
+      self->doRead();
+    });
+  }
+
   void respondText(const http::request<http::string_body>& req, http::status status, const std::string& body,
                    const std::string& type = "text/plain; charset=utf-8") {
     auto res = std::make_shared<http::response<http::string_body>>(status, req.version());
@@ -927,14 +941,7 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
     res->keep_alive(req.keep_alive() && status == http::status::ok);
     if (req.method() != http::verb::head) res->body() = body;
     res->prepare_payload();
-    http::async_write(stream_, *res, [self = shared_from_this(), res](beast::error_code ec, std::size_t) {
-      if (ec) return;
-      if (!res->keep_alive()) {
-        self->stream_.socket().shutdown(tcp::socket::shutdown_send, ec);
-        return;
-      }
-      self->doRead();
-    });
+    send(std::move(res));
   }
 
   void serve(const http::request<http::string_body>& req) {
@@ -980,14 +987,7 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
     res->set("X-Content-Type-Options", "nosniff");
     res->content_length(size);
     res->keep_alive(req.keep_alive());
-    http::async_write(stream_, *res, [self = shared_from_this(), res](beast::error_code ec, std::size_t) {
-      if (ec) return;
-      if (!res->keep_alive()) {
-        self->stream_.socket().shutdown(tcp::socket::shutdown_send, ec);
-        return;
-      }
-      self->doRead();
-    });
+    send(std::move(res));
   }
 
   beast::tcp_stream stream_;
