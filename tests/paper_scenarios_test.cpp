@@ -2,6 +2,7 @@
 // pipeline (simulated Avia -> perception -> PFRC-VP-STO -> navigator with the MPC ->
 // plant with its mismatch) and judged on the scene's true geometry.
 #include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
 
 #include "control/sim/scenario_file.hpp"
 #include "control/sim/scenario_runner.hpp"
@@ -46,7 +47,7 @@ TEST(PaperScenarios, WithoutTheMpcBothPullsStillSwingAfterFifteenSeconds) {
 
 TEST(PaperScenarios, ReplanStopHaltsInFrontOfTheBoxWithBlockedByObstacle) {
   const ScenarioResult r = run("replan_stop");
-  EXPECT_EQ(r.outcome, "stopped");
+  EXPECT_EQ(r.outcome, "stopped") << toJson(r).dump();
   ASSERT_TRUE(r.stop_reason.has_value());
   EXPECT_EQ(r.stop_reason->code, "blocked_by_obstacle");
   EXPECT_GT(minClearance(r), 0.0);
@@ -56,14 +57,14 @@ TEST(PaperScenarios, ReplanStopHaltsInFrontOfTheBoxWithBlockedByObstacle) {
 
 TEST(PaperScenarios, ReplanBypassSingleReachesTheGoalPastTheNewTree) {
   const ScenarioResult r = run("replan_bypass_single");
-  EXPECT_EQ(r.outcome, "reached");
+  EXPECT_EQ(r.outcome, "reached") << toJson(r).dump();
   EXPECT_FALSE(r.collided);
   EXPECT_GT(minClearance(r), 0.0);
 }
 
 TEST(PaperScenarios, NarrowGapIsPassedWithoutContact) {
   const ScenarioResult r = run("narrow_gap");
-  EXPECT_EQ(r.outcome, "reached");
+  EXPECT_EQ(r.outcome, "reached") << toJson(r).dump();
   EXPECT_GT(minClearance(r), 0.0);
 }
 
@@ -90,7 +91,7 @@ TEST(PaperScenarios, CloseObstacleStopTouchesWithoutCollisionTermsAndStopsClearW
 
 TEST(PaperScenarios, ReplanBypassMultipleReachesTheGoalPastThreeNewTrees) {
   const ScenarioResult r = run("replan_bypass_multiple");
-  EXPECT_EQ(r.outcome, "reached");
+  EXPECT_EQ(r.outcome, "reached") << toJson(r).dump();
   EXPECT_GT(minClearance(r), 0.0);
 }
 

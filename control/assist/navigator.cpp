@@ -54,6 +54,7 @@ NavigatorConfig parseNavigatorConfig(const nlohmann::json& j) {
   c.map_stale_s = r.positive("map_stale_s");
   c.blocked_progress_rate = r.positive("blocked_progress_rate");
   c.blocked_time_s = r.positive("blocked_time_s");
+  c.blocked_approach = r.positive("blocked_approach");
   const double tries = r.nonNegative("replan_tries");
   if (tries != std::floor(tries) || tries > 20) config::fail(r.pathOf("replan_tries"), "must be a whole number in [0, 20]");
   c.replan_tries = static_cast<int>(tries);
@@ -266,9 +267,24 @@ CycleOutput Navigator::cycle(const CycleInput& in) {
         goal_ && std::hypot(g.x - goal_->x, g.y - goal_->y, g.z - goal_->z) <= config_.reached_tolerance;
     // No way forward: the progress held near zero short of the plan's end, or the plan's
     // end reached by tau while the crane stands short of the goal (held off by an obstacle).
+    // At the plan's end short of the goal, "no way" is judged by the approach, not by
+    // standing still: pressed against an obstacle's margin the MPC keeps the crane
+    // creeping along it (measured: joints at 0.05-0.15 rad/s for over 10 s), which never
+    // reads as standing although the gripper comes no closer.
     const bool standing = in.qd.head<kActuated>().cwiseAbs().maxCoeff() < config_.stopped_velocity;
     const bool settled = in.qd.tail<kPassive>().cwiseAbs().maxCoeff() < config_.stopped_sway_rate;
-    const bool no_way = at_end ? (!at_goal && standing)
+    const double goal_distance = goal_ ? std::hypot(g.x - goal_->x, g.y - goal_->y, g.z - goal_->z) : 0.0;
+    bool approaching = false;
+    if (at_end && !at_goal) {
+      if (!approach_window_ || goal_distance < approach_from_ - config_.blocked_approach) {
+        approach_window_ = true;
+        approach_from_ = goal_distance;
+        approaching = true;
+      }
+    } else {
+      approach_window_ = false;
+    }
+    const bool no_way = at_end ? (!at_goal && !approaching)
                                : (sol.usable && sol.progress_rate < config_.blocked_progress_rate);
     if (at_end && at_goal && standing && settled) {
       state_ = NavigatorState::kReached;
@@ -279,6 +295,7 @@ CycleOutput Navigator::cycle(const CycleInput& in) {
       blocked_for_ += ts_;
       if (blocked_for_ >= config_.blocked_time_s - 1e-9) {
         blocked_for_ = 0;
+        approach_window_ = false;
         if (replans_ < config_.replan_tries) {
           ++replans_;
           want_plan_ = true;
@@ -292,7 +309,7 @@ CycleOutput Navigator::cycle(const CycleInput& in) {
         }
       }
     } else {
-      blocked_for_ = 0;
+      blocked_for_ = 0;  // progressing, or (at the plan's end) came closer by blocked_approach
     }
   } else if (state_ == NavigatorState::kStopping) {
     // At rest means the joints still and the load settled: the MPC keeps moving the crane

@@ -45,6 +45,9 @@ struct NavigatorConfig {
   double map_stale_s = 1.0;            // field older than this: map_stale
   double blocked_progress_rate = 0.2;  // taudot_0 below this counts as no progress
   double blocked_time_s = 1.5;         // ... for this long: blocked
+  // m: at the plan's end short of the goal, the grapple centre must come this much closer
+  // to the goal within blocked_time_s, else the way counts as blocked.
+  double blocked_approach = 0.03;
   int replan_tries = 2;                // global re-plans before blocked_by_obstacle
   double reached_tolerance = 0.1;      // m, grapple centre to the goal at the plan's end
   double joint_limit_tolerance = 0.05; // rad or m beyond a limit: joint_limit
@@ -142,6 +145,8 @@ class Navigator {
   std::shared_ptr<const planning::CubicSpline> plan_;
   double tau_ = 0;
   double blocked_for_ = 0;
+  bool approach_window_ = false;  // at the plan's end short of the goal: measuring the approach
+  double approach_from_ = 0;      // the goal distance the current window started from
   int replans_ = 0;
   bool have_hold_ = false;
   crane::ActuatedVectorD hold_ = crane::ActuatedVectorD::Zero();

@@ -215,7 +215,7 @@ TEST(Navigator, APlanEndingInsideANewObstacleEndsBlockedOnceTheCraneStandsShortO
 }
 
 TEST(Navigator, ConfigErrorsNameTheField) {
-  nlohmann::json j = nlohmann::json::parse(R"({"map_stale_s": 1, "blocked_progress_rate": 0.1, "blocked_time_s": 1.5,
+  nlohmann::json j = nlohmann::json::parse(R"({"map_stale_s": 1, "blocked_progress_rate": 0.1, "blocked_time_s": 1.5, "blocked_approach": 0.03,
     "replan_tries": 2.5, "reached_tolerance": 0.1, "joint_limit_tolerance": 0.05, "stopped_velocity": 0.02, "stopped_sway_rate": 0.05, "goal_integral_gain": 0.3, "goal_integral_limit": 0.03, "goal_integral_deadzone": 0.002})");
   try {
     parseNavigatorConfig(j);
