@@ -25,6 +25,20 @@ struct JointFeedback {
   crane::JointVectorD qd = crane::JointVectorD::Zero();
 };
 
+// The operator's joystick as the backend reads it: the five functions in [-1, 1] in the
+// actuated joints' order (binding and sign applied), the enable (dead-man) button and the
+// mode button. stamp < 0: never received. valid == false: the latest reading is unusable
+// (lost, "error"/"not available", out of range) and counts as no input at all; `why`
+// says why, for the joystick_lost stop.
+struct JoystickState {
+  double stamp = -1;  // s on the service clock
+  crane::ActuatedVectorD axes = crane::ActuatedVectorD::Zero();
+  bool enable = false;
+  bool mode_button = false;
+  bool valid = false;
+  std::string why;
+};
+
 class Backend {
  public:
   virtual ~Backend() = default;
@@ -39,6 +53,9 @@ class Backend {
   // next call. neutral() puts every valve to neutral (the crane holds where it is).
   virtual void command(const crane::ActuatedVectorD& velocities) = 0;
   virtual void neutral() = 0;
+  // The latest joystick reading (control thread). SimBackend: what the operator's
+  // `joystick` messages last said; CraneBackend: the CAN joysticks.
+  virtual JoystickState joystick() = 0;
 
   // The next scan, waiting at most timeout_s; empty on timeout or after stop().
   virtual std::optional<perception::PointCloud> nextScan(double timeout_s) = 0;

@@ -50,6 +50,12 @@ void CraneBackend::neutral() {
   last_command_.setZero();
 }
 
+JoystickState CraneBackend::joystick() {
+  JoystickState none;  // the CAN joysticks are not wired in yet: never a reading
+  none.why = "the CAN layer is not connected to this backend";
+  return none;
+}
+
 std::optional<perception::PointCloud> CraneBackend::nextScan(double timeout_s) {
   double due = 0;
   fs::path file;

@@ -28,6 +28,7 @@ class CraneBackend final : public Backend {
   JointFeedback joints() override;
   void command(const crane::ActuatedVectorD& velocities) override;
   void neutral() override;
+  JoystickState joystick() override;
   std::optional<perception::PointCloud> nextScan(double timeout_s) override;
   double groundZ() const override { return ground_z_; }
 

@@ -117,6 +117,20 @@ void SimBackend::neutral() {
   neutral_ = true;
 }
 
+JoystickState SimBackend::joystick() {
+  std::lock_guard lock(state_mutex_);
+  return joystick_;
+}
+
+void SimBackend::setJoystick(const crane::ActuatedVectorD& axes, bool enable) {
+  std::lock_guard lock(state_mutex_);
+  joystick_.stamp = serviceTime();
+  joystick_.axes = axes;
+  joystick_.enable = enable;
+  joystick_.valid = true;
+  joystick_.why.clear();
+}
+
 std::optional<perception::PointCloud> SimBackend::nextScan(double timeout_s) {
   const double deadline = serviceTime() + timeout_s;
   for (;;) {

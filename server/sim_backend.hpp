@@ -42,8 +42,13 @@ class SimBackend final : public Backend {
   JointFeedback joints() override;
   void command(const crane::ActuatedVectorD& velocities) override;
   void neutral() override;
+  JoystickState joystick() override;
   std::optional<perception::PointCloud> nextScan(double timeout_s) override;
   double groundZ() const override { return ground_z_; }
+
+  // The operator's joystick in the simulation (the protocol's `joystick` message), any
+  // thread; stamped now.
+  void setJoystick(const crane::ActuatedVectorD& axes, bool enable);
 
   // Sim controls, any thread. add() returns the object's id (the requested one, or a new
   // "objN"); an id already in use is refused (empty return). remove() is false for an
@@ -78,6 +83,7 @@ class SimBackend final : public Backend {
   crane::JointVectorD q_true_ = crane::JointVectorD::Zero();
   crane::ActuatedVectorD command_ = crane::ActuatedVectorD::Zero();
   bool neutral_ = true;
+  JoystickState joystick_;
   Eigen::Vector3d force_ = Eigen::Vector3d::Zero();
   double force_until_ = -1;
   double joints_withheld_until_ = -1, scans_withheld_until_ = -1;
