@@ -74,6 +74,12 @@ target_compile_definitions(paper_scenarios_test PRIVATE CRANEASSIST_SOURCE_DIR="
 # two cores would each see a slower solver than the crane would.
 gtest_discover_tests(paper_scenarios_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE)
 
+# The joystick modes in closed loop (operator timelines built in the test).
+add_executable(joystick_scenarios_test joystick_scenarios_test.cpp)
+target_link_libraries(joystick_scenarios_test PRIVATE crane_sim GTest::gtest_main)
+target_compile_definitions(joystick_scenarios_test PRIVATE CRANEASSIST_SOURCE_DIR="${CRANEASSIST_ROOT}")
+gtest_discover_tests(joystick_scenarios_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE)
+
 # The WebSocket API against the simulated crane, through real sockets (tests/api_test.cpp).
 # One at a time: each test runs the service's control loop in real time on the two cores.
 add_executable(api_test ws_test_client.cpp api_test.cpp)

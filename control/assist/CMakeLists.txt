@@ -1,6 +1,6 @@
 # control/assist: the navigator (one control cycle, free of threads and clocks) and its
 # supervisor.
-add_library(assist navigator.cpp)
+add_library(assist navigator.cpp joystick.cpp)
 target_link_libraries(assist PUBLIC mpc crane_model planning)
 
 add_executable(assist_test test/navigator_test.cpp)

@@ -41,6 +41,7 @@ StopReason stopReason(const std::string& code, const std::string& detail) {
       {"joint_limit", "A joint is beyond its limit."},
       {"emergency_stop", "Emergency stop."},
       {"service_shutdown", "The assist service is shutting down."},
+      {"enable_released", "The enable button was released; hold it to go on."},
   };
   const auto it = texts.find(code);
   StopReason r{code, it != texts.end() ? it->second : "Stopped."};
@@ -65,6 +66,7 @@ NavigatorConfig parseNavigatorConfig(const nlohmann::json& j) {
   c.goal_integral_gain = r.nonNegative("goal_integral_gain");
   c.goal_integral_limit = r.nonNegative("goal_integral_limit");
   c.goal_integral_deadzone = r.nonNegative("goal_integral_deadzone");
+  c.joystick = parseJoystickConfig(r.at("joystick"), r.pathOf("joystick"));
   return c;
 }
 
@@ -80,13 +82,31 @@ NavigatorConfig loadNavigatorConfig(const std::string& path) {
 Navigator::Navigator(const CraneModel& model, const mpc::MpcConfig& mpc_config, const NavigatorConfig& config)
     : model_(model), config_(config), mpc_(model, mpc_config), ts_(mpc_config.step) {}
 
-void Navigator::setGoal(const GripperPose& goal) {
+bool Navigator::setGoal(const GripperPose& goal) {
+  if (mode_ != Mode::kAuto) return false;
   goal_ = goal;
   goal_offset_.setZero();
   want_plan_ = true;
   replan_ = false;
   replans_ = 0;
   reason_.reset();
+  return true;
+}
+
+void Navigator::setMode(Mode mode) {
+  if (mode == mode_) return;
+  mode_ = mode;
+  goal_.reset();
+  plan_.reset();
+  want_plan_ = false;
+  awaited_ = 0;
+  interlock_ = true;
+  driving_ = false;
+  if (state_ != NavigatorState::kStopping && state_ != NavigatorState::kStopped) {
+    state_ = NavigatorState::kIdle;
+    reason_.reset();
+  }
+  have_hold_ = false;  // the next cycle holds where the crane can stop
 }
 
 void Navigator::requestStop(const std::string& code, const std::string& detail) {
@@ -94,7 +114,14 @@ void Navigator::requestStop(const std::string& code, const std::string& detail) 
 }
 
 bool Navigator::resume() {
-  if (!goal_ || (state_ != NavigatorState::kStopped && state_ != NavigatorState::kStopping)) return false;
+  if (state_ != NavigatorState::kStopped && state_ != NavigatorState::kStopping) return false;
+  if (mode_ != Mode::kAuto) {
+    state_ = NavigatorState::kIdle;
+    reason_.reset();
+    interlock_ = true;
+    return true;
+  }
+  if (!goal_) return false;
   setGoal(*goal_);
   return true;
 }
@@ -133,8 +160,7 @@ void Navigator::beginStop(const std::string& code, const std::string& detail, co
   awaited_ = 0;
 }
 
-CycleOutput Navigator::cycle(const CycleInput& in) {
-  CycleOutput out;
+StateVectorD Navigator::estimateState(const CycleInput& in) const {
   // State estimate: measured positions and velocities, the actuators' accelerations as the
   // model predicts them from the last cycle (the valves' command is known, the
   // acceleration is not measured).
@@ -149,7 +175,21 @@ CycleOutput Navigator::cycle(const CycleInput& in) {
     const double a = model_.limits[j].max_acceleration;
     x[2 * kJoints + j] = std::clamp(x[2 * kJoints + j], -2 * a, 2 * a);
   }
+  return x;
+}
 
+CycleOutput Navigator::cycle(const CycleInput& in) {
+  const StateVectorD x = estimateState(in);
+  CycleOutput out = mode_ == Mode::kAuto ? autoCycle(in, x) : joystickCycle(in, x);
+  estimate_ = x;
+  have_estimate_ = true;
+  last_command_ = out.command;
+  out.status.mode = mode_;
+  return out;
+}
+
+CycleOutput Navigator::autoCycle(const CycleInput& in, const StateVectorD& x) {
+  CycleOutput out;
   // Supervisor.
   const bool active = state_ == NavigatorState::kMoving || state_ == NavigatorState::kPlanning;
   if (pending_stop_) {
@@ -157,7 +197,17 @@ CycleOutput Navigator::cycle(const CycleInput& in) {
     pending_stop_.reset();
     if (state_ != NavigatorState::kStopped && state_ != NavigatorState::kIdle) beginStop(stop.code, stop.text, x);
   }
-  if (active) {
+  // The enable (dead-man) button: released, the goal's motion stops smoothly; held again,
+  // it goes on from where the crane stands.
+  if (enable_required_) {
+    if (!in.op.enable && active) {
+      beginStop("enable_released", "", x);
+    } else if (in.op.enable && reason_ && reason_->code == "enable_released" && goal_ &&
+               (state_ == NavigatorState::kStopping || state_ == NavigatorState::kStopped)) {
+      setGoal(*goal_);
+    }
+  }
+  if (active && state_ != NavigatorState::kStopping) {
     if (!in.field || in.time - in.field->stamp() > config_.map_stale_s) {
       beginStop("map_stale", "", x);
     } else {
@@ -321,10 +371,6 @@ CycleOutput Navigator::cycle(const CycleInput& in) {
   }
   if (state_ == NavigatorState::kReached || state_ == NavigatorState::kMoving) have_hold_ = false;
 
-  estimate_ = x;
-  have_estimate_ = true;
-  last_command_ = out.command;
-
   NavigatorStatus& st = out.status;
   st.state = state_;
   st.stop_reason = reason_;
@@ -334,6 +380,119 @@ CycleOutput Navigator::cycle(const CycleInput& in) {
     st.progress = std::clamp(tau_ / plan_->duration(), 0.0, 1.0);
     st.eta = std::max(plan_->duration() - tau_, 0.0);
   }
+  return out;
+}
+
+CycleOutput Navigator::joystickCycle(const CycleInput& in, const StateVectorD& x) {
+  CycleOutput out;
+  NavigatorStatus& st = out.status;
+  const JoystickConfig& jc = config_.joystick;
+  if (pending_stop_) {
+    const StopReason stop = *pending_stop_;
+    pending_stop_.reset();
+    if (driving_ || state_ == NavigatorState::kMoving) beginStop(stop.code, stop.text, x);
+  }
+  const bool halted = state_ == NavigatorState::kStopping || state_ == NavigatorState::kStopped;
+  const bool sticks = deflected(jc, in.op);
+  if (!sticks) interlock_ = false;
+  bool drive = sticks && !interlock_ && !halted;
+  if (drive && (!in.field || in.time - in.field->stamp() > config_.map_stale_s)) {
+    beginStop("map_stale", "", x);
+    drive = false;
+  }
+  const ActuatedVectorD axes = shapedAxes(jc, in.op);
+
+  // manual: the operator's valve command through the gate, without a solve; the MPC takes
+  // over on release, and whenever the gate finds that even braking is not safe (a load
+  // swinging towards an obstacle), since only active motion can help then.
+  bool intervene = false;
+  if (drive && mode_ == Mode::kManual) {
+    const ActuatedVectorD u_op = manualVelocities(model_, axes);
+    const GateResult g = manualGate(model_, jc, x, u_op, in.field.get(), ts_);
+    st.gate = g.scale;
+    st.gate_link = g.limiting_link;
+    intervene = !g.braking_safe;
+    if (!intervene) {
+      out.command = g.scale * u_op;
+      st.solved = false;
+      st.mpc.message = "manual mode: the operator's command through the collision gate";
+      state_ = NavigatorState::kMoving;
+      driving_ = true;
+      warm_start_stale_ = true;
+      have_hold_ = false;
+      st.state = state_;
+      st.stop_reason = reason_;
+      return out;
+    }
+  }
+
+  mpc::MpcInput mi;
+  mi.x = x;
+  mi.field = in.field;
+  mi.collision = config_.collision;
+  if (warm_start_stale_) {
+    mpc_.resetWarmStart();
+    warm_start_stale_ = false;
+  }
+  if (drive && !intervene) {
+    // The sticks' motion over the horizon as the reference, followed with progress: the
+    // MPC may lag behind it (taudot < 1) to keep clear, never run ahead or backwards.
+    const int steps = mpc_.config().steps;
+    if (mode_ == Mode::kAssist) {
+      mi.reference.spline = std::make_shared<planning::CubicSpline>(
+          jointReference(model_, x.head<kActuated>(), assistVelocities(model_, axes), ts_, steps));
+    } else {
+      // One straight line per stick direction: anchored where that direction began.
+      const TipCommand tc = tipCommand(jc, axes);
+      const Eigen::Vector2d dir = Eigen::Vector2d(tc.radial, tc.vertical).normalized();
+      if (!tip_line_ || !driving_ || dir.norm() == 0 || (dir - tip_direction_).norm() > 0.05) {
+        tip_line_ = planeTip(model_, x.head<kJoints>());
+        tip_direction_ = dir;
+      }
+      mi.reference.spline = std::make_shared<planning::CubicSpline>(
+          tipReference(model_, jc, x.head<kJoints>(), tc, ts_, steps, tip_line_).spline);
+    }
+    mi.tau = 0;
+    mi.progress = true;
+    state_ = NavigatorState::kMoving;
+    have_hold_ = false;
+  } else {
+    // Sticks released (or held off, or the gate's take-over): hold where the crane can
+    // stop, damping the sway and keeping clear.
+    if (state_ == NavigatorState::kMoving && !intervene) state_ = NavigatorState::kIdle;
+    if (!have_hold_) {
+      hold_ = brakingTarget(x);
+      have_hold_ = true;
+    }
+    mi.reference.hold = hold_;
+    mi.progress = false;
+  }
+  st.mpc = mpc_.solve(mi);
+  const mpc::MpcSolution& sol = st.mpc;
+  if (sol.usable) {
+    out.command = sol.u0;
+    last_good_inputs_ = sol.horizon.inputs;
+    fallback_index_ = 1;
+    if (drive && !intervene) {
+      st.gate = std::clamp(sol.progress_rate, 0.0, 1.0);
+      if (st.gate < 0.9) {
+        st.gate_link = static_cast<int>(std::min_element(sol.min_clearance.begin(), sol.min_clearance.end()) -
+                                        sol.min_clearance.begin());
+      }
+    }
+  } else {
+    out.command = fallbackCommand();
+    st.fallback = true;
+    if (drive) beginStop("solver_failure", "(" + sol.message + ")", x);
+  }
+  if (state_ == NavigatorState::kStopping && in.qd.head<kActuated>().cwiseAbs().maxCoeff() < config_.stopped_velocity &&
+      in.qd.tail<kPassive>().cwiseAbs().maxCoeff() < config_.stopped_sway_rate) {
+    state_ = NavigatorState::kStopped;
+  }
+  driving_ = drive && state_ == NavigatorState::kMoving;
+  st.state = state_;
+  st.stop_reason = reason_;
+  st.progress_rate = sol.usable ? sol.progress_rate : 0.0;
   return out;
 }
 

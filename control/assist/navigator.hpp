@@ -23,6 +23,7 @@
 
 #include <nlohmann/json_fwd.hpp>
 
+#include "control/assist/joystick.hpp"
 #include "control/crane/kinematics.hpp"
 #include "control/crane/parameters.hpp"
 #include "control/mpc/mpc_controller.hpp"
@@ -60,6 +61,7 @@ struct NavigatorConfig {
   double goal_integral_limit = 0.05;
   double goal_integral_deadzone = 0.002;  // rad or m: a joint this close integrates no further (no hunting)
   bool collision = true;               // the MPC's collision terms
+  JoystickConfig joystick;             // navigator.json's "joystick": the modes' stick mapping and gate
 };
 NavigatorConfig parseNavigatorConfig(const nlohmann::json& j);
 NavigatorConfig loadNavigatorConfig(const std::string& path);
@@ -85,17 +87,25 @@ struct CycleInput {
   crane::JointVectorD q = crane::JointVectorD::Zero();
   crane::JointVectorD qd = crane::JointVectorD::Zero();
   std::shared_ptr<const perception::DistanceFieldSnapshot> field;
+  OperatorInput op;  // the joystick (ignored in auto mode but for the enable button)
 };
 
 struct NavigatorStatus {
   NavigatorState state = NavigatorState::kIdle;
+  Mode mode = Mode::kAuto;
   std::optional<StopReason> stop_reason;
   double progress = 0;       // tau / plan duration, [0, 1]
   double eta = 0;            // s to the plan's end at the nominal rate
   double progress_rate = 0;  // taudot_0
   int replans = 0;           // re-plans used for the current goal
   mpc::MpcSolution mpc;      // this cycle's solve (horizon, timing, predicted clearance)
+  bool solved = true;        // false: no solve this cycle (manual mode while the operator drives)
   bool fallback = false;     // the command came from the fallback, not from this solve
+  // Joystick modes: the fraction of the operator's requested motion the assist let through
+  // this cycle (manual: the gate's scale; assist and tip: the MPC's progress rate), and
+  // the link that held it back (-1: none, or not known).
+  double gate = 1;
+  int gate_link = -1;
 };
 
 struct CycleOutput {
@@ -108,15 +118,25 @@ class Navigator {
  public:
   Navigator(const crane::CraneModel& model, const mpc::MpcConfig& mpc_config, const NavigatorConfig& config);
 
-  // The operator's goal: a plan is requested at the next cycle.
-  void setGoal(const crane::GripperPose& goal);
+  // The operator's goal (auto mode only; false in the others): a plan is requested at the
+  // next cycle.
+  bool setGoal(const crane::GripperPose& goal);
+  // Mode change, from the cab display or a joystick button, taken at the next cycle. The
+  // crane decelerates from whatever it was doing (a goal is dropped); a stop with a reason
+  // stays until resume(). The sticks act only after they have been back in neutral.
+  void setMode(Mode mode);
+  Mode mode() const { return mode_; }
+  // Auto mode moves only while the operator holds the enable button (the real crane's
+  // joystick); off where there is no such button (the simulated backend's tablet alone).
+  void setEnableRequired(bool required) { enable_required_ = required; }
   void operatorStop() { requestStop("operator_stop"); }
   // A stop with one of DESIGN.md's codes (the host's watchdogs: operator_link_lost,
   // joint_feedback_stale, service_shutdown, ...), taken at the next cycle; ignored when
   // there is nothing to stop (idle, or already stopped).
   void requestStop(const std::string& code, const std::string& detail = "");
-  // After a stop: plan again from where the crane stands to the same goal. False when
-  // there is no goal or the crane is not stopped or stopping.
+  // After a stop: in auto mode plan again from where the crane stands to the same goal; in
+  // the joystick modes hand the sticks back (after neutral). False when there is nothing
+  // to resume.
   bool resume();
   const std::optional<crane::GripperPose>& goal() const { return goal_; }
   void planAnswer(const PlanAnswer& answer);
@@ -125,6 +145,9 @@ class Navigator {
   NavigatorState state() const { return state_; }
 
  private:
+  crane::StateVectorD estimateState(const CycleInput& in) const;
+  CycleOutput autoCycle(const CycleInput& in, const crane::StateVectorD& x);
+  CycleOutput joystickCycle(const CycleInput& in, const crane::StateVectorD& x);
   void beginStop(const std::string& code, const std::string& detail, const crane::StateVectorD& x);
   crane::ActuatedVectorD brakingTarget(const crane::StateVectorD& x) const;
   crane::ActuatedVectorD fallbackCommand();
@@ -135,6 +158,13 @@ class Navigator {
   double ts_;
 
   NavigatorState state_ = NavigatorState::kIdle;
+  Mode mode_ = Mode::kAuto;
+  bool enable_required_ = false;
+  bool interlock_ = true;   // joystick modes: the sticks must pass neutral before they act
+  bool driving_ = false;    // joystick modes: the sticks commanded motion last cycle
+  bool warm_start_stale_ = false;  // manual driving ran without the MPC
+  std::optional<Eigen::Vector2d> tip_line_;  // tip mode: where the current straight motion began (r, z)
+  Eigen::Vector2d tip_direction_ = Eigen::Vector2d::Zero();
   std::optional<StopReason> reason_;
   std::optional<crane::GripperPose> goal_;
   bool want_plan_ = false;

@@ -36,10 +36,56 @@ constexpr double kMappingTime = 1.0;      // s of mapping before the first globa
 constexpr double kReachedTolerance = 0.1; // m, grapple centre to the goal
 constexpr double kTrackingGain = 1.0;     // 1/s, position feedback on top of the reference velocity
 
-void refuseUnlanded(const Scenario& s) {
-  if (s.has_operator) {
-    throw ScenarioError("scenario.operator: joystick modes (manual, assist, tip, auto) have not landed yet");
+void refuseUnsupported(const Scenario& s) {
+  if (s.has_operator && !s.mpc) {
+    throw ScenarioError("scenario.operator: the joystick modes need the assist (controller.mpc: true)");
   }
+}
+
+assist::Mode toMode(OperatorMode m) {
+  switch (m) {
+    case OperatorMode::Manual: return assist::Mode::kManual;
+    case OperatorMode::Assist: return assist::Mode::kAssist;
+    case OperatorMode::Tip: return assist::Mode::kTip;
+    case OperatorMode::Auto: return assist::Mode::kAuto;
+  }
+  return assist::Mode::kAuto;
+}
+
+// The operator's side at time t: each timeline entry's fields hold from its time on, the
+// ones it leaves out carry over (before the first: auto, sticks neutral, enable released).
+struct OperatorSide {
+  assist::Mode mode = assist::Mode::kAuto;
+  ActuatedVectorD axes = ActuatedVectorD::Zero();
+  bool enable = false;
+};
+
+OperatorSide operatorAt(const Scenario& s, double t) {
+  OperatorSide o;
+  for (const OperatorEntry& e : s.operator_timeline) {
+    if (e.t > t + 1e-9) break;
+    if (e.mode) o.mode = toMode(*e.mode);
+    if (e.axes) {
+      for (int j = 0; j < kActuated; ++j) o.axes[j] = (*e.axes)[j];
+    }
+    if (e.enable) o.enable = *e.enable;
+  }
+  return o;
+}
+
+// The times at which the sticks go from deflected to all neutral: the sway's settling
+// time counts from the last of them as it does from the end of a disturbance.
+double lastStickRelease(const Scenario& s) {
+  double last = 0;
+  ActuatedVectorD axes = ActuatedVectorD::Zero();
+  for (const OperatorEntry& e : s.operator_timeline) {
+    if (!e.axes) continue;
+    ActuatedVectorD next;
+    for (int j = 0; j < kActuated; ++j) next[j] = (*e.axes)[j];
+    if (axes.cwiseAbs().maxCoeff() > 0 && next.cwiseAbs().maxCoeff() == 0) last = e.t;
+    axes = next;
+  }
+  return last;
 }
 
 JointVectorD startConfiguration(const CraneModel& m, const Scenario& s) {
@@ -149,21 +195,30 @@ class NavigatedRun {
   NavigatedRun(const CraneModel& m, const perception::PerceptionConfig& config, const mpc::MpcConfig& mpc_config,
                const assist::NavigatorConfig& nav_config, const Scenario& s)
       : m_(m), pipeline_(m, config), lidar_(m, perception::lidarMount(m.lidar_mount), perception::lidarConfig(config)),
-        navigator_(m, mpc_config, nav_config), ground_z_(s.scene.ground_z) {
+        navigator_(m, mpc_config, nav_config), ground_z_(s.scene.ground_z), scenario_(s) {
     if (s.goal_ee) goal_ = GripperPose{(*s.goal_ee)[0], (*s.goal_ee)[1], (*s.goal_ee)[2], (*s.goal_ee)[3]};
+    // With an operator timeline the operator holds the enable button (or not) for auto.
+    navigator_.setEnableRequired(s.has_operator);
   }
 
   ActuatedVectorD tick(const perception::Scene& scene, const JointVectorD& q_true, const JointMeasurement& y) {
     pipeline_.process(lidar_.scan(scene, q_true, y.time), y.q);
-    if (goal_ && !goal_given_ && y.time >= kMappingTime - 1e-9) {
-      navigator_.setGoal(*goal_);
-      goal_given_ = true;
+    const OperatorSide op = operatorAt(scenario_, y.time);
+    if (op.mode != navigator_.mode()) {
+      navigator_.setMode(op.mode);
+      goal_given_ = false;  // a mode change drops the goal; auto again takes it anew
+    }
+    if (goal_ && !goal_given_ && y.time >= kMappingTime - 1e-9 && op.mode == assist::Mode::kAuto) {
+      goal_given_ = navigator_.setGoal(*goal_);
     }
     assist::CycleInput in;
     in.time = y.time;
     in.q = y.q;
     in.qd = y.qd;
     in.field = pipeline_.snapshot();
+    in.op.present = true;
+    in.op.axes = op.axes;
+    in.op.enable = op.enable;
     last_ = navigator_.cycle(in);
     if (last_.plan_request) {
       planning::PlannerOptions options;
@@ -207,6 +262,7 @@ class NavigatedRun {
   perception::SimulatedLidar lidar_;
   assist::Navigator navigator_;
   double ground_z_;
+  const Scenario& scenario_;
   std::optional<GripperPose> goal_;
   bool goal_given_ = false;
   assist::CycleOutput last_;
@@ -288,7 +344,7 @@ std::string resolveScenarioPath(const std::string& path, const std::string& scen
 
 ScenarioResult runScenario(const Scenario& s, const RunOptions& options) {
   const auto wall_start = std::chrono::steady_clock::now();
-  refuseUnlanded(s);
+  refuseUnsupported(s);
   const CraneModel model = loadCraneModel(resolveScenarioPath(s.crane_path, options.scenario_file));
   const JointVectorD q0 = startConfiguration(model, s);
 
@@ -323,6 +379,7 @@ ScenarioResult runScenario(const Scenario& s, const RunOptions& options) {
 
   double last_disturbance_end = 0;
   for (const Disturbance& d : s.disturbances) last_disturbance_end = std::max(last_disturbance_end, d.t + d.duration);
+  last_disturbance_end = std::max(last_disturbance_end, lastStickRelease(s));
   double last_outside = -1;  // last time a sway angle was outside the band, after the disturbances
   double next_control = 0, next_trace = 0;
   PassiveVectorD rest = passiveEquilibrium(model, q0.head<kActuated>());
@@ -334,6 +391,16 @@ ScenarioResult runScenario(const Scenario& s, const RunOptions& options) {
     if (t >= next_control - 1e-9) {
       if (nav_run) {
         plant.commandVelocities(nav_run->tick(s.scene, plant.q(), plant.measure()));
+        Sample sample;
+        sample.t = t;
+        sample.q = plant.q();
+        sample.qd = plant.state().segment<kJoints>(kJoints);
+        sample.grapple = tcpPosition(model, sample.q);
+        sample.tip = tipPosition(model, sample.q);
+        sample.state = assist::toString(nav_run->last().status.state);
+        sample.gate = nav_run->last().status.gate;
+        if (nav_run->last().status.stop_reason) sample.stop_reason = nav_run->last().status.stop_reason->code;
+        r.samples.push_back(sample);
       } else if (goal_run) {
         plant.commandVelocities(goal_run->tick(s.scene, plant.q(), plant.measure()));
       } else {

@@ -16,6 +16,9 @@
 
 #include <nlohmann/json_fwd.hpp>
 
+#include <Eigen/Core>
+
+#include "control/crane/types.hpp"
 #include "control/sim/scenario_file.hpp"
 
 namespace craneassist::sim {
@@ -34,6 +37,18 @@ struct MpcFigures {
   std::vector<double> solve_ms;  // every cycle's, for the benchmark
 };
 
+// The crane at one control period (true state, before that period's command acts).
+struct Sample {
+  double t = 0;
+  crane::JointVectorD q = crane::JointVectorD::Zero();
+  crane::JointVectorD qd = crane::JointVectorD::Zero();
+  Eigen::Vector3d grapple = Eigen::Vector3d::Zero();  // grapple centre, world
+  Eigen::Vector3d tip = Eigen::Vector3d::Zero();      // telescope tip (universal joint), world
+  std::string state;                                  // the navigator's
+  std::string stop_reason;                            // its code, empty without one
+  double gate = 1;                                    // the navigator's
+};
+
 struct ScenarioResult {
   std::string name;
   std::string outcome;                 // reached | stopped | collided | timeout
@@ -49,6 +64,7 @@ struct ScenarioResult {
   std::optional<MpcFigures> mpc;         // with controller.mpc
   double simulated_time = 0;             // s
   double wall_time = 0;                  // s
+  std::vector<Sample> samples;           // with the MPC: every control period (not in the JSON)
 };
 
 struct RunOptions {
