@@ -58,6 +58,7 @@ JoystickConfig parseJoystickConfig(const nlohmann::json& j, const std::string& p
   }
   c.gate_reaction_s = r.nonNegative("gate_reaction_s");
   c.gate_settle_s = r.nonNegative("gate_settle_s");
+  c.release_track_scale = r.positive("release_track_scale");
   return c;
 }
 

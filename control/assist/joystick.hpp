@@ -63,6 +63,9 @@ struct JoystickConfig {
   double gate_slow_clearance = 0.8;
   double gate_reaction_s = 0.2;
   double gate_settle_s = 1.5;
+  // Sticks released: the MPC holds where the crane can stop with its tracking weight
+  // scaled by this, so that damping the swinging load weighs more than the exact spot.
+  double release_track_scale = 1.0;
 };
 JoystickConfig parseJoystickConfig(const nlohmann::json& j, const std::string& path);
 

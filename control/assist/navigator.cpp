@@ -466,6 +466,7 @@ CycleOutput Navigator::joystickCycle(const CycleInput& in, const StateVectorD& x
     }
     mi.reference.hold = hold_;
     mi.progress = false;
+    mi.track_scale = jc.release_track_scale;
   }
   st.mpc = mpc_.solve(mi);
   const mpc::MpcSolution& sol = st.mpc;

@@ -438,6 +438,7 @@ MpcSolution MpcController::solve(const MpcInput& in) {
   }
   data.field = in.field;
   data.collision = in.collision;
+  data.track_scale = in.track_scale > 0 && std::isfinite(in.track_scale) ? in.track_scale : 1.0;
   s.ocp.setData(data);
 
   const bool warm = s.have_previous;

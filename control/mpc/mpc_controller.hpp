@@ -28,6 +28,7 @@ struct MpcInput {
   std::shared_ptr<const perception::DistanceFieldSnapshot> field;  // null: no collision terms
   bool collision = true;
   bool progress = true;       // false: the reference is frozen at q_A,d(tau) (hold); reported rates are 0
+  double track_scale = 1;     // multiplies the tracking weight for this solve (> 0)
 };
 
 enum class SolveStatus {

@@ -148,6 +148,7 @@ void OcpEvaluator::evaluateValues(const double* w) {
   if (values_valid_ && sameAs(w, values_at_)) return;
   const auto t0 = std::chrono::steady_clock::now();
   const CostWeights& wt = config_.weights;
+  const double track_w = wt.track * data_.track_scale;
   const double ts = config_.step;
   const bool collision = data_.collision && data_.field;
   rate_cost_ = 0;
@@ -165,7 +166,7 @@ void OcpEvaluator::evaluateValues(const double* w) {
     ActuatedVectorD q_ref;
     data_.reference.evaluate(tau, q_ref, st.reference_rate);
     st.error = x.segment<kActuated>(kQa) - q_ref;
-    st.cost = wt.track * st.error.squaredNorm() + wt.damp * x.segment<kPassive>(kQdP).squaredNorm() +
+    st.cost = track_w * st.error.squaredNorm() + wt.damp * x.segment<kPassive>(kQdP).squaredNorm() +
               wt.vel * x.segment<kActuated>(kQdA).squaredNorm() + wt.accl * x.segment<kActuated>(kQddA).squaredNorm();
     st.pump_flow = pumpFlowSmooth<double>(model_, x.segment<kActuated>(kQa), x.segment<kActuated>(kQdA));
     st.sd.fill(std::numeric_limits<double>::infinity());
@@ -259,6 +260,7 @@ double OcpEvaluator::objective(const double* w) {
 void OcpEvaluator::gradient(const double* w, double* grad) {
   evaluateDerivatives(w);
   const CostWeights& wt = config_.weights;
+  const double track_w = wt.track * data_.track_scale;
   std::fill(grad, grad + variables(), 0.0);
   for (int k = 0; k <= n_steps_; ++k) {
     const int s = stage(k);
@@ -273,11 +275,11 @@ void OcpEvaluator::gradient(const double* w, double* grad) {
     if (k == 0) continue;
     const StageTerms& st = stages_[k];
     for (int j = 0; j < kActuated; ++j) {
-      grad[s + kQa + j] += 2 * wt.track * st.error[j];
+      grad[s + kQa + j] += 2 * track_w * st.error[j];
       grad[s + kQdA + j] += 2 * wt.vel * w[s + kQdA + j];
       grad[s + kQddA + j] += 2 * wt.accl * w[s + kQddA + j];
     }
-    grad[s + kTauOffset] = -2 * wt.track * st.error.dot(st.reference_rate);
+    grad[s + kTauOffset] = -2 * track_w * st.error.dot(st.reference_rate);
     for (int j = 0; j < kPassive; ++j) grad[s + kQdP + j] += 2 * wt.damp * w[s + kQdP + j];
     for (int link = 0; link < kLinks; ++link) {
       const double violation = st.sd[link] - config_.margin;
@@ -354,15 +356,16 @@ void OcpEvaluator::hessianStructure(int* rows, int* cols) const {
 void OcpEvaluator::hessianValues(const double* w, double factor, double* v) {
   evaluateDerivatives(w);
   const CostWeights& wt = config_.weights;
+  const double track_w = wt.track * data_.track_scale;
   int e = 0;
   for (int k = 1; k <= n_steps_; ++k) {
     const StageTerms& st = stages_[k];
     Eigen::Matrix<double, 8, 8> H = Eigen::Matrix<double, 8, 8>::Zero();
     for (int j = 0; j < kActuated; ++j) {
-      H(j, j) = 2 * wt.track;
-      H(7, j) = H(j, 7) = -2 * wt.track * st.reference_rate[j];
+      H(j, j) = 2 * track_w;
+      H(7, j) = H(j, 7) = -2 * track_w * st.reference_rate[j];
     }
-    H(7, 7) = 2 * wt.track * st.reference_rate.squaredNorm();
+    H(7, 7) = 2 * track_w * st.reference_rate.squaredNorm();
     for (int link = 0; link < kLinks; ++link) {
       if (!(st.sd[link] < config_.margin)) continue;
       H.topLeftCorner<kJoints, kJoints>() += config_.barrier_weight * st.sd_gradient[link] * st.sd_gradient[link].transpose();

@@ -75,6 +75,7 @@ struct OcpData {
   Reference reference;
   std::shared_ptr<const perception::DistanceFieldSnapshot> field;  // null: no collision terms
   bool collision = true;
+  double track_scale = 1;  // multiplies w_track for this instance (a hold that favours damping)
 };
 
 class OcpEvaluator {
