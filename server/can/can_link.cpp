@@ -30,7 +30,7 @@ CanLink::CanLink(FrameMap map, CanSocket socket, double now_s)
   updateStaleness(now_s);
 }
 
-const LinkStatus& CanLink::poll(double now_s) {
+const LinkStatus& CanLink::receive(double now_s) {
   // bounded drain: a flooding bus cannot hold the loop forever
   for (int i = 0; i < 1024; ++i) {
     auto r = socket_.readFrame();
@@ -39,8 +39,12 @@ const LinkStatus& CanLink::poll(double now_s) {
     if (r->kind == Received::Kind::kFailure) break;
   }
   updateStaleness(now_s);
-  const bool due = !last_sent_ || now_s - *last_sent_ >= map_.valve_period_s;
-  if (due) {
+  return status_;
+}
+
+const LinkStatus& CanLink::poll(double now_s) {
+  receive(now_s);
+  if (due(now_s)) {
     const bool fresh = command_ && now_s - command_stamp_ <= map_.joystick_timeout_s;
     if (fresh) transmit(*command_, false, now_s);
     else {
@@ -54,14 +58,18 @@ const LinkStatus& CanLink::poll(double now_s) {
 void CanLink::handle(const Received& r, double now_s) {
   if (r.kind == Received::Kind::kFailure) {
     status_.last_failure = r.failure;
+    status_.last_read_failure = r.failure;
+    ++status_.read_failures;
     return;
   }
   ++status_.frames_received;
   if (r.kind == Received::Kind::kError) {
     const BusError& e = r.error;
     status_.last_bus_error = e.describe();
-    if (e.bus_off) status_.bus = BusState::kBusOff;
-    else if (e.restarted) status_.bus = BusState::kActive;
+    if (e.bus_off) {
+      status_.bus = BusState::kBusOff;
+      command_.reset();  // never resend a command once the controller comes back
+    } else if (e.restarted) status_.bus = BusState::kActive;
     else if (e.error_passive) status_.bus = BusState::kPassive;
     else if (e.error_warning && status_.bus != BusState::kBusOff) status_.bus = BusState::kWarning;
     return;
@@ -72,12 +80,15 @@ void CanLink::handle(const Received& r, double now_s) {
       ++status_.frames_invalid;
       status_.last_invalid = "joystick " + std::to_string(d.joystick.joystick) + ": " + d.joystick.why_invalid;
       // an invalid frame withdraws the previous reading: the stick is not trusted
-      joystick_[d.joystick.joystick][d.joystick.pgn == kPgnBjm1 ? 0 : 1].reset();
+      const int slot = d.joystick.pgn == kPgnBjm1 ? 0 : 1;
+      joystick_[d.joystick.joystick][slot].reset();
+      joystick_invalid_[d.joystick.joystick][slot] = d.joystick.why_invalid;
       return;
     }
     int slot = d.joystick.pgn == kPgnBjm1 ? 0 : 1;
     joystick_[d.joystick.joystick][slot] = d.joystick;
     joystick_stamp_[d.joystick.joystick][slot] = now_s;
+    joystick_invalid_[d.joystick.joystick][slot].clear();
   } else if (d.kind == FrameKind::kSensor) {
     if (!d.sensor.valid) {
       ++status_.frames_invalid;
@@ -93,12 +104,17 @@ void CanLink::handle(const Received& r, double now_s) {
   }
 }
 
-void CanLink::updateStaleness(double now_s) {
-  // joystick: every message some binding or button needs must be fresh
+std::array<std::array<bool, 2>, kJoysticks> CanLink::neededMessages() const {
   std::array<std::array<bool, 2>, kJoysticks> needed{};
   for (const auto& b : map_.functions) needed[b.joystick][messageSlot(b.axis)] = true;
   needed[map_.enable.joystick][0] = true;
   needed[map_.mode.joystick][0] = true;
+  return needed;
+}
+
+void CanLink::updateStaleness(double now_s) {
+  // joystick: every message some binding or button needs must be fresh
+  const auto needed = neededMessages();
   status_.joystick_lost = false;
   status_.joystick_reason.clear();
   for (int k = 0; k < kJoysticks && !status_.joystick_lost; ++k) {
@@ -108,7 +124,8 @@ void CanLink::updateStaleness(double now_s) {
       std::string who = "joystick " + std::to_string(k) + " " + msg;
       if (!joystick_[k][m]) {
         status_.joystick_lost = true;
-        status_.joystick_reason = "joystick_lost: " + who + " has no valid frame";
+        const std::string& why = joystick_invalid_[k][m];
+        status_.joystick_reason = "joystick_lost: " + who + (why.empty() ? " has no valid frame" : " invalid: " + why);
         break;
       }
       double age = now_s - joystick_stamp_[k][m];
@@ -133,10 +150,12 @@ void CanLink::updateStaleness(double now_s) {
   }
 }
 
-void CanLink::sendValves(const ValveCommand& command, double now_s) {
+bool CanLink::sendValves(const ValveCommand& command, double now_s) {
+  if (status_.bus == BusState::kBusOff) return false;  // a dead bus gets no command
   command_ = command;
   command_stamp_ = now_s;
-  if (!last_sent_ || now_s - *last_sent_ >= map_.valve_period_s) transmit(command, false, now_s);
+  if (due(now_s)) transmit(command, false, now_s);
+  return true;
 }
 
 void CanLink::neutral(double now_s) {
@@ -144,11 +163,22 @@ void CanLink::neutral(double now_s) {
   transmit(ValveCommand{}, true, now_s);
 }
 
+bool CanLink::due(double now_s) const {
+  // 90 % of the period: a timer at the period that fires a little late and then a little
+  // early (its handler runs when the thread gets to it) must not skip a slot
+  return !last_sent_ || now_s - *last_sent_ >= 0.9 * map_.valve_period_s;
+}
+
 void CanLink::transmit(const ValveCommand& command, bool is_neutral, double now_s) {
   for (const can_frame& f : encodeValves(map_, command)) {
     std::string err = socket_.writeFrame(f);
-    if (!err.empty()) status_.last_failure = err;
-    else ++status_.valve_frames_sent;
+    if (!err.empty()) {
+      status_.last_failure = err;
+      status_.last_write_failure = err;
+      ++status_.write_failures;
+    } else {
+      ++status_.valve_frames_sent;
+    }
   }
   status_.valves_neutral = is_neutral;
   last_sent_ = now_s;
@@ -170,6 +200,18 @@ OperatorInput CanLink::operatorInput() const {
   in.mode = m->buttons[map_.mode.button - 1] == TwoBit::kOn;
   in.valid = true;
   return in;
+}
+
+std::optional<double> CanLink::operatorInputStamp() const {
+  if (!operatorInput().valid) return std::nullopt;
+  const auto needed = neededMessages();
+  std::optional<double> oldest;
+  for (int k = 0; k < kJoysticks; ++k) {
+    for (int m = 0; m < 2; ++m) {
+      if (needed[k][m] && (!oldest || joystick_stamp_[k][m] < *oldest)) oldest = joystick_stamp_[k][m];
+    }
+  }
+  return oldest;
 }
 
 std::optional<double> CanLink::joint(int index) const { return joint_[index]; }

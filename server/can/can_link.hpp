@@ -1,7 +1,9 @@
 // The CAN pump: owns a CanSocket and the frame map; poll(now) drains pending frames,
 // keeps the latest valid joystick and sensor readings with their stamps, and reports
 // staleness and bus state. Valve frames go out at the map's period; when the control
-// loop stops commanding for longer than the joystick timeout, poll() sends neutral.
+// loop stops commanding for longer than the joystick timeout, poll() sends neutral. On a
+// bus-off the held command is dropped and no command is taken until the controller says
+// "restarted": only neutral frames go out meanwhile.
 // Times are seconds on one monotonic clock chosen by the caller. Does not throw.
 #pragma once
 
@@ -36,7 +38,10 @@ struct LinkStatus {
   BusState bus = BusState::kActive;
   std::string last_bus_error;
   std::string last_invalid;   // why the last rejected frame was rejected
-  std::string last_failure;   // socket read/write failure
+  std::string last_failure;   // socket read/write failure, the latest of the two below
+  std::string last_read_failure, last_write_failure;
+  long read_failures = 0;     // reads that failed (errno, short datagram, bad dlc)
+  long write_failures = 0;    // valve frames that could not be written
   long frames_received = 0;
   long frames_invalid = 0;
   long valve_frames_sent = 0;
@@ -49,12 +54,19 @@ class CanLink {
 
   // Drains the socket, updates readings and staleness, and sends valve frames when due.
   const LinkStatus& poll(double now_s);
+  // poll() without sending: drains the socket and updates readings and staleness (a caller
+  // that is about to send a new command learns the bus state first).
+  const LinkStatus& receive(double now_s);
   // Records the command and sends it if the period has elapsed since the last send.
-  void sendValves(const ValveCommand& command, double now_s);
+  // Ignored while the bus is off (returns false then).
+  bool sendValves(const ValveCommand& command, double now_s);
   // Sends all-neutral frames now and forgets the held command.
   void neutral(double now_s);
 
   OperatorInput operatorInput() const;
+  // When the input operatorInput() returns was read: the stamp of the oldest message it is
+  // made of; nullopt while it is not valid.
+  std::optional<double> operatorInputStamp() const;
   // Latest valid joint values (rad or m) with their stamps; nullopt if never received.
   std::optional<double> joint(int index) const;
   std::optional<double> jointStamp(int index) const;
@@ -65,7 +77,9 @@ class CanLink {
  private:
   void handle(const Received& r, double now_s);
   void updateStaleness(double now_s);
+  std::array<std::array<bool, 2>, kJoysticks> neededMessages() const;
   void transmit(const ValveCommand& command, bool is_neutral, double now_s);
+  bool due(double now_s) const;  // a valve frame may go out (most of the period has passed)
 
   FrameMap map_;
   CanSocket socket_;
@@ -73,6 +87,8 @@ class CanLink {
   // latest valid reading per joystick per message (0 = BJM1, 1 = EJM1)
   std::array<std::array<std::optional<JoystickReading>, 2>, kJoysticks> joystick_{};
   std::array<std::array<double, 2>, kJoysticks> joystick_stamp_{};
+  // why the reading was withdrawn by an invalid frame ("" when it never arrived)
+  std::array<std::array<std::string, 2>, kJoysticks> joystick_invalid_{};
   std::array<std::optional<double>, kJointSlots> joint_{};
   std::array<double, kJointSlots> joint_stamp_{};
   std::vector<std::optional<double>> sensor_frame_stamp_;

@@ -3,6 +3,7 @@
 #include <cerrno>
 #include <cstring>
 #include <stdexcept>
+#include <system_error>
 
 #include <fcntl.h>
 #include <linux/can/error.h>
@@ -17,11 +18,17 @@ namespace {
 
 std::string errnoText(const std::string& what, int err) { return what + " failed: " + std::strerror(err); }
 
+// std::system_error keeps the errno for the caller (code()); what() reads
+// "<call> failed: <strerror>", the same text as errnoText.
+[[noreturn]] void throwErrno(const std::string& what, int err) {
+  throw std::system_error(err, std::generic_category(), what + " failed");
+}
+
 void setNonBlocking(int fd) {
   int flags = ::fcntl(fd, F_GETFL, 0);
   if (flags < 0 || ::fcntl(fd, F_SETFL, flags | O_NONBLOCK) < 0) {
     int err = errno;
-    throw std::runtime_error(errnoText("fcntl(O_NONBLOCK)", err));
+    throwErrno("fcntl(O_NONBLOCK)", err);
   }
 }
 
@@ -74,32 +81,32 @@ CanSocket CanSocket::openInterface(const std::string& name, const std::vector<ca
   int fd = ::socket(PF_CAN, SOCK_RAW | SOCK_CLOEXEC, CAN_RAW);
   if (fd < 0) {
     int err = errno;
-    throw std::runtime_error(errnoText("socket(PF_CAN)", err));
+    throwErrno("socket(PF_CAN)", err);
   }
   CanSocket sock(fd);  // closes on throw
   if (name.size() >= IFNAMSIZ) throw std::runtime_error("interface name \"" + name + "\" too long");
   unsigned index = ::if_nametoindex(name.c_str());
   if (index == 0) {
     int err = errno;
-    throw std::runtime_error(errnoText("if_nametoindex(" + name + ")", err));
+    throwErrno("if_nametoindex(" + name + ")", err);
   }
   if (::setsockopt(fd, SOL_CAN_RAW, CAN_RAW_FILTER, filters.data(),
                    static_cast<socklen_t>(filters.size() * sizeof(can_filter))) < 0) {
     int err = errno;
-    throw std::runtime_error(errnoText("setsockopt(CAN_RAW_FILTER)", err));
+    throwErrno("setsockopt(CAN_RAW_FILTER)", err);
   }
   can_err_mask_t err_mask = CAN_ERR_TX_TIMEOUT | CAN_ERR_LOSTARB | CAN_ERR_CRTL | CAN_ERR_PROT | CAN_ERR_ACK |
                             CAN_ERR_BUSOFF | CAN_ERR_BUSERROR | CAN_ERR_RESTARTED | CAN_ERR_CNT;
   if (::setsockopt(fd, SOL_CAN_RAW, CAN_RAW_ERR_FILTER, &err_mask, sizeof(err_mask)) < 0) {
     int err = errno;
-    throw std::runtime_error(errnoText("setsockopt(CAN_RAW_ERR_FILTER)", err));
+    throwErrno("setsockopt(CAN_RAW_ERR_FILTER)", err);
   }
   sockaddr_can addr{};
   addr.can_family = AF_CAN;
   addr.can_ifindex = static_cast<int>(index);
   if (::bind(fd, reinterpret_cast<sockaddr*>(&addr), sizeof(addr)) < 0) {
     int err = errno;
-    throw std::runtime_error(errnoText("bind(" + name + ")", err));
+    throwErrno("bind(" + name + ")", err);
   }
   setNonBlocking(fd);
   return sock;

@@ -1,7 +1,8 @@
 // A non-blocking CAN socket: a SocketCAN raw socket bound to an interface, or any file
 // descriptor with the same one-frame-per-read semantics (the transport seam: a
 // socketpair(AF_UNIX, SOCK_SEQPACKET) carrying struct can_frame).
-// Constructors throw std::runtime_error with the errno text; readFrame/writeFrame do not
+// Constructors throw std::runtime_error with the errno text (a std::system_error carrying
+// the errno where a system call failed); readFrame/writeFrame do not
 // throw and report failures as values.
 #pragma once
 

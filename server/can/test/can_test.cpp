@@ -11,6 +11,7 @@
 #include <numbers>
 #include <stdexcept>
 #include <string>
+#include <system_error>
 
 #include <gtest/gtest.h>
 #include <linux/can/error.h>
@@ -420,10 +421,27 @@ TEST(CanLinkSeam, AnInvalidJoystickFrameWithdrawsTheReading) {
   s.send(frame(kBjm1Js0, {0x02, 0x00, 0x01, 0x00, 0xFF, 0x40, 0xFF, 0xFF}));  // x neutral "error"
   const LinkStatus& st = s.link->poll(0.01);
   EXPECT_TRUE(st.joystick_lost);
-  EXPECT_EQ(st.joystick_reason, "joystick_lost: joystick 0 BJM1 has no valid frame");
+  EXPECT_EQ(st.joystick_reason, "joystick_lost: joystick 0 BJM1 invalid: axis x: neutral status is error");
   EXPECT_EQ(st.last_invalid, "joystick 0: axis x: neutral status is error");
   EXPECT_EQ(st.frames_invalid, 1);
   EXPECT_FALSE(s.link->operatorInput().valid);
+  EXPECT_FALSE(s.link->operatorInputStamp());
+  s.send(bjm1Sample(kBjm1Js0));  // a valid frame again: trusted again
+  EXPECT_FALSE(s.link->poll(0.02).joystick_lost);
+}
+
+TEST(CanLinkSeam, TheInputStampIsTheOldestMessageTheInputIsMadeOf) {
+  Seam s;
+  s.sendAllInputs();
+  s.link->poll(0.0);
+  s.send(bjm1Sample(kBjm1Js0));
+  s.send(bjm1Sample(kBjm1Js1));
+  s.link->poll(0.05);  // EJM1 of joystick 1 (the rotator) still from 0.0
+  ASSERT_TRUE(s.link->operatorInputStamp());
+  EXPECT_DOUBLE_EQ(*s.link->operatorInputStamp(), 0.0);
+  s.send(frame(kEjm1Js1, {0x01, 0x00, 0x01, 0x00, 0x04, 0x7D, 0xFF, 0xFF}));
+  s.link->poll(0.08);
+  EXPECT_DOUBLE_EQ(*s.link->operatorInputStamp(), 0.05);
 }
 
 TEST(CanLinkSeam, ValveCommandsGoOutAtThePeriodAndNeutralWhenCommandingStops) {
@@ -481,6 +499,37 @@ TEST(CanLinkSeam, ErrorFramesSetTheBusState) {
   EXPECT_EQ(s.link->poll(0.02).bus, BusState::kActive);
 }
 
+TEST(CanLinkSeam, BusOffDropsTheHeldCommandAndTakesNoneUntilRestarted) {
+  Seam s;
+  ValveCommand c;
+  c.spool = {0.5, 0, 0, 0, 0};
+  ASSERT_TRUE(s.link->sendValves(c, 0.0));
+  ASSERT_FALSE(isNeutral(s.drain().at(0)));
+  s.send(frame(CAN_ERR_FLAG | CAN_ERR_BUSOFF, {0, 0, 0, 0, 0, 0, 0, 0}));
+  s.link->poll(0.03);  // the command is 0.03 s old (fresh), but the bus went off
+  auto out = s.drain();
+  ASSERT_EQ(out.size(), 2u);
+  EXPECT_TRUE(isNeutral(out[0]) && isNeutral(out[1]));
+  EXPECT_FALSE(s.link->sendValves(c, 0.06));
+  s.link->poll(0.07);
+  for (const can_frame& f : s.drain()) EXPECT_TRUE(isNeutral(f));
+  s.send(frame(CAN_ERR_FLAG | CAN_ERR_RESTARTED, {0, 0, 0, 0, 0, 0, 0, 0}));
+  s.link->receive(0.08);
+  EXPECT_TRUE(s.link->sendValves(c, 0.1));
+  out = s.drain();
+  ASSERT_EQ(out.size(), 2u);
+  EXPECT_EQ(out[0].data[1], 0x3E);  // 0.5 * 32000 = 0x3E80 again
+}
+
+TEST(CanLinkSeam, ReceiveDrainsButSendsNothing) {
+  Seam s;
+  s.sendAllInputs();
+  EXPECT_FALSE(s.link->receive(0.0).joystick_lost);
+  EXPECT_TRUE(s.drain().empty());  // poll() would have sent neutral frames here
+  s.link->poll(0.0);
+  EXPECT_EQ(s.drain().size(), 2u);
+}
+
 TEST(CanSocketSeam, AShortDatagramIsReportedNotDecoded) {
   int sv[2];
   ASSERT_EQ(::socketpair(AF_UNIX, SOCK_SEQPACKET, 0, sv), 0);
@@ -495,6 +544,27 @@ TEST(CanSocketSeam, AShortDatagramIsReportedNotDecoded) {
   ::close(sv[1]);
 }
 
+TEST(CanLinkSeam, FailuresAreCountedByDirection) {
+  Seam s;
+  const char junk[3] = {1, 2, 3};
+  ASSERT_EQ(::write(s.peer, junk, sizeof junk), 3);
+  const LinkStatus& st = s.link->poll(0.0);  // the short read, then neutral frames written fine
+  EXPECT_EQ(st.read_failures, 1);
+  EXPECT_EQ(st.write_failures, 0);
+  EXPECT_EQ(st.last_failure, "short CAN read: 3 bytes (expected 16)");
+  EXPECT_EQ(st.last_read_failure, st.last_failure);
+  EXPECT_EQ(st.last_write_failure, "");
+  ::close(s.peer);  // now the writes fail too
+  s.peer = ::socket(AF_UNIX, SOCK_SEQPACKET, 0);  // something for ~Seam to close
+  ::signal(SIGPIPE, SIG_IGN);
+  s.link->poll(0.05);
+  EXPECT_EQ(st.write_failures, 2);  // both valve frames
+  EXPECT_EQ(st.last_write_failure, "write(CAN) failed: Broken pipe");
+  EXPECT_EQ(st.read_failures, 2);  // the peer's reset (it closed with frames unread)
+  EXPECT_NE(st.last_read_failure.find("read(CAN) failed"), std::string::npos) << st.last_read_failure;
+  EXPECT_EQ(st.last_failure, st.last_write_failure);  // the latest of the two
+}
+
 TEST(CanSocketSeam, WriteFailureCarriesTheErrnoText) {
   int sv[2];
   ASSERT_EQ(::socketpair(AF_UNIX, SOCK_SEQPACKET, 0, sv), 0);
@@ -505,6 +575,19 @@ TEST(CanSocketSeam, WriteFailureCarriesTheErrnoText) {
 }
 
 // ---------------------------------------------------------------- real SocketCAN
+
+TEST(CanSocketOpen, AFailedOpenCarriesTheErrnoAndItsText) {
+  // No such interface anywhere: here socket(PF_CAN) already fails (no AF_CAN), on a kernel
+  // with CAN if_nametoindex does (ENODEV). Either way the caller gets the errno.
+  try {
+    CanSocket::openInterface("nosuchcan7", receiveFilters(mapFromRepo()));
+    FAIL() << "opened an interface that does not exist";
+  } catch (const std::system_error& e) {
+    EXPECT_NE(e.code().value(), 0);
+    const std::string what = e.what();
+    EXPECT_NE(what.find(std::string(" failed: ") + std::strerror(e.code().value())), std::string::npos) << what;
+  }
+}
 
 TEST(CanSocketVcan, RealSocketReceivesItsOwnLoopbackWhereTheKernelHasVcan) {
   if (::geteuid() == 0) {
