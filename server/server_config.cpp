@@ -137,6 +137,11 @@ ServerConfig parseServerConfig(const nlohmann::json& j, const std::string& base_
       Reader cr(b.at("crane_io"), b.pathOf("crane_io"));
       c.replay_dir = resolve(base_dir, cr.string("replay_dir"));
       c.replay_hz = rate(cr, "replay_hz", 50);
+      c.can_config_file = existingFile(cr, "can_config", base_dir);
+      c.velocity_filter_s = cr.nonNegative("velocity_filter_s");
+      if (c.velocity_filter_s > 1.0) {
+        fail(cr.pathOf("velocity_filter_s"), "must be <= 1 (a longer lag makes the rates useless to the controller)");
+      }
     }
   }
   c.log_level = r.string("log_level");

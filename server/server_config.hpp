@@ -54,6 +54,8 @@ struct ServerConfig {
   std::uint64_t sim_seed = 1;
   std::string replay_dir;                // crane: .pcd files played in name order until a LiDAR driver exists
   double replay_hz = 10;
+  std::string can_config_file;           // crane: the CAN frame map (can.json; absolute after loading)
+  double velocity_filter_s = 0.05;       // crane: time constant of the joint-rate low-pass, 0 = raw difference
 
   // Process.
   std::string log_level = "info";

@@ -42,6 +42,9 @@ TEST(ServerConfig, ShippedFileLoadsWithItsDocumentedDefaults) {
   EXPECT_TRUE(std::filesystem::path(c.crane_file).is_absolute());
   EXPECT_TRUE(std::filesystem::is_regular_file(c.crane_file));
   ASSERT_FALSE(c.operator_tokens.empty());
+  // the CAN frame map sits beside server.json, resolved like the other files
+  EXPECT_EQ(c.can_config_file, (std::filesystem::path(kConfigDir) / "can.json").lexically_normal().string());
+  EXPECT_DOUBLE_EQ(c.velocity_filter_s, 0.05);
 }
 
 TEST(ServerConfig, APortThatIsNotANumberIsNamed) {
@@ -77,6 +80,33 @@ TEST(ServerConfig, MissingFilesAndBadBackendAreNamed) {
   j = shipped();
   j["backend"]["kind"] = "simulated";
   EXPECT_NE(errorOf(j).find("server.backend.kind"), std::string::npos);
+}
+
+TEST(ServerConfig, TheCraneBackendsCanConfigIsRequiredAndMustBeAFile) {
+  nlohmann::json j = shipped();
+  j["backend"]["crane_io"].erase("can_config");
+  EXPECT_NE(errorOf(j).find("server.backend.crane_io.can_config: missing"), std::string::npos) << errorOf(j);
+  j = shipped();
+  j["backend"]["crane_io"]["can_config"] = 5;
+  EXPECT_NE(errorOf(j).find("server.backend.crane_io.can_config: must be a string"), std::string::npos) << errorOf(j);
+  j = shipped();
+  j["backend"]["crane_io"]["can_config"] = "no_such_can.json";
+  EXPECT_NE(errorOf(j).find("server.backend.crane_io.can_config: no such file"), std::string::npos) << errorOf(j);
+  j = shipped();
+  j["backend"]["crane_io"]["can_map"] = "can.json";  // a misspelt second key
+  EXPECT_NE(errorOf(j).find("server.backend.crane_io.can_map: unknown field"), std::string::npos) << errorOf(j);
+}
+
+TEST(ServerConfig, TheJointRateFilterMustBeANonNegativeTimeOfAtMostOneSecond) {
+  nlohmann::json j = shipped();
+  j["backend"]["crane_io"].erase("velocity_filter_s");
+  EXPECT_NE(errorOf(j).find("server.backend.crane_io.velocity_filter_s: missing"), std::string::npos) << errorOf(j);
+  j["backend"]["crane_io"]["velocity_filter_s"] = -0.01;
+  EXPECT_NE(errorOf(j).find("server.backend.crane_io.velocity_filter_s: must be >= 0"), std::string::npos) << errorOf(j);
+  j["backend"]["crane_io"]["velocity_filter_s"] = 2.0;
+  EXPECT_NE(errorOf(j).find("server.backend.crane_io.velocity_filter_s: must be <= 1"), std::string::npos) << errorOf(j);
+  j["backend"]["crane_io"]["velocity_filter_s"] = 0;
+  EXPECT_EQ(errorOf(j), "");
 }
 
 TEST(ServerConfig, AuthorityLeaseShorterThanTheHeartbeatWatchdogIsRefused) {
