@@ -9,6 +9,7 @@
 #include <future>
 #include <map>
 #include <thread>
+#include <vector>
 
 #include <boost/asio/dispatch.hpp>
 #include <boost/asio/ip/tcp.hpp>
@@ -1023,6 +1024,8 @@ struct NetworkServer::Impl {
   net::io_context ioc;
   tcp::acceptor acceptor;
   Hub hub;
+  std::vector<IoAttachment*> attachments;
+  std::vector<IoAttachment*> attached;
   std::thread thread;
   int port = 0;
   std::atomic<bool> running{false};
@@ -1033,6 +1036,8 @@ struct NetworkServer::Impl {
 NetworkServer::NetworkServer(const NetworkContext& context) : impl_(std::make_unique<Impl>(context)) {}
 
 NetworkServer::~NetworkServer() { stop(); }
+
+void NetworkServer::attach(IoAttachment& client) { impl_->attachments.push_back(&client); }
 
 void NetworkServer::start() {
   Impl& im = *impl_;
@@ -1052,6 +1057,16 @@ void NetworkServer::start() {
   if (!im.ctx.config.web_root.empty() && !fs::is_directory(im.ctx.config.web_root)) {
     log::write(log::kWarning, "network", "web_root '%s' does not exist: HTTP pages answer 404",
                im.ctx.config.web_root.c_str());
+  }
+  for (IoAttachment* a : im.attachments) {
+    try {
+      a->attach(im.ioc);
+    } catch (...) {
+      for (IoAttachment* done : im.attached) done->detach();
+      im.attached.clear();
+      throw;
+    }
+    im.attached.push_back(a);
   }
   im.accept();
   im.hub.startTimers();
@@ -1091,7 +1106,11 @@ void NetworkServer::beginShutdown() {
 
 void NetworkServer::stop() {
   Impl& im = *impl_;
-  if (!im.running.exchange(false)) return;
+  if (!im.running.exchange(false)) {
+    for (IoAttachment* a : im.attached) a->detach();  // start() failed after attaching
+    im.attached.clear();
+    return;
+  }
   net::post(im.ioc, [&im] {
     beast::error_code ec;
     im.acceptor.close(ec);
@@ -1113,6 +1132,8 @@ void NetworkServer::stop() {
   }
   im.ioc.stop();
   if (im.thread.joinable()) im.thread.join();
+  for (IoAttachment* a : im.attached) a->detach();
+  im.attached.clear();
 }
 
 NetworkStats NetworkServer::stats() const {
