@@ -23,6 +23,9 @@ struct JointFeedback {
   double stamp = -1;  // s on the service clock; < 0: never received
   crane::JointVectorD q = crane::JointVectorD::Zero();
   crane::JointVectorD qd = crane::JointVectorD::Zero();
+  // false: the machine has no sway sensor (both angles are not in the CAN map), and
+  // q[5..6], qd[5..6] read 0 instead of a measurement
+  bool sway_measured = true;
 };
 
 // The operator's joystick as the backend reads it: the five functions in [-1, 1] in the

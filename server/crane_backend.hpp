@@ -1,30 +1,59 @@
-// The real machine. Point clouds come from a replay directory of .pcd files (world
-// frame, the sensor position in the VIEWPOINT header, as `craneassist` records them),
-// played in name order at a fixed rate and looped, until a LiDAR driver exists. Joint
-// feedback and valve commands travel on CAN, which arrives with the CAN issue: until then
-// this backend reports no joint feedback at all, so the control loop stops on
-// joint_feedback_stale and keeps the valves neutral. It never invents a reading.
+// The real machine. Joint feedback, the joysticks and the valves travel on CAN (the frame
+// map deploy/config/can.json, server/can/): the CAN socket is driven by the network
+// thread's Asio loop (IoAttachment), which drains it whenever frames are pending and at
+// the map's valve period (staleness, the periodic valve frames). The control thread never
+// touches the socket: joints(), joystick(), command() and neutral() exchange plain values
+// with the loop under a mutex held for a copy, and command()/neutral() post a wake-up.
+//
+// Point clouds come from a replay directory of .pcd files (world frame, the sensor
+// position in the VIEWPOINT header, as `craneassist` records them), played in name order at
+// a fixed rate and looped, until a LiDAR driver exists.
+//
+// It never invents a reading: a stale or missing sensor leaves the joint stamp where it
+// was (the control loop's joint_feedback_stale watchdog fires), a lost joystick reads
+// invalid with the CAN layer's reason, and a bus-off drops any held valve command.
 #pragma once
 
 #include <filesystem>
+#include <memory>
 #include <mutex>
 #include <string>
 #include <vector>
 
 #include "server/backend.hpp"
+#include "server/io_attachment.hpp"
+
+namespace craneassist::can {
+struct FrameMap;
+class CanSocket;
+}  // namespace craneassist::can
 
 namespace craneassist::server {
 
-class CraneBackend final : public Backend {
+struct CraneBackendSettings {
+  std::string replay_dir;          // .pcd files (may be empty of files: no scans)
+  double replay_hz = 10;
+  double ground_z = 0;
+  double velocity_filter_s = 0.05; // time constant of the joint-rate low-pass, 0 = raw difference
+};
+
+class CraneBackend final : public Backend, public IoAttachment {
  public:
-  // Throws crane::ConfigError when replay_dir is not a directory (an empty one is allowed:
-  // no scans, so the map goes stale).
-  CraneBackend(const crane::CraneModel& model, const std::string& replay_dir, double replay_hz, double ground_z);
+  // Opens the map's interface (PF_CAN raw, the map's receive filters). Throws
+  // crane::ConfigError when replay_dir is not a directory or the map lacks a sensor field
+  // for an actuated joint, and std::runtime_error naming the interface and the errno when
+  // the interface cannot be opened.
+  CraneBackend(const crane::CraneModel& model, const CraneBackendSettings& settings, const can::FrameMap& map);
+  // The seam for tests: an already open socket (CanSocket::fromFd on one end of a
+  // socketpair(AF_UNIX, SOCK_SEQPACKET) carrying can_frame datagrams).
+  CraneBackend(const crane::CraneModel& model, const CraneBackendSettings& settings, const can::FrameMap& map,
+               can::CanSocket socket);
+  ~CraneBackend() override;
 
   std::string kind() const override { return "crane"; }
   const crane::CraneModel& model() const override { return model_; }
   void start() override;
-  void stop() override;
+  void stop() override;  // valves neutral (through the loop while attached, else at once)
   JointFeedback joints() override;
   void command(const crane::ActuatedVectorD& velocities) override;
   void neutral() override;
@@ -32,7 +61,16 @@ class CraneBackend final : public Backend {
   std::optional<perception::PointCloud> nextScan(double timeout_s) override;
   double groundZ() const override { return ground_z_; }
 
+  void attach(boost::asio::io_context& io) override;
+  void detach() override;
+
+  // One line for an operator or a log: "CAN can0: ok", or what is wrong ("CAN can0: bus-off;
+  // joint_feedback_stale: sensor frame 0 silent for 0.412 s; ...").
+  std::string health();
+
  private:
+  struct Can;  // the CanLink, the Asio objects and what the loop publishes (crane_backend.cpp)
+
   crane::CraneModel model_;
   std::vector<std::filesystem::path> files_;
   double period_;
@@ -40,8 +78,8 @@ class CraneBackend final : public Backend {
   std::size_t next_file_ = 0;
   double next_scan_ = 0;
   bool running_ = false;
-  std::mutex mutex_;
-  crane::ActuatedVectorD last_command_ = crane::ActuatedVectorD::Zero();
+  std::mutex mutex_;  // the replay state above
+  std::unique_ptr<Can> can_;
 };
 
 }  // namespace craneassist::server

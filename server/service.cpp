@@ -4,6 +4,8 @@
 #include <filesystem>
 #include <thread>
 
+#include <unistd.h>
+
 #include <nlohmann/json.hpp>
 
 #include "control/crane/inverse_kinematics.hpp"
@@ -12,6 +14,8 @@
 #include "control/mpc/mpc_config.hpp"
 #include "perception/perception_config.hpp"
 #include "perception/scene.hpp"
+#include "server/can/can_socket.hpp"
+#include "server/can/frame_map.hpp"
 #include "server/control_loop.hpp"
 #include "server/crane_backend.hpp"
 #include "server/log.hpp"
@@ -122,6 +126,7 @@ struct Service::Parts {
   double ground_z = 0;
   std::unique_ptr<Backend> backend;
   SimBackend* sim = nullptr;
+  CraneBackend* crane = nullptr;
   std::unique_ptr<PerceptionWorker> perception;
   std::unique_ptr<PlannerWorker> planner;
   std::unique_ptr<ControlLoop> control;
@@ -129,8 +134,14 @@ struct Service::Parts {
   bool started = false, stopped = false;
 };
 
-Service::Service(const ServerConfig& config) : config_(config), parts_(std::make_unique<Parts>()) {
+Service::Service(const ServerConfig& config, ServiceSeams seams) : config_(config), parts_(std::make_unique<Parts>()) {
   Parts& p = *parts_;
+  // The seam's descriptor is ours from here on, whatever happens below.
+  std::optional<can::CanSocket> seam_socket;
+  if (seams.can_fd >= 0) {
+    if (config_.backend == "crane") seam_socket.emplace(can::CanSocket::fromFd(seams.can_fd));
+    else ::close(seams.can_fd);
+  }
   log::setLevel(log::parseLevel(config_.log_level));
   p.model = loadCraneModel(config_.crane_file);
   p.perception_config = perception::loadPerceptionConfig(config_.perception_file);
@@ -146,7 +157,21 @@ Service::Service(const ServerConfig& config) : config_(config), parts_(std::make
     p.sim = sim.get();
     p.backend = std::move(sim);
   } else {
-    p.backend = std::make_unique<CraneBackend>(p.model, config_.replay_dir, config_.replay_hz, p.ground_z);
+    can::FrameMap map;
+    try {
+      map = can::loadFrameMap(config_.can_config_file);
+    } catch (const ConfigError& e) {
+      throw ConfigError(config_.can_config_file + ": " + e.what());
+    }
+    CraneBackendSettings settings;
+    settings.replay_dir = config_.replay_dir;
+    settings.replay_hz = config_.replay_hz;
+    settings.ground_z = p.ground_z;
+    settings.velocity_filter_s = config_.velocity_filter_s;
+    auto crane = seam_socket ? std::make_unique<CraneBackend>(p.model, settings, map, std::move(*seam_socket))
+                             : std::make_unique<CraneBackend>(p.model, settings, map);
+    p.crane = crane.get();
+    p.backend = std::move(crane);
   }
   p.perception = std::make_unique<PerceptionWorker>(*p.backend, p.perception_config, config_.map_preview_hz,
                                                     config_.map_voxels_max);
@@ -182,6 +207,8 @@ Service::Service(const ServerConfig& config) : config_(config), parts_(std::make
   w.crane = describe(p.backend->model());
   NetworkContext ctx{config_, w, p.backend->model(), p.ground_z, p.nav_config.map_stale_s, *p.control, *p.perception, p.sim};
   p.network = std::make_unique<NetworkServer>(ctx);
+  // The CAN socket runs on the network thread's loop: one event loop for all I/O.
+  if (p.crane) p.network->attach(*p.crane);
 }
 
 Service::~Service() { shutdown(); }

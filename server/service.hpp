@@ -40,9 +40,19 @@ struct NetworkStats {
   std::uint64_t frames_in = 0, frames_out = 0, bytes_out = 0;
 };
 
+// What tests replace. The default is what the service runs with.
+struct ServiceSeams {
+  // Crane backend: an already open descriptor carrying can_frame datagrams (one end of a
+  // socketpair(AF_UNIX, SOCK_SEQPACKET)) instead of the frame map's CAN interface. The
+  // Service owns it from the call on (closed at once on the simulated backend).
+  int can_fd = -1;
+};
+
 class Service {
  public:
-  explicit Service(const ServerConfig& config);
+  // Throws crane::ConfigError for a bad file or field, std::runtime_error when the crane
+  // backend's CAN interface cannot be opened (naming the interface and the errno).
+  explicit Service(const ServerConfig& config, ServiceSeams seams = {});
   ~Service();
   Service(const Service&) = delete;
   Service& operator=(const Service&) = delete;

@@ -24,7 +24,10 @@
 #include <thread>
 #include <vector>
 
+#include <linux/can.h>
 #include <nlohmann/json.hpp>
+#include <sys/socket.h>
+#include <unistd.h>
 
 #include "control/crane/collision_spheres.hpp"
 #include "perception/perception_config.hpp"
@@ -175,10 +178,10 @@ class Api : public ::testing::Test {
     return c;
   }
 
-  void start(const std::function<void(ServerConfig&)>& adjust = nullptr) {
+  void start(const std::function<void(ServerConfig&)>& adjust = nullptr, server::ServiceSeams seams = {}) {
     config_ = baseConfig();
     if (adjust) adjust(config_);
-    service_ = std::make_unique<Service>(config_);
+    service_ = std::make_unique<Service>(config_, seams);
     service_->start();
     ASSERT_GT(service_->port(), 0);
   }
@@ -993,15 +996,23 @@ TEST_F(Api, CraneBackendMapsFromReplayedCloudsAndRefusesGoalsWithoutJointFeedbac
       perception::writePointCloud(dir + "/scan_" + std::to_string(k) + ".pcd", lidar.scan(scene, q, 0.1 * k));
     }
   }
-  start([&](ServerConfig& c) {
-    c.backend = "crane";
-    c.replay_dir = dir;
-  });
+  // The CAN bus is the test seam: one end of a socketpair is the backend's socket, this
+  // test holds the other and sends nothing on it (no sensors, no joysticks).
+  int bus[2];
+  ASSERT_EQ(::socketpair(AF_UNIX, SOCK_SEQPACKET, 0, bus), 0);
+  server::ServiceSeams seams;
+  seams.can_fd = bus[0];
+  start(
+      [&](ServerConfig& c) {
+        c.backend = "crane";
+        c.replay_dir = dir;
+      },
+      seams);
   json welcome;
   auto viewer = join("viewer", &welcome);
   EXPECT_EQ(welcome.at("backend"), "crane");
-  // The replayed clouds build the map; the joints are never read (no CAN yet), so the
-  // loop reports joint_feedback_stale and does not run the MPC.
+  // The replayed clouds build the map; no joint reading arrives on the bus, so the loop
+  // reports joint_feedback_stale and does not run the MPC.
   const StatusRun run = readStatusesUntil(*viewer, [](const json& s) { return s.at("map_version").get<std::uint64_t>() >= 3; }, 10.0);
   ASSERT_TRUE(run.matched) << "the replayed clouds built no map";
   const json& s = run.seen.back();
@@ -1020,6 +1031,17 @@ TEST_F(Api, CraneBackendMapsFromReplayedCloudsAndRefusesGoalsWithoutJointFeedbac
   const std::optional<json> d = op->ack("d1", 3.0);
   ASSERT_TRUE(d.has_value());
   EXPECT_EQ(d->at("error").at("code"), "not_simulated");
+  // What reached the bus meanwhile: valve frames, every one of them neutral.
+  service_->shutdown();
+  int frames = 0, moving = 0;
+  can_frame f{};
+  while (::recv(bus[1], &f, sizeof f, MSG_DONTWAIT) == static_cast<ssize_t>(sizeof f)) {
+    ++frames;
+    for (int i = 0; i < f.can_dlc; ++i) moving += f.data[i] != 0;
+  }
+  ::close(bus[1]);
+  EXPECT_GT(frames, 0) << "the backend sent no valve frames";
+  EXPECT_EQ(moving, 0) << "a valve was commanded without joint feedback";
 }
 
 }  // namespace
