@@ -81,8 +81,9 @@ target_link_libraries(api_test PRIVATE craneassist_server GTest::gtest_main Boos
 target_compile_definitions(api_test PRIVATE CRANEASSIST_SOURCE_DIR="${CRANEASSIST_ROOT}")
 gtest_discover_tests(api_test DISCOVERY_TIMEOUT 60 PROPERTIES RUN_SERIAL TRUE TIMEOUT 300)
 
-# `craneassist serve` as a process: SIGTERM ends it cleanly, a broken config names the field.
-foreach(mode sigterm bad_config)
+# `craneassist serve` as a process: SIGTERM ends it cleanly, a broken config names the field,
+# a CAN interface that cannot be opened names itself and the errno.
+foreach(mode sigterm bad_config no_can)
   add_test(NAME serve.process_${mode}
            COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/serve_process_test.sh ${mode} $<TARGET_FILE:craneassist>
                    ${CRANEASSIST_ROOT} ${CMAKE_CURRENT_BINARY_DIR})

@@ -7,6 +7,9 @@
 #   serve_process_test.sh bad_config CRANEASSIST REPO_ROOT WORK_DIR
 #     writes server.json with "port": "x" into WORK_DIR and expects
 #     `serve --config` to exit non-zero with a message naming server.port.
+#   serve_process_test.sh no_can     CRANEASSIST REPO_ROOT WORK_DIR
+#     the crane backend on a CAN interface that exists nowhere ("nosuchcan7", from a copy of
+#     can.json in WORK_DIR): exit code 2 with a message naming the interface and the errno.
 set -u
 
 mode=$1
@@ -81,6 +84,29 @@ bad_config)
   [ "$code" -ne 124 ] || { cat "$out" >&2; fail "serve did not exit within 20 s on a broken config"; }
   grep -q "server\.port" "$out" || { cat "$out" >&2; fail "the message does not name server.port"; }
   echo "serve --config (port \"x\"): exit $code: $(grep "server\.port" "$out" | head -1)"
+  ;;
+no_can)
+  config_dir="$root/deploy/config"
+  can="$work/can_nosuchcan.json"
+  config="$work/server_no_can.json"
+  mkdir -p "$work/replay_empty"
+  sed -e 's|"interface": "can0"|"interface": "nosuchcan7"|' "$config_dir/can.json" > "$can"
+  grep -q '"nosuchcan7"' "$can" || fail "could not write the CAN map"
+  # The shipped config on the crane backend, its relative paths made absolute, the map above.
+  sed -e 's|"kind": "sim"|"kind": "crane"|' \
+      -e "s|\"can_config\": \"can.json\"|\"can_config\": \"$can\"|" \
+      -e "s|\"replay_dir\": \"[^\"]*\"|\"replay_dir\": \"$work/replay_empty\"|" \
+      -e "s|\"\\([a-z_]*\\.json\\)\"|\"$config_dir/\\1\"|g" \
+      -e "s|\"\\.\\./|\"$config_dir/../|g" \
+      "$config_dir/server.json" > "$config"
+  grep -q '"kind": "crane"' "$config" && grep -q "$can" "$config" || { cat "$config" >&2; fail "could not write the config"; }
+  out="$work/serve_no_can.out"
+  timeout 60 "$cli" serve --config "$config" --port 0 > "$out" 2>&1
+  code=$?
+  [ "$code" -eq 2 ] || { cat "$out" >&2; fail "exit code $code for a CAN interface that cannot be opened, expected 2"; }
+  grep -q "cannot open CAN interface 'nosuchcan7'" "$out" || { cat "$out" >&2; fail "the message does not name the interface"; }
+  grep -q "(errno [0-9]" "$out" || { cat "$out" >&2; fail "the message does not give the errno"; }
+  echo "serve on the crane backend without CAN: exit 2: $(grep "nosuchcan7" "$out" | head -1)"
   ;;
 *)
   fail "unknown mode '$mode'"
