@@ -163,6 +163,72 @@ std::vector<can_frame> encodeValves(const FrameMap& map, const ValveCommand& com
   return out;
 }
 
+namespace {
+
+// The inverse of decodeAxis: two bytes at `b`.
+void encodeAxis(double value, std::uint8_t* b) {
+  if (!std::isfinite(value)) value = 0.0;
+  value = std::clamp(value, -1.0, 1.0);
+  const int position = static_cast<int>(std::lround(std::abs(value) * 1000.0));
+  const auto on = static_cast<std::uint8_t>(TwoBit::kOn);
+  std::uint8_t status = 0;
+  if (position == 0) status = on;              // neutral
+  else if (value < 0) status = on << 2;        // negative
+  else status = on << 4;                       // positive
+  b[0] = static_cast<std::uint8_t>(status | ((position & 0x3) << 6));
+  b[1] = static_cast<std::uint8_t>(position >> 2);
+}
+
+int messageSlot(Axis a) { return static_cast<int>(a) < 2 ? 0 : 1; }
+
+}  // namespace
+
+can_frame encodeJoystick(const FrameMap& map, int joystick, std::uint32_t pgn, const JoystickMessage& body) {
+  can_frame f{};
+  f.can_id = CAN_EFF_FLAG | j1939Id({3, pgn, map.joysticks[joystick].source_address});
+  f.can_dlc = 8;
+  std::fill(std::begin(f.data), std::end(f.data), std::uint8_t{0xFF});
+  const int first = pgn == kPgnBjm1 ? 0 : 2;
+  const int count = pgn == kPgnBjm1 ? 2 : 3;
+  for (int k = 0; k < count; ++k) encodeAxis(body.axes[first + k], &f.data[2 * k]);
+  if (pgn == kPgnBjm1) {
+    // as decoded: button k+1 in byte 5 + k/4 (index), bits from the top down
+    for (int byte = 5; byte < 8; ++byte) f.data[byte] = 0;
+    for (int k = 0; k < kButtons; ++k) {
+      const int byte = 5 + k / 4;
+      const int shift = 6 - 2 * (k % 4);
+      f.data[byte] |= static_cast<std::uint8_t>((static_cast<int>(body.buttons[k]) & 0x3) << shift);
+    }
+  }
+  return f;
+}
+
+std::vector<can_frame> encodeJoystickCommand(const FrameMap& map, const JoystickCommand& command) {
+  // which messages of which joystick are needed (the rule CanLink's staleness check uses)
+  std::array<std::array<bool, 2>, kJoysticks> needed{};
+  std::array<std::array<JoystickMessage, 2>, kJoysticks> body{};
+  std::array<std::array<bool, kAxes>, kJoysticks> axis_set{};
+  for (int f = 0; f < kFunctions; ++f) {
+    const AxisBinding& b = map.functions[f];
+    const int axis = static_cast<int>(b.axis);
+    needed[b.joystick][messageSlot(b.axis)] = true;
+    if (axis_set[b.joystick][axis]) continue;  // first binding of a shared axis wins
+    axis_set[b.joystick][axis] = true;
+    body[b.joystick][messageSlot(b.axis)].axes[axis] = b.sign * command.functions[f];
+  }
+  needed[map.enable.joystick][0] = true;
+  needed[map.mode.joystick][0] = true;
+  const auto on = [](bool held) { return held ? TwoBit::kOn : TwoBit::kOff; };
+  body[map.enable.joystick][0].buttons[map.enable.button - 1] = on(command.enable);
+  body[map.mode.joystick][0].buttons[map.mode.button - 1] = on(command.mode);
+
+  std::vector<can_frame> out;
+  for (int slot = 0; slot < 2; ++slot)
+    for (int k = 0; k < kJoysticks; ++k)
+      if (needed[k][slot]) out.push_back(encodeJoystick(map, k, slot == 0 ? kPgnBjm1 : kPgnEjm1, body[k][slot]));
+  return out;
+}
+
 std::vector<can_filter> receiveFilters(const FrameMap& map) {
   std::vector<can_filter> out;
   // joystick PGNs: match PGN and source address, any priority

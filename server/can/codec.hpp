@@ -65,6 +65,32 @@ SensorReading decodeSensor(const FrameMap& map, int sensor_frame, const can_fram
 // One frame per entry of map.valves.
 std::vector<can_frame> encodeValves(const FrameMap& map, const ValveCommand& command);
 
+// The body of one joystick message as decodeJoystick returns it: raw axis values (before
+// any binding's sign) and button states.
+struct JoystickMessage {
+  std::array<double, kAxes> axes{};        // [-1, 1]; only the axes of the message's pgn are encoded
+  std::array<TwoBit, kButtons> buttons{};  // BJM1 only; button k at index k-1
+};
+// The inverse of decodeJoystick: BJM1 or EJM1 from map.joysticks[joystick], priority 3.
+// An axis is clipped to [-1, 1] and rounded to 1/1000 (the 10-bit position's counts); zero
+// counts (and NaN) are sent as neutral. Bytes the message does not define (BJM1 byte 5,
+// EJM1 bytes 7-8) are 0xFF (not available).
+can_frame encodeJoystick(const FrameMap& map, int joystick, std::uint32_t pgn, const JoystickMessage& body);
+
+// What an operator does with the sticks, in map terms: the five functions (sign applied,
+// as CanLink::operatorInput reports them) and the enable and mode buttons.
+struct JoystickCommand {
+  std::array<double, kFunctions> functions{};  // [-1, 1], in the order of the actuated joints
+  bool enable = false;
+  bool mode = false;
+};
+// The joystick frames that make CanLink::operatorInput() read `command`: the inverse of the
+// map's bindings (joystick, axis, sign; enable and mode buttons, other buttons off). One
+// BJM1 per joystick that a binding or button uses, then one EJM1 per joystick with a bound
+// grip_x, grip_y or theta axis. Two functions bound to one axis cannot both be expressed:
+// the axis carries the first of them (in function order).
+std::vector<can_frame> encodeJoystickCommand(const FrameMap& map, const JoystickCommand& command);
+
 // CAN ids to pass the receive filter: the joystick PGNs from both source addresses and
 // every sensor frame.
 std::vector<can_filter> receiveFilters(const FrameMap& map);
