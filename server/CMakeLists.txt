@@ -16,7 +16,7 @@ target_compile_definitions(craneassist_server PRIVATE CRANEASSIST_VERSION="${PRO
 
 add_executable(craneassist main.cpp edf_command.cpp plan_command.cpp)
 target_compile_definitions(craneassist PRIVATE CRANEASSIST_SOURCE_DIR="${CRANEASSIST_ROOT}")
-target_link_libraries(craneassist PRIVATE craneassist_server crane_sim perception planning craneassist_bench craneassist_bench_server CLI11::CLI11)
+target_link_libraries(craneassist PRIVATE craneassist_server craneassist_can crane_sim perception planning craneassist_bench craneassist_bench_server CLI11::CLI11)
 install(TARGETS craneassist RUNTIME DESTINATION bin)
 
 add_executable(server_test test/server_config_test.cpp)

@@ -18,6 +18,7 @@
 #include "server/bench/bench_mpc.hpp"
 #include "server/bench/bench_plan.hpp"
 #include "server/bench/bench_server.hpp"
+#include "server/can/can_tools.hpp"
 #include "server/edf_command.hpp"
 #include "server/plan_command.hpp"
 #include "server/paths.hpp"
@@ -175,6 +176,37 @@ int main(int argc, char** argv) {
   serve->add_option("--log-level", serve_log_level, "debug, info, warning or error; overrides the config's")
       ->check(CLI::IsMember({"debug", "info", "warning", "error"}));
 
+  can::CanDumpCommand can_dump_command;
+  can_dump_command.config_file = server::findDataFile("config/can.json");
+  CLI::App* can_dump = app.add_subcommand(
+      "can-dump", "Print every frame on the CAN interface decoded with the frame map (until --count or SIGINT/SIGTERM)");
+  can_dump->add_option("--config", can_dump_command.config_file, "CAN frame map (default: the shipped deploy/config/can.json)")
+      ->check(CLI::ExistingFile);
+  can_dump->add_option("--interface", can_dump_command.interface_name, "CAN interface, e.g. can0; overrides the map's");
+  can_dump->add_option("--count", can_dump_command.count, "Stop after N frames (data and error frames)")
+      ->check(CLI::Range(1L, 1000000000L));
+  can_dump->add_flag("--json", can_dump_command.json, "One JSON object a line instead of text");
+
+  can::CanSimCommand can_sim_command;
+  can_sim_command.config_file = server::findDataFile("config/can.json");
+  CLI::App* can_sim = app.add_subcommand(
+      "can-sim", "Play the map's joysticks onto the CAN interface (BJM1/EJM1) from a script or the keyboard");
+  can_sim->add_option("--config", can_sim_command.config_file, "CAN frame map (default: the shipped deploy/config/can.json)")
+      ->check(CLI::ExistingFile);
+  can_sim->add_option("--interface", can_sim_command.interface_name, "CAN interface, e.g. vcan0; overrides the map's");
+  CLI::Option* sim_script = can_sim->add_option(
+      "--script", can_sim_command.script_file,
+      "Joystick timeline: [{\"t\": s, \"functions\": [slew, boom, arm, telescope, rotator], \"enable\": bool, "
+      "\"mode\": bool}, ...]; each entry holds until the next; ends one period after the last, with neutral")
+      ->check(CLI::ExistingFile);
+  CLI::Option* sim_keyboard = can_sim->add_flag("--keyboard", can_sim_command.keyboard, "Drive the sticks from the keyboard (raw terminal; keys below)");
+  sim_script->excludes(sim_keyboard);
+  can_sim->add_option("--rate-hz", can_sim_command.rate_hz, "Frames per second per message (default 20)")
+      ->check(CLI::Range(1.0, 1000.0));
+  can_sim->add_option("--hold-s", can_sim_command.hold_s, "Keyboard: return to neutral this long after a function's last key press (default 0.5)")
+      ->check(CLI::Range(0.05, 5.0));
+  can_sim->footer(can::KeyboardJoystick::keyMap());
+
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -186,6 +218,8 @@ int main(int argc, char** argv) {
     if (*bench) return runBenchCommand(bench_name, bench_json, crane_file, perception_file, server_bench);
     if (*edf) return server::runEdfCommand(edf_command);
     if (*plan) return server::runPlanCommand(plan_command);
+    if (*can_dump) return can::runCanDumpCommand(can_dump_command);
+    if (*can_sim) return can::runCanSimCommand(can_sim_command);
     if (*serve) {
       if (serve_port >= 0) serve_options.port = serve_port;
       if (!serve_log_level.empty()) serve_options.log_level = serve_log_level;

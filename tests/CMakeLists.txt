@@ -81,6 +81,46 @@ target_link_libraries(api_test PRIVATE craneassist_server GTest::gtest_main Boos
 target_compile_definitions(api_test PRIVATE CRANEASSIST_SOURCE_DIR="${CRANEASSIST_ROOT}")
 gtest_discover_tests(api_test DISCOVERY_TIMEOUT 60 PROPERTIES RUN_SERIAL TRUE TIMEOUT 300)
 
+# `craneassist can-dump` / `can-sim` as a user runs them. This machine's kernel has no
+# AF_CAN: opening any interface fails, which must be a clear message and exit code 1 (on a
+# kernel with SocketCAN the same tests see "no such device" for the made-up name). The
+# exit code is echoed so that one expression checks it with the message.
+foreach(sub can-dump can-sim)
+  add_test(NAME cli.help${sub} COMMAND ${CLI} ${sub} --help)
+  set_tests_properties(cli.help${sub} PROPERTIES PASS_REGULAR_EXPRESSION "--interface")
+endforeach()
+add_test(NAME cli.can_sim_help_lists_the_keys COMMAND ${CLI} can-sim --help)
+set_tests_properties(cli.can_sim_help_lists_the_keys PROPERTIES
+  PASS_REGULAR_EXPRESSION "a / d  slew - / \\+.*space  toggle enable.*q      quit")
+
+add_test(NAME cli.can_dump_unopenable_interface_exits_1
+         COMMAND sh -c "\"$0\" can-dump --interface nosuchcan0 --count 1; echo \"exit=$?\"" ${CLI})
+set_tests_properties(cli.can_dump_unopenable_interface_exits_1 PROPERTIES
+  PASS_REGULAR_EXPRESSION "craneassist can-dump: error: cannot open CAN interface \"nosuchcan0\": [^\n]+\nexit=1\n")
+
+add_test(NAME cli.can_sim_unopenable_interface_exits_1
+         COMMAND sh -c "\"$0\" can-sim --interface nosuchcan0 --script \"$1\"; echo \"exit=$?\"" ${CLI}
+                 ${DATA}/can_sim_script.json)
+set_tests_properties(cli.can_sim_unopenable_interface_exits_1 PROPERTIES
+  PASS_REGULAR_EXPRESSION "craneassist can-sim: error: cannot open CAN interface \"nosuchcan0\": [^\n]+\nexit=1\n")
+
+add_test(NAME cli.can_dump_bad_config_is_named
+         COMMAND sh -c "\"$0\" can-dump --config \"$1\" --interface nosuchcan0; echo \"exit=$?\"" ${CLI}
+                 ${DATA}/can_bad_sign.json)
+set_tests_properties(cli.can_dump_bad_config_is_named PROPERTIES
+  PASS_REGULAR_EXPRESSION "craneassist can-dump: error: can\\.joystick\\.functions\\.arm\\.sign: must be 1 or -1\nexit=2\n")
+
+add_test(NAME cli.can_sim_bad_script_is_named
+         COMMAND sh -c "\"$0\" can-sim --script \"$1\" --interface nosuchcan0; echo \"exit=$?\"" ${CLI}
+                 ${DATA}/can_sim_bad_script.json)
+set_tests_properties(cli.can_sim_bad_script_is_named PROPERTIES
+  PASS_REGULAR_EXPRESSION "can_sim_bad_script\\.json: script\\[1\\]\\.functions\\[1\\]: \\(boom\\) must be in \\[-1, 1\\] \\(got 1\\.5\\)\nexit=2\n")
+
+add_test(NAME cli.can_sim_needs_script_or_keyboard
+         COMMAND sh -c "\"$0\" can-sim --interface nosuchcan0; echo \"exit=$?\"" ${CLI})
+set_tests_properties(cli.can_sim_needs_script_or_keyboard PROPERTIES
+  PASS_REGULAR_EXPRESSION "give exactly one of --script FILE and --keyboard\nexit=2\n")
+
 # `craneassist serve` as a process: SIGTERM ends it cleanly, a broken config names the field.
 foreach(mode sigterm bad_config)
   add_test(NAME serve.process_${mode}
