@@ -26,8 +26,8 @@ struct Overloaded : F... {
 template <class... F>
 Overloaded(F...) -> Overloaded<F...>;
 
-constexpr std::string_view kClientTypes[] = {"hello", "heartbeat", "goal",    "mode",      "stop",   "resume",
-                                             "claim", "release",   "subscribe", "disturb", "scene"};
+constexpr std::string_view kClientTypes[] = {"hello",   "heartbeat", "joystick",  "goal",    "mode",  "stop",
+                                             "resume",  "claim",     "release",   "subscribe", "disturb", "scene"};
 constexpr std::size_t kMaxNesting = 32;  // deeper than any message needs: refused before the schema
 
 // ---- schemas ----------------------------------------------------------------------------
@@ -131,6 +131,12 @@ ClientMessage toClientMessage(const std::string& type, const json& j) {
     return hello;
   }
   if (type == "heartbeat") return Heartbeat{};
+  if (type == "joystick") {
+    Joystick js;
+    for (std::size_t i = 0; i < js.axes.size(); ++i) js.axes[i] = j.at("axes").at(i).get<double>();
+    js.enable = j.at("enable").get<bool>();
+    return js;
+  }
   if (type == "goal") return Goal{id(), toPose(j.at("pose"))};
   if (type == "mode") return ModeRequest{id(), j.at("mode").get<std::string>()};
   if (type == "stop") return Stop{id()};
@@ -287,6 +293,7 @@ const char* typeName(const ClientMessage& m) {
   return std::visit(Overloaded{
                         [](const Hello&) { return "hello"; },
                         [](const Heartbeat&) { return "heartbeat"; },
+                        [](const Joystick&) { return "joystick"; },
                         [](const Goal&) { return "goal"; },
                         [](const ModeRequest&) { return "mode"; },
                         [](const Stop&) { return "stop"; },
@@ -304,6 +311,7 @@ std::string commandId(const ClientMessage& m) {
   return std::visit(Overloaded{
                         [](const Hello&) { return std::string(); },
                         [](const Heartbeat&) { return std::string(); },
+                        [](const Joystick&) { return std::string(); },
                         [](const auto& command) { return command.id; },
                     },
                     m);
@@ -311,7 +319,7 @@ std::string commandId(const ClientMessage& m) {
 
 bool isCommand(const ClientMessage& m) {
   return !std::holds_alternative<Hello>(m) && !std::holds_alternative<Heartbeat>(m) &&
-         !std::holds_alternative<Subscribe>(m);
+         !std::holds_alternative<Joystick>(m) && !std::holds_alternative<Subscribe>(m);
 }
 
 ParseResult parseClientMessage(std::string_view text) {

@@ -44,6 +44,11 @@ struct Hello {
   std::optional<int> protocol;    // the client's protocol version, when it says
 };
 struct Heartbeat {};
+// The simulated crane's joystick (no id, no ack: a stream like the heartbeat).
+struct Joystick {
+  std::array<double, 5> axes{};  // [-1, 1]
+  bool enable = false;
+};
 // Commands: each carries an id (1..64 printable characters) and gets exactly one ack.
 struct Goal {
   std::string id;
@@ -99,12 +104,12 @@ struct SceneEdit {
   std::string object_id;                                          // with kRemove
 };
 
-using ClientMessage = std::variant<Hello, Heartbeat, Goal, ModeRequest, Stop, Resume, Claim, Release, Subscribe,
-                                   Disturb, SceneEdit>;
+using ClientMessage = std::variant<Hello, Heartbeat, Joystick, Goal, ModeRequest, Stop, Resume, Claim, Release,
+                                   Subscribe, Disturb, SceneEdit>;
 
 // The type name as on the wire ("hello", "goal", ...).
 const char* typeName(const ClientMessage& m);
-// The command id, empty for hello and heartbeat.
+// The command id, empty for hello, heartbeat and joystick.
 std::string commandId(const ClientMessage& m);
 // True for messages that need command authority (goal, mode, stop, resume, claim,
 // release, disturb, scene): a viewer's are refused with `forbidden`.

@@ -61,6 +61,7 @@ ControlLoop::ControlLoop(Backend& backend, const mpc::MpcConfig& mpc_config, con
   work_window_.reserve(window);
   inbox_.reserve(64);
   work_.reserve(64);
+  navigator_.setEnableRequired(settings_.enable_required);
 }
 
 ControlLoop::~ControlLoop() { stop(); }
@@ -154,6 +155,14 @@ void ControlLoop::run() {
   }
 }
 
+void ControlLoop::setMode(assist::Mode mode, const std::string& who, std::vector<protocol::Event>& events, double now) {
+  if (mode == navigator_.mode()) return;
+  navigator_.setMode(mode);
+  operator_goal_ = false;
+  events.push_back(event(now, "mode", std::string("Mode: ") + assist::toString(mode) + " (" + who + ").", ""));
+  log::write(log::kInfo, "control", "mode %s (%s)", assist::toString(mode), who.c_str());
+}
+
 void ControlLoop::cycle(double scheduled) {
   const double now = serviceTime();
   auto snap = std::make_shared<ControlSnapshot>();
@@ -170,10 +179,41 @@ void ControlLoop::cycle(double scheduled) {
     } else if (const auto* s = std::get_if<StopCommand>(&c)) {
       navigator_.requestStop(s->code);
     } else if (std::holds_alternative<ResumeCommand>(c)) {
-      if (navigator_.resume()) operator_goal_ = true;
+      if (navigator_.resume()) operator_goal_ = navigator_.mode() == assist::Mode::kAuto;
+    } else if (const auto* m = std::get_if<ModeCommand>(&c)) {
+      setMode(m->mode, m->session, events, now);
     }
   }
   work_.clear();
+
+  // The joystick: fresh and valid, or no joystick at all (sticks neutral, enable released).
+  const JoystickState js = backend_.joystick();
+  assist::OperatorInput op;
+  op.present = js.valid && js.stamp >= 0 && now - js.stamp <= settings_.joystick_s;
+  if (op.present) {
+    op.axes = js.axes;
+    op.enable = js.enable;
+  }
+  if (op.present && js.mode_button && !mode_button_) {
+    // The joystick's mode button steps through the modes.
+    const assist::Mode next[] = {assist::Mode::kAssist, assist::Mode::kTip, assist::Mode::kAuto, assist::Mode::kManual};
+    setMode(next[static_cast<int>(navigator_.mode())], "joystick", events, now);
+  }
+  mode_button_ = op.present && js.mode_button;
+  {
+    // Driving on the sticks (or auto on the enable button) needs the joystick.
+    const bool sticks_drive = navigator_.mode() != assist::Mode::kAuto && navigator_.state() == NavigatorState::kMoving;
+    const bool enable_drives = navigator_.mode() == assist::Mode::kAuto && settings_.enable_required &&
+                               (navigator_.state() == NavigatorState::kMoving || navigator_.state() == NavigatorState::kPlanning);
+    if (!op.present && (sticks_drive || enable_drives) && !joystick_lost_) {
+      const std::string why = js.stamp < 0 ? "(never received)" : js.valid ? "(no reading for " +
+          std::to_string(static_cast<int>(1e3 * (now - js.stamp))) + " ms)" : "(" + js.why + ")";
+      navigator_.requestStop("joystick_lost", why);
+      log::write(log::kWarning, "control", "joystick lost %s: stopping", why.c_str());
+    }
+    joystick_lost_ = !op.present && (sticks_drive || enable_drives || joystick_lost_);
+    if (op.present) joystick_lost_ = false;
+  }
 
   // Watchdogs.
   const JointFeedback fb = backend_.joints();
@@ -209,6 +249,7 @@ void ControlLoop::cycle(double scheduled) {
   in.q = fb.q;
   in.qd = fb.qd;
   in.field = field_();
+  in.op = op;
   assist::CycleOutput out;
   if (fb.stamp >= 0) {
     out = navigator_.cycle(in);
@@ -248,7 +289,7 @@ void ControlLoop::cycle(double scheduled) {
   st.seq = ++seq_;
   st.time = now;
   st.state = state_name;
-  st.mode = "auto";
+  st.mode = assist::toString(navigator_.mode());
   if (out.status.stop_reason) st.stop_reason = protocol::StopReasonInfo{out.status.stop_reason->code, out.status.stop_reason->text};
   st.q = toArray<7>(fb.q);
   st.qd = toArray<7>(fb.qd);

@@ -37,6 +37,8 @@ struct LoopSettings {
   double rate_hz = 10;
   double heartbeat_s = 0.5;
   double joint_feedback_s = 0.2;
+  double joystick_s = 0.2;      // joystick readings older than this count as no joystick
+  bool enable_required = false; // auto moves only while the joystick's enable button is held
   int realtime_priority = 0;  // SCHED_FIFO priority, 0 = normal scheduling
 };
 
@@ -73,7 +75,11 @@ struct StopCommand {
 struct ResumeCommand {
   std::string session;
 };
-using ControlCommand = std::variant<GoalCommand, StopCommand, ResumeCommand>;
+struct ModeCommand {
+  assist::Mode mode = assist::Mode::kAuto;
+  std::string session;
+};
+using ControlCommand = std::variant<GoalCommand, StopCommand, ResumeCommand, ModeCommand>;
 
 class ControlLoop {
  public:
@@ -94,6 +100,7 @@ class ControlLoop {
  private:
   void run();
   void cycle(double scheduled);
+  void setMode(assist::Mode mode, const std::string& who, std::vector<protocol::Event>& events, double now);
   protocol::Event event(double t, const std::string& kind, const std::string& text, const std::string& code = "",
                         const std::string& session = "") const;
 
@@ -117,6 +124,8 @@ class ControlLoop {
   // Control thread only.
   bool operator_goal_ = false;
   bool feedback_stale_ = false;
+  bool joystick_lost_ = false;
+  bool mode_button_ = false;  // the joystick's mode button last cycle (steps on the press)
   std::string last_state_;
   std::string last_reason_;
   std::shared_ptr<const protocol::Reference> reference_;

@@ -31,6 +31,7 @@ struct ServerConfig {
   // Watchdogs and timeouts (s). map_stale is the navigator's (navigator.json), not repeated here.
   double operator_heartbeat_s = 0.5;     // crane moving on an operator's goal: operator_link_lost
   double joint_feedback_s = 0.2;         // joint readings older than this: joint_feedback_stale
+  double joystick_s = 0.2;               // joystick readings older than this: none (joystick_lost while it drives)
   double hello_timeout_s = 2.0;          // a connection must say hello within this
   double authority_lease_s = 2.0;        // authority released after this long without heartbeats
   double shutdown_timeout_s = 15.0;      // SIGTERM: longest wait for the crane to come to rest

@@ -189,6 +189,10 @@ Service::Service(const ServerConfig& config, ServiceSeams seams) : config_(confi
   loop.rate_hz = config_.control_hz;
   loop.heartbeat_s = config_.operator_heartbeat_s;
   loop.joint_feedback_s = config_.joint_feedback_s;
+  loop.joystick_s = config_.joystick_s;
+  // The real crane's joystick has an enable (dead-man) button; the simulated backend's
+  // tablet has none unless a joystick message brings one, so auto does not wait for it.
+  loop.enable_required = p.backend->kind() == "crane";
   loop.realtime_priority = config_.realtime_priority;
   // The network is made after the loop (it needs the loop); the loop publishes only after
   // start(), by which time it exists.
@@ -200,7 +204,7 @@ Service::Service(const ServerConfig& config, ServiceSeams seams) : config_(confi
   protocol::Welcome w;
   w.backend = p.backend->kind();
   w.server = std::string("craneassist ") + CRANEASSIST_VERSION;
-  w.modes = {"auto"};
+  w.modes = {"manual", "assist", "tip", "auto"};
   w.streams = {"status", "reference", "horizon", "map", "edf_slice"};
   w.heartbeat_period = std::min(0.2, config_.operator_heartbeat_s / 2);
   w.status_rate_hz = config_.status_hz;

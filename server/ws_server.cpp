@@ -199,6 +199,7 @@ class Hub {
   void subscribe(WsSession& s, const protocol::Subscribe& sub);
   void ack(WsSession& s, const std::string& id, const std::string& code = "", const std::string& message = "");
   void refuse(WsSession& s, const std::string& id, const std::string& code, const std::string& message);
+  void joystick(WsSession& s, const protocol::Joystick& js);
   void broadcastEvent(const protocol::Event& e);
   void event(const std::string& kind, const std::string& text, const std::string& code, const std::string& session);
   void takeAuthority(WsSession& s);
@@ -486,7 +487,34 @@ void Hub::message(WsSession& s, const std::string& text, bool binary) {
     subscribe(s, *sub);
     return;
   }
+  if (const auto* js = std::get_if<protocol::Joystick>(&m)) {
+    joystick(s, *js);
+    return;
+  }
   command(s, m);
+}
+
+void Hub::joystick(WsSession& s, const protocol::Joystick& js) {
+  // A stream, not a command (no id, no ack): refusals are error frames, the connection stays.
+  if (s.role == protocol::Role::kViewer) {
+    s.sendQueued(makeText(protocol::errorJson({"forbidden", "A viewer may not send joystick input."})));
+    return;
+  }
+  if (holder_ != s.id) {
+    if (holder_ != 0) {
+      s.sendQueued(makeText(protocol::errorJson({"authority_held", "Command authority is held by " + holder_label_ + "."})));
+      return;
+    }
+    takeAuthority(s);
+  }
+  if (!ctx_.sim) {
+    s.sendQueued(makeText(protocol::errorJson(
+        {"not_supported", "The real crane's joysticks are on CAN; joystick messages drive the simulated crane only."})));
+    return;
+  }
+  crane::ActuatedVectorD axes;
+  for (int j = 0; j < crane::kActuated; ++j) axes[j] = js.axes[j];
+  ctx_.sim->setJoystick(axes, js.enable);
 }
 
 void Hub::hello(WsSession& s, const protocol::Hello& h) {
@@ -640,6 +668,11 @@ void Hub::command(WsSession& s, const protocol::ClientMessage& m) {
                  r.message);
       return;
     }
+    if (latest_ && latest_->status.mode != "auto") {
+      refuse(s, id, "wrong_mode",
+             "Goals are driven in auto mode; the crane is in " + latest_->status.mode + " mode (switch to auto first).");
+      return;
+    }
     if (latest_ && !latest_->feedback_fresh) {
       refuse(s, id, "joint_feedback_stale", "No current joint readings from the crane, so it cannot be moved.");
       return;
@@ -658,19 +691,20 @@ void Hub::command(WsSession& s, const protocol::ClientMessage& m) {
     return;
   }
   if (const auto* mode = std::get_if<protocol::ModeRequest>(&m)) {
-    if (mode->mode != "auto") {
-      refuse(s, id, "mode_unavailable",
-             "Mode '" + mode->mode + "' needs the joystick (CAN) layer, which this server does not have yet; "
-             "only auto is offered.");
+    const std::optional<assist::Mode> wanted = assist::parseMode(mode->mode);
+    if (!wanted) {  // the schema's enum makes this unreachable; kept for a future mode
+      refuse(s, id, "mode_unavailable", "Mode '" + mode->mode + "' is not offered.");
       return;
     }
+    ctx_.control.submit(ModeCommand{*wanted, s.name});
     ack(s, id);
-    event("mode", "Mode: auto (" + s.name + ").", "", s.name);
+    event("command", "Mode " + mode->mode + " requested by " + s.name + ".", "", s.name);
     return;
   }
   if (std::holds_alternative<protocol::Resume>(m)) {
     const bool stopped = latest_ && (latest_->status.state == "stopped" || latest_->status.state == "stopping");
-    if (!stopped || !latest_->status.goal) {
+    const bool joystick_mode = latest_ && latest_->status.mode != "auto";
+    if (!stopped || (!latest_->status.goal && !joystick_mode)) {
       refuse(s, id, "nothing_to_resume", "There is no stopped goal to resume.");
       return;
     }

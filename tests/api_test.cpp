@@ -1044,5 +1044,56 @@ TEST_F(Api, CraneBackendMapsFromReplayedCloudsAndRefusesGoalsWithoutJointFeedbac
   EXPECT_EQ(moving, 0) << "a valve was commanded without joint feedback";
 }
 
+// ---- the joystick (simulated backend) ----------------------------------------------------
+
+TEST_F(Api, JoystickInAssistModeSlewsTheCraneAndItsSilenceStopsWithJoystickLost) {
+  start();
+  json welcome;
+  auto op = join("operator", &welcome);
+  auto viewer = join("viewer");
+  EXPECT_EQ(welcome.at("modes"), json({"manual", "assist", "tip", "auto"}));
+  ASSERT_NO_FATAL_FAILURE(waitForMap(*op));
+
+  ASSERT_TRUE(op->send(json{{"type", "mode"}, {"id", "m1"}, {"mode", "assist"}}));
+  const std::optional<json> a = op->ack("m1", 2.0);
+  ASSERT_TRUE(a.has_value());
+  EXPECT_EQ(a->at("ok"), true) << a->dump();
+  ASSERT_TRUE(readStatusesUntil(*op, [](const json& s) { return s.at("mode") == "assist"; }, 2.0).matched);
+
+  // A goal is for auto mode; a viewer's sticks are refused, its connection stays.
+  ASSERT_TRUE(op->send(msg::goal("g1", kGoalX, kGoalY, kGoalZ, 0)));
+  const std::optional<json> g = op->ack("g1", 2.0);
+  ASSERT_TRUE(g.has_value());
+  EXPECT_EQ(g->at("error").at("code"), "wrong_mode") << g->dump();
+  const json sticks = {{"type", "joystick"}, {"axes", {0.6, 0, 0, 0, 0}}, {"enable", false}};
+  ASSERT_TRUE(viewer->send(sticks));
+  const std::optional<json> e = viewer->next("error", 2.0);
+  ASSERT_TRUE(e.has_value());
+  EXPECT_EQ(e->at("code"), "forbidden");
+  EXPECT_FALSE(viewer->closed().has_value());
+
+  // 3 s of 0.6 slew at 20 Hz: the crane slews (assist: 0.6 of the slew's velocity limit).
+  const double slew0 = op->allOf("status").back().at("q").at(0).get<double>();
+  for (int i = 0; i < 60; ++i) {
+    ASSERT_TRUE(op->send(sticks));
+    op->pump(0.05);
+  }
+  const json during = op->allOf("status").back();
+  EXPECT_EQ(during.at("state"), "moving") << during.dump();
+  EXPECT_EQ(during.at("mode"), "assist");
+  EXPECT_GT(during.at("q").at(0).get<double>() - slew0, 0.2) << "the slew hardly moved";
+  EXPECT_GT(during.at("qd").at(0).get<double>(), 0.05);
+
+  // The sticks fall silent mid-move: joystick_lost (server.json joystick_s 0.2 s, plus a
+  // control cycle and delivery), then at rest.
+  const auto silent = Clock::now();
+  const StatusRun lost = readStatusesUntil(*op, stopCodeIs("joystick_lost"), 3.0);
+  ASSERT_TRUE(lost.matched) << "no joystick_lost; states " << joined(stateSequence(lost.seen));
+  EXPECT_LT(secondsSince(silent), 0.6);
+  const StatusRun rest = readStatusesUntil(*op, stateIs("stopped"), 10.0);
+  ASSERT_TRUE(rest.matched) << "not stopped; states " << joined(stateSequence(rest.seen));
+  EXPECT_EQ(stopCode(rest.seen.back()), "joystick_lost");
+}
+
 }  // namespace
 }  // namespace craneassist::tests

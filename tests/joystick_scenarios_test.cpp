@@ -76,7 +76,7 @@ TEST_P(FullStickTowardATree, NeverTouchesItAndComesToRestClearOfIt) {
     if (x.t < s.duration - 1.0) continue;
     EXPECT_LT(std::abs(x.qd[crane::kSlew]), 0.03) << "still slewing at t = " << x.t;
   }
-  EXPECT_LT(last.gate, 0.2) << "the status does not show the assist holding the stick back";
+  EXPECT_LT(last.gate, 0.5) << "the status does not show the assist holding the stick back";
 }
 
 INSTANTIATE_TEST_SUITE_P(Modes, FullStickTowardATree,

@@ -413,7 +413,14 @@ CycleOutput Navigator::joystickCycle(const CycleInput& in, const StateVectorD& x
     st.gate_link = g.limiting_link;
     intervene = !g.braking_safe;
     if (!intervene) {
-      out.command = g.scale * u_op;
+      // Ramped at the joints' acceleration limits, as a crane's valve controller ramps the
+      // operator's command: a stick slammed from neutral to full would otherwise kick
+      // the load into a swing no damping removes in seconds (measured: 0.69 rad).
+      const ActuatedVectorD wanted = g.scale * u_op;
+      for (int j = 0; j < kActuated; ++j) {
+        const double dv = model_.limits[j].max_acceleration * ts_;
+        out.command[j] = std::clamp(wanted[j], last_command_[j] - dv, last_command_[j] + dv);
+      }
       st.solved = false;
       st.mpc.message = "manual mode: the operator's command through the collision gate";
       state_ = NavigatorState::kMoving;

@@ -185,7 +185,7 @@ TEST(ClientMessages, CommandsAreTheMessagesThatNeedAuthority) {
     EXPECT_EQ(isCommand(m), commands.count(sample.type) == 1) << sample.type;
     seen.insert(sample.type);
   }
-  EXPECT_EQ(seen.size(), 11u);  // every client type was tried
+  EXPECT_EQ(seen.size(), 12u);  // every client type was tried (joystick needs authority too, but is a stream: no id, no ack)
 }
 
 // ---- client frames that are refused -----------------------------------------------------

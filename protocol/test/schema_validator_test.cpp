@@ -353,7 +353,7 @@ TEST(ProtocolSchemas, EmbeddedCopiesAreTheFilesOnDisk) {
 TEST(ProtocolSchemas, OneFilePerMessageType) {
   std::set<std::string> types;
   for (const auto& schema : embeddedSchemas()) types.insert(std::string(schema.type));
-  const std::set<std::string> expected{"hello",  "heartbeat", "goal", "mode",    "stop",      "resume",    "claim",
+  const std::set<std::string> expected{"hello",  "heartbeat", "joystick", "goal", "mode",    "stop",      "resume",    "claim",
                                        "release", "subscribe", "disturb", "scene", "welcome", "ack", "error",
                                        "status", "reference", "horizon", "map",   "event"};
   EXPECT_EQ(types, expected);
