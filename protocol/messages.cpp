@@ -2,6 +2,7 @@
 
 #include <bit>
 #include <charconv>
+#include <algorithm>
 #include <cmath>
 #include <map>
 #include <set>
@@ -437,6 +438,8 @@ std::string statusJson(const Status& s) {
                    {"progress", finite(s.progress, "status.progress")},
                    {"eta", nullable(s.eta)},
                    {"progress_rate", finite(s.progress_rate, "status.progress_rate")},
+                   {"gate", s.gate ? ojson(finite(std::clamp(*s.gate, 0.0, 1.0), "status.gate")) : ojson(nullptr)},
+                   {"gate_link", s.gate_link.empty() ? ojson(nullptr) : ojson(s.gate_link)},
                    {"goal", s.goal ? poseJson(*s.goal, "status.goal") : ojson(nullptr)},
                    {"authority_holder", s.authority_holder},
                    {"loop_period_ms", finite(s.loop_period_ms, "status.loop_period_ms")},

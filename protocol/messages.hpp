@@ -183,6 +183,8 @@ struct Status {
   int iterations = 0;
   std::string solver_status;
   double progress = 0, eta = 0, progress_rate = 0;
+  std::optional<double> gate;          // joystick modes while driving: [0, 1] let through
+  std::string gate_link;               // boom | arm | gripper | "" (none known)
   std::optional<Pose> goal;
   std::string authority_holder;        // empty: nobody
   // The control loop's deadline monitor.

@@ -305,6 +305,12 @@ void ControlLoop::cycle(double scheduled) {
   st.progress = out.status.progress;
   st.eta = out.status.eta;
   st.progress_rate = out.status.progress_rate;
+  if (out.status.mode != assist::Mode::kAuto && out.status.state == NavigatorState::kMoving) {
+    st.gate = out.status.gate;
+    static const char* const kLinkNames[] = {"boom", "arm", "gripper"};
+    if (out.status.gate_link >= 0 && out.status.gate_link < kLinks) st.gate_link = kLinkNames[out.status.gate_link];
+  }
+  if (!out.status.solved) st.solver_status = "not_run";
   if (navigator_.goal()) st.goal = toPose(*navigator_.goal());
   if (in.field) {
     st.map_age = std::max(0.0, now - in.field->stamp());

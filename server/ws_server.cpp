@@ -509,7 +509,7 @@ void Hub::joystick(WsSession& s, const protocol::Joystick& js) {
   }
   if (!ctx_.sim) {
     s.sendQueued(makeText(protocol::errorJson(
-        {"not_supported", "The real crane's joysticks are on CAN; joystick messages drive the simulated crane only."})));
+        {"not_simulated", "The real crane's joysticks are on CAN; joystick messages drive the simulated crane only."})));
     return;
   }
   crane::ActuatedVectorD axes;

@@ -165,7 +165,9 @@ TEST(AutoMode, EnableReleasedMidMoveStopsSmoothlyAndHoldingAgainGoesOn) {
         EXPECT_LE(accel, 1.15 * m.limits[j].max_acceleration) << crane::kJointNames[j] << " at t = " << b.t;
       }
       stopped = stopped || b.state == "stopped";
-      if (b.state == "stopping" || b.state == "stopped") EXPECT_EQ(b.stop_reason, "enable_released") << "t = " << b.t;
+      if (b.state == "stopping" || b.state == "stopped") {
+        EXPECT_EQ(b.stop_reason, "enable_released") << "t = " << b.t;
+      }
     }
   }
   EXPECT_GT(slew_at_release, 0.05) << "the crane was not moving when the enable was released";

@@ -59,6 +59,8 @@ JoystickConfig parseJoystickConfig(const nlohmann::json& j, const std::string& p
   c.gate_reaction_s = r.nonNegative("gate_reaction_s");
   c.gate_settle_s = r.nonNegative("gate_settle_s");
   c.release_track_scale = r.positive("release_track_scale");
+  c.manual_ramp_s = r.positive("manual_ramp_s");
+  c.manual_release_s = r.nonNegative("manual_release_s");
   return c;
 }
 

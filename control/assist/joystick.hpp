@@ -63,6 +63,12 @@ struct JoystickConfig {
   double gate_slow_clearance = 0.8;
   double gate_reaction_s = 0.2;
   double gate_settle_s = 1.5;
+  // manual: the operator's command ramps from neutral to full in this time (s), as a
+  // crane's valve controller ramps it; never faster than the joint's acceleration limit.
+  double manual_ramp_s = 1.0;
+  // manual: once the gate held the operator back, the MPC filters the command (tracks it
+  // with collision terms and damping) until the gate has let it through for this long (s).
+  double manual_release_s = 1.0;
   // Sticks released: the MPC holds where the crane can stop with its tracking weight
   // scaled by this, so that damping the swinging load weighs more than the exact spot.
   double release_track_scale = 1.0;

@@ -200,7 +200,7 @@ CycleOutput Navigator::autoCycle(const CycleInput& in, const StateVectorD& x) {
   // The enable (dead-man) button: released, the goal's motion stops smoothly; held again,
   // it goes on from where the crane stands.
   if (enable_required_) {
-    if (!in.op.enable && active) {
+    if (!in.op.enable && (active || want_plan_)) {
       beginStop("enable_released", "", x);
     } else if (in.op.enable && reason_ && reason_->code == "enable_released" && goal_ &&
                (state_ == NavigatorState::kStopping || state_ == NavigatorState::kStopped)) {
@@ -405,20 +405,34 @@ CycleOutput Navigator::joystickCycle(const CycleInput& in, const StateVectorD& x
   // manual: the operator's valve command through the gate, without a solve; the MPC takes
   // over on release, and whenever the gate finds that even braking is not safe (a load
   // swinging towards an obstacle), since only active motion can help then.
-  bool intervene = false;
+  bool intervene = false;      // the MPC holds (even braking is unsafe)
+  bool manual_filter = false;  // the MPC follows the operator's command as a safety filter
   if (drive && mode_ == Mode::kManual) {
     const ActuatedVectorD u_op = manualVelocities(model_, axes);
     const GateResult g = manualGate(model_, jc, x, u_op, in.field.get(), ts_);
     st.gate = g.scale;
     st.gate_link = g.limiting_link;
     intervene = !g.braking_safe;
-    if (!intervene) {
-      // Ramped at the joints' acceleration limits, as a crane's valve controller ramps the
-      // operator's command: a stick slammed from neutral to full would otherwise kick
-      // the load into a swing no damping removes in seconds (measured: 0.69 rad).
+    // Held back near an obstacle, the MPC takes the operator's command as its reference
+    // (with collision terms and sway damping) until the gate has let the full command
+    // through for manual_release_s again: scaling alone leaves a load swinging at the
+    // obstacle and the command chattering with the swing.
+    if (g.scale < 1.0 || intervene) {
+      manual_filter_for_ = jc.manual_release_s;
+    } else {
+      manual_filter_for_ = std::max(0.0, manual_filter_for_ - ts_);
+    }
+    manual_filter = !intervene && manual_filter_for_ > 0;
+    if (!intervene && !manual_filter) {
+      // Ramped as a crane's valve controller ramps the operator's command (neutral to
+      // full in manual_ramp_s, never faster than the acceleration limit): a stick slammed
+      // from neutral to full would otherwise kick the load into a swing that takes
+      // seconds to damp (measured: 0.69 rad unramped, 0.59 rad at the acceleration limit).
       const ActuatedVectorD wanted = g.scale * u_op;
       for (int j = 0; j < kActuated; ++j) {
-        const double dv = model_.limits[j].max_acceleration * ts_;
+        const double full = std::max(model_.actuators[j].valve.full_velocity_positive,
+                                     model_.actuators[j].valve.full_velocity_negative);
+        const double dv = std::min(model_.limits[j].max_acceleration, full / jc.manual_ramp_s) * ts_;
         out.command[j] = std::clamp(wanted[j], last_command_[j] - dv, last_command_[j] + dv);
       }
       st.solved = false;
@@ -445,7 +459,10 @@ CycleOutput Navigator::joystickCycle(const CycleInput& in, const StateVectorD& x
     // The sticks' motion over the horizon as the reference, followed with progress: the
     // MPC may lag behind it (taudot < 1) to keep clear, never run ahead or backwards.
     const int steps = mpc_.config().steps;
-    if (mode_ == Mode::kAssist) {
+    if (manual_filter) {
+      mi.reference.spline = std::make_shared<planning::CubicSpline>(
+          jointReference(model_, x.head<kActuated>(), manualVelocities(model_, axes), ts_, steps));
+    } else if (mode_ == Mode::kAssist) {
       mi.reference.spline = std::make_shared<planning::CubicSpline>(
           jointReference(model_, x.head<kActuated>(), assistVelocities(model_, axes), ts_, steps));
     } else {
@@ -482,7 +499,7 @@ CycleOutput Navigator::joystickCycle(const CycleInput& in, const StateVectorD& x
     last_good_inputs_ = sol.horizon.inputs;
     fallback_index_ = 1;
     if (drive && !intervene) {
-      st.gate = std::clamp(sol.progress_rate, 0.0, 1.0);
+      st.gate = std::min(manual_filter ? st.gate : 1.0, std::clamp(sol.progress_rate, 0.0, 1.0));
       if (st.gate < 0.9) {
         st.gate_link = static_cast<int>(std::min_element(sol.min_clearance.begin(), sol.min_clearance.end()) -
                                         sol.min_clearance.begin());

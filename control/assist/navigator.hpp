@@ -163,6 +163,7 @@ class Navigator {
   bool interlock_ = true;   // joystick modes: the sticks must pass neutral before they act
   bool driving_ = false;    // joystick modes: the sticks commanded motion last cycle
   bool warm_start_stale_ = false;  // manual driving ran without the MPC
+  double manual_filter_for_ = 0;   // manual: s the MPC goes on filtering the operator's command
   std::optional<Eigen::Vector2d> tip_line_;  // tip mode: where the current straight motion began (r, z)
   Eigen::Vector2d tip_direction_ = Eigen::Vector2d::Zero();
   std::optional<StopReason> reason_;

@@ -239,10 +239,12 @@ class NavigatedRun {
       navigator_.planAnswer(a);
     }
     const mpc::MpcSolution& sol = last_.status.mpc;
-    solve_ms_.push_back(sol.solve_ms);
-    iterations_ += sol.iterations;
-    if (sol.status == mpc::SolveStatus::kBudget) ++budget_stops_;
-    if (!sol.usable) ++failures_;
+    if (last_.status.solved) {  // manual mode while the operator drives solves nothing
+      solve_ms_.push_back(sol.solve_ms);
+      iterations_ += sol.iterations;
+      if (sol.status == mpc::SolveStatus::kBudget) ++budget_stops_;
+      if (!sol.usable) ++failures_;
+    }
     return last_.command;
   }
 

@@ -1,12 +1,12 @@
 // Runs one closed-loop scenario (DESIGN.md's scenario file) in simulated time, faster than
 // real time, and measures the result on the scene's true geometry.
 //
-// What runs today: without a goal, the plant holding its joints (valves neutral) while the
-// disturbances act; with a goal and `controller.mpc: false`, the whole pipeline without
-// the MPC: simulated LiDAR at 10 Hz -> perception -> after 1 s of mapping the global plan
-// -> the actuators tracking it blindly. A start given as a gripper pose is solved by the
-// inverse kinematics. Features whose parts have not landed (the MPC, the operator
-// timeline) are refused before the run with a message that says so, never ignored.
+// With `controller.mpc` (the default), the whole pipeline: simulated LiDAR at 10 Hz ->
+// perception -> the navigator (auto towards the goal after 1 s of mapping, or the operator
+// timeline's joystick modes) -> the plant with its mismatch. Without the MPC and with a
+// goal: the global plan tracked blindly; without either: the plant holding its joints
+// (valves neutral) while the disturbances act. A start given as a gripper pose is solved
+// by the inverse kinematics. An operator timeline without the MPC is refused.
 // `reached`: the grapple centre within 0.1 m of the goal from `time_to_goal` to the end.
 #pragma once
 
@@ -79,7 +79,7 @@ struct RunOptions {
 // repository root when the scenario sits in deploy/scenarios/). Throws ScenarioError.
 std::string resolveScenarioPath(const std::string& path, const std::string& scenario_file);
 
-// Throws ScenarioError for a feature that has not landed, or crane::ConfigError for a bad
+// Throws ScenarioError for an unsupported combination, or crane::ConfigError for a bad
 // crane file.
 ScenarioResult runScenario(const Scenario& scenario, const RunOptions& options);
 

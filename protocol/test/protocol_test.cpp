@@ -450,7 +450,9 @@ TEST(ServerMessages, StatusStopReasonAndGoalAreNullOrObjects) {
 TEST(ServerMessages, StatusCarriesEveryMemberUnderItsOwnName) {
   const Status s = examples::movingStatus();
   const json j = json::parse(statusJson(s));
-  EXPECT_EQ(j.size(), 25u);  // "type" and the 24 members of Status
+  EXPECT_EQ(j.size(), 27u);  // "type" and the 26 members of Status
+  EXPECT_TRUE(j.at("gate").is_null()) << "auto mode: no gate";
+  EXPECT_TRUE(j.at("gate_link").is_null());
   EXPECT_EQ(j.at("seq"), s.seq);
   EXPECT_EQ(j.at("time"), s.time);
   EXPECT_EQ(j.at("q").get<std::vector<double>>(), std::vector<double>(s.q.begin(), s.q.end()));

@@ -44,6 +44,7 @@ window.craneassist = Object.freeze({
   get framesRendered() { return view.frames; },
   get glRenderer() { return view.glRenderer; },
   get theme() { return theme.theme; },
+  get joystick() { return { axes: joy.axes.slice(), enable: joy.enable, sending: Boolean(joy.timer) }; },
   get heartbeat() { return conn && conn.heartbeatStats ? { ...conn.heartbeatStats } : null; },
   worldToClient: (x, y, z) => view.worldToClient(x, y, z),
 });
@@ -200,12 +201,58 @@ function buildModes(w) {
     b.dataset.mode = mode;
     const offered = (w.modes || []).includes(mode);
     b.disabled = !offered;
-    b.innerHTML = offered ? MODE_WORDS[mode] : `${MODE_WORDS[mode]}<br><small>needs joystick (CAN)</small>`;
+    b.innerHTML = offered ? MODE_WORDS[mode] : `${MODE_WORDS[mode]}<br><small>not offered</small>`;
     b.onclick = () => command({ type: 'mode', mode });
     box.appendChild(b);
   }
 }
 $('claim').onclick = () => command({ type: 'claim' });
+
+// --- the simulated joystick ---
+// Five sticks and the enable button; while any is off neutral (and for 0.5 s after), the
+// page sends `joystick` at 20 Hz. A stick springs back to neutral when let go.
+const AXIS_WORDS = {
+  tip: ['Slew', 'Radial', 'Vertical', 'Rotator', '(unused)'],
+  other: ['Slew', 'Boom', 'Arm', 'Telescope', 'Rotator'],
+};
+const joy = { axes: [0, 0, 0, 0, 0], enable: false, timer: null, neutralSince: 0 };
+function joystickTick() {
+  const active = joy.enable || joy.axes.some((a) => a !== 0);
+  if (active) joy.neutralSince = 0;
+  else if (!joy.neutralSince) joy.neutralSince = performance.now();
+  if (!active && performance.now() - joy.neutralSince > 500) {
+    clearInterval(joy.timer);
+    joy.timer = null;
+    return;
+  }
+  if (conn) conn.send({ type: 'joystick', axes: joy.axes.slice(), enable: joy.enable });
+}
+function joystickChanged() {
+  if (!joy.timer) {
+    joy.neutralSince = 0;
+    joystickTick();
+    joy.timer = setInterval(joystickTick, 50);
+  }
+}
+for (let i = 0; i < 5; i++) {
+  const input = $(`joy${i}`);
+  input.addEventListener('input', () => { joy.axes[i] = Number(input.value); joystickChanged(); });
+  const release = () => { input.value = '0'; joy.axes[i] = 0; joystickChanged(); };
+  for (const ev of ['pointerup', 'pointercancel', 'touchend', 'lostpointercapture']) input.addEventListener(ev, release);
+}
+{
+  const b = $('enable');
+  const set = (on) => { joy.enable = on; b.classList.toggle('on', on); joystickChanged(); };
+  b.addEventListener('pointerdown', (e) => { e.preventDefault(); set(true); });
+  for (const ev of ['pointerup', 'pointercancel', 'pointerleave']) b.addEventListener(ev, () => { if (joy.enable) set(false); });
+}
+function renderJoystick(s) {
+  const words = s.mode === 'tip' ? AXIS_WORDS.tip : AXIS_WORDS.other;
+  words.forEach((w, i) => { $(`joyLabel${i}`).textContent = w; });
+  const driving = s.mode !== 'auto' && s.state === 'moving';
+  $('gate').textContent = driving && typeof s.gate === 'number' && s.gate < 0.95
+    ? `Assist holds back: ${Math.round(100 * s.gate)} % of the stick${s.gate_link ? ` (${s.gate_link})` : ''}` : '';
+}
 
 // --- simulation controls ---
 let obstacleCount = 0;
@@ -313,6 +360,7 @@ function render() {
   $('swayDot').setAttribute('cy', cy.toFixed(1));
   $('swayText').textContent = `${((sp * 180) / Math.PI).toFixed(1)}° / ${((sr * 180) / Math.PI).toFixed(1)}°`;
   for (const b of $('modes').children) b.classList.toggle('on', b.dataset.mode === s.mode);
+  renderJoystick(s);
   const w = app.welcome;
   if (w) {
     const holder = s.authority_holder;

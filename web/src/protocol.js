@@ -19,6 +19,7 @@ export const STOP_WORDS = {
   joint_limit: 'A joint reached its limit',
   emergency_stop: 'Emergency stop',
   service_shutdown: 'The service is shutting down',
+  enable_released: 'The enable button was released',
 };
 
 export const REFUSAL_WORDS = {
@@ -33,6 +34,7 @@ export const REFUSAL_WORDS = {
   unknown_object: 'No such object in the scene',
   object_exists: 'An object with this name exists',
   nothing_to_resume: 'Nothing to resume',
+  wrong_mode: 'Goals are for auto mode: switch to Auto goal first',
   shutting_down: 'The server is shutting down',
   bad_message: 'The server refused the message',
   timeout: 'No answer from the server',
@@ -219,7 +221,7 @@ export class Connection {
   // and the returned promise resolves with its ack (or a synthetic failed ack).
   send(obj, timeoutMs = 5000) {
     const msg = { ...obj };
-    const needsId = msg.type !== 'heartbeat' && msg.type !== 'hello';
+    const needsId = msg.type !== 'heartbeat' && msg.type !== 'hello' && msg.type !== 'joystick';
     if (needsId && !msg.id) msg.id = this.nextId(msg.type || 'cmd');
     if (!this.ws || this.ws.readyState !== WebSocket.OPEN) {
       return Promise.resolve({ type: 'ack', id: msg.id, ok: false, error: { code: 'not_connected', message: 'not connected' }, local: true });

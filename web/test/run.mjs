@@ -354,6 +354,32 @@ async function main() {
       return `${b.n} plot points, ${serverEvents.length} server events, buttons: ${buttons.join(' | ')}`;
     });
 
+    await test('assist mode: the on-screen joystick slews the crane; let go, it holds without joystick_lost', async () => {
+      await cab.tap('#modes button[data-mode="assist"]');
+      await waitFor(cab, () => craneassist.lastStatus.mode === 'assist', null, 3000, 'mode assist');
+      if (['stopped', 'stopping'].includes(await cab.evaluate(() => craneassist.state))) {
+        await cab.tap('#resume');
+        await waitFor(cab, () => !['stopped', 'stopping'].includes(craneassist.state), null, 5000, 'resumed');
+      }
+      const q0 = await cab.evaluate(() => craneassist.lastStatus.q[0]);
+      await cab.evaluate(() => { const i = document.getElementById('joy0'); i.value = '0.6'; i.dispatchEvent(new Event('input')); });
+      await waitFor(cab, () => craneassist.state === 'moving' && craneassist.joystick.sending, null, 3000, 'moving on the stick');
+      await sleep(2500);
+      const s = await cab.evaluate(() => ({ q: craneassist.lastStatus.q[0], qd: craneassist.lastStatus.qd[0], st: craneassist.state, mode: craneassist.lastStatus.mode, label: document.getElementById('joyLabel0').textContent }));
+      assert(s.st === 'moving' && s.mode === 'assist', `status ${JSON.stringify(s)}`);
+      assert(s.q - q0 > 0.1 && s.qd > 0.05, `the slew hardly moved: ${JSON.stringify({ q0, ...s })}`);
+      await cab.screenshot({ path: path.join(SHOTS, 'cab_joystick.png') });
+      await cab.evaluate(() => document.getElementById('joy0').dispatchEvent(new Event('pointerup')));
+      assert(await cab.evaluate(() => document.getElementById('joy0').value === '0' && craneassist.joystick.axes[0] === 0), 'the stick did not spring back');
+      await waitFor(cab, () => craneassist.state === 'idle', null, 8000, 'idle after letting go');
+      await sleep(1000);
+      const after = await cab.evaluate(() => ({ st: craneassist.state, stop: craneassist.stopReason, sending: craneassist.joystick.sending }));
+      assert(after.st === 'idle' && !after.stop && !after.sending, `after letting go: ${JSON.stringify(after)}`);
+      await cab.tap('#modes button[data-mode="auto"]');
+      await waitFor(cab, () => craneassist.lastStatus.mode === 'auto', null, 3000, 'mode auto');
+      return `slewed ${(s.q - q0).toFixed(2)} rad in 2.5 s at ${s.qd.toFixed(2)} rad/s on a 0.6 stick; idle after letting go`;
+    });
+
     await test('killing the server mid-move → lost connection shown within 1 s', async () => {
       await dash.close();
       await sendGoal(cab, 3.5, -3.0);
@@ -381,7 +407,7 @@ async function main() {
   if (heartbeat) log(`cab heartbeats: ${JSON.stringify(heartbeat)}`);
   const failed = results.filter((r) => !r.ok);
   log(`${results.length - failed.length}/${results.length} passed in ${((Date.now() - t0) / 1000).toFixed(1)} s; screenshots in ${path.relative(process.cwd(), SHOTS) || SHOTS}`);
-  return failed.length === 0 && results.length === 7 ? 0 : 1;
+  return failed.length === 0 && results.length === 8 ? 0 : 1;
 }
 
 main().then((code) => process.exit(code), (e) => { console.error(e); process.exit(1); });
