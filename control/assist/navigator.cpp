@@ -401,10 +401,12 @@ CycleOutput Navigator::joystickCycle(const CycleInput& in, const StateVectorD& x
     drive = false;
   }
   const ActuatedVectorD axes = shapedAxes(jc, in.op);
+  if (!drive) manual_filter_for_ = 0;
 
-  // manual: the operator's valve command through the gate, without a solve; the MPC takes
-  // over on release, and whenever the gate finds that even braking is not safe (a load
-  // swinging towards an obstacle), since only active motion can help then.
+  // manual: the operator's valve command through the gate, without a solve, while the gate
+  // lets all of it through; held back, the MPC filters the command; when even braking is
+  // not safe (a load swinging towards an obstacle) the MPC holds, since only active motion
+  // helps then; and on release the MPC holds and damps.
   bool intervene = false;      // the MPC holds (even braking is unsafe)
   bool manual_filter = false;  // the MPC follows the operator's command as a safety filter
   if (drive && mode_ == Mode::kManual) {

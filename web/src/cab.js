@@ -96,7 +96,7 @@ function onMessage(m) {
       render();
       break;
     case 'horizon': app.horizon = m; view.setHorizon(m); break;
-    case 'reference': app.reference = m; view.setReference(m); break;
+    case 'reference': app.reference = m; if (!app.lastStatus || app.lastStatus.mode === 'auto') view.setReference(m); break;
     case 'map': app.map = m; view.setVoxels(m); break;
     case 'event': events.add(m); break;
     case 'ack': break;
@@ -247,6 +247,11 @@ for (let i = 0; i < 5; i++) {
   for (const ev of ['pointerup', 'pointercancel', 'pointerleave']) b.addEventListener(ev, () => { if (joy.enable) set(false); });
 }
 function renderJoystick(s) {
+  // The global plan belongs to auto mode: hidden in the joystick modes, shown again in auto.
+  if (s.mode !== app.shownMode) {
+    app.shownMode = s.mode;
+    view.setReference(s.mode === 'auto' ? app.reference : null);
+  }
   const words = s.mode === 'tip' ? AXIS_WORDS.tip : AXIS_WORDS.other;
   words.forEach((w, i) => { $(`joyLabel${i}`).textContent = w; });
   const driving = s.mode !== 'auto' && s.state === 'moving';

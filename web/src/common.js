@@ -38,7 +38,10 @@ export function renderBanner(el, { connState, connReason, status, role }) {
     stateText = STATE_WORDS[s] || s;
     const sr = status && status.stop_reason;
     if (sr) reasonText = `${stopReasonText(sr)} (${sr.code})`;
-    else if (status && status.state === 'moving') reasonText = status.eta !== null && status.eta !== undefined ? `To the goal, about ${Math.max(0, status.eta).toFixed(0)} s left` : 'To the goal';
+    else if (status && status.state === 'moving' && status.mode && status.mode !== 'auto') {
+      const MODE = { manual: 'Manual', assist: 'Assist', tip: 'Tip control' };
+      reasonText = `${MODE[status.mode] || status.mode}: on the joystick${typeof status.gate === 'number' && status.gate < 0.95 ? `, assist holding back (${Math.round(100 * status.gate)} %)` : ''}`;
+    } else if (status && status.state === 'moving') reasonText = status.eta !== null && status.eta !== undefined ? `To the goal, about ${Math.max(0, status.eta).toFixed(0)} s left` : 'To the goal';
     else if (status && status.state === 'reached') reasonText = 'At the goal';
     else if (status && status.state === 'planning') reasonText = 'Planning a path';
     else reasonText = status ? `Mode ${status.mode}` : 'Waiting for status';

@@ -56,6 +56,7 @@ function writeConfig(dir, port) {
   c.web_root = DIST;
   for (const k of ['crane', 'mpc', 'navigator', 'perception']) if (c.backend[k]) c.backend[k] = abs(c.backend[k]);
   if (c.backend.sim && c.backend.sim.scene) c.backend.sim.scene = SCENE;
+  if (c.backend.crane_io && c.backend.crane_io.can_config) c.backend.crane_io.can_config = abs(c.backend.crane_io.can_config);
   // Browser, software WebGL and server share this machine's cores: where the server has
   // the setting, its network thread runs real-time too, so that a busy machine cannot
   // delay the heartbeats it stamps into an operator_link_lost stop.
