@@ -205,14 +205,16 @@ void ControlLoop::cycle(double scheduled) {
     const bool sticks_drive = navigator_.mode() != assist::Mode::kAuto && navigator_.state() == NavigatorState::kMoving;
     const bool enable_drives = navigator_.mode() == assist::Mode::kAuto && settings_.enable_required &&
                                (navigator_.state() == NavigatorState::kMoving || navigator_.state() == NavigatorState::kPlanning);
-    if (!op.present && (sticks_drive || enable_drives) && !joystick_lost_) {
-      const std::string why = js.stamp < 0 ? "(never received)" : js.valid ? "(no reading for " +
-          std::to_string(static_cast<int>(1e3 * (now - js.stamp))) + " ms)" : "(" + js.why + ")";
+    if (op.present) {
+      joystick_lost_ = false;
+    } else if ((sticks_drive || enable_drives) && !joystick_lost_) {
+      const std::string why = js.stamp < 0 ? "(never received)"
+                              : js.valid   ? "(no reading for " + std::to_string(static_cast<int>(1e3 * (now - js.stamp))) + " ms)"
+                                           : "(" + js.why + ")";
       navigator_.requestStop("joystick_lost", why);
+      joystick_lost_ = true;  // one stop per loss
       log::write(log::kWarning, "control", "joystick lost %s: stopping", why.c_str());
     }
-    joystick_lost_ = !op.present && (sticks_drive || enable_drives || joystick_lost_);
-    if (op.present) joystick_lost_ = false;
   }
 
   // Watchdogs.

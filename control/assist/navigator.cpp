@@ -200,7 +200,8 @@ CycleOutput Navigator::autoCycle(const CycleInput& in, const StateVectorD& x) {
   // The enable (dead-man) button: released, the goal's motion stops smoothly; held again,
   // it goes on from where the crane stands.
   if (enable_required_) {
-    if (!in.op.enable && (active || want_plan_)) {
+    const bool going = state_ == NavigatorState::kMoving || state_ == NavigatorState::kPlanning || want_plan_;
+    if (!in.op.enable && going) {
       beginStop("enable_released", "", x);
     } else if (in.op.enable && reason_ && reason_->code == "enable_released" && goal_ &&
                (state_ == NavigatorState::kStopping || state_ == NavigatorState::kStopped)) {
