@@ -62,8 +62,21 @@ TEST(PaperScenarios, ReplanBypassSingleReachesTheGoalPastTheNewTree) {
   EXPECT_GT(minClearance(r), 0.0);
 }
 
-TEST(PaperScenarios, NarrowGapIsPassedWithoutContact) {
-  const ScenarioResult r = run("narrow_gap");
+TEST(PaperScenarios, NarrowGapTouchesWithoutCollisionTermsAndIsReachedWithoutContactWithThem) {
+  // The goal lies in a slot between two known stacks, 0.22 m from each for the gripper,
+  // reached by a slew and a descent: tracking the plan, the gripper swinging behind the
+  // slew clips the near stack's inner edge on the way down; with the collision terms the
+  // MPC keeps it clear and still sets it down in the slot.
+  const ScenarioResult off = run("narrow_gap_collision_off");
+  EXPECT_TRUE(off.collided) << toJson(off).dump();
+  const ScenarioResult on = run("narrow_gap");
+  EXPECT_EQ(on.outcome, "reached") << toJson(on).dump();
+  EXPECT_FALSE(on.collided);
+  EXPECT_GT(minClearance(on), 0.0);
+}
+
+TEST(PaperScenarios, GapUnderTheArmIsPassedWithoutContact) {
+  const ScenarioResult r = run("gap_under_arm");
   EXPECT_EQ(r.outcome, "reached") << toJson(r).dump();
   EXPECT_GT(minClearance(r), 0.0);
 }
