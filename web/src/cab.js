@@ -210,11 +210,16 @@ $('claim').onclick = () => command({ type: 'claim' });
 
 // --- the simulated joystick ---
 // Five sticks and the enable button; while any is off neutral (and for 0.5 s after), the
-// page sends `joystick` at 20 Hz. A stick springs back to neutral when let go.
+// page streams `joystick` at 20 Hz. A stick springs back to neutral when let go. The
+// connection's Worker repeats the latest state for up to STICK_HOLD_MS after the page last
+// refreshed it (the page refreshes every 50 ms): a page stalled by drawing or a screenshot
+// keeps the stream steady; a page frozen for longer lets it lapse, and the server's
+// joystick watchdog (0.2 s) stops the crane.
 const AXIS_WORDS = {
   tip: ['Slew', 'Radial', 'Vertical', 'Rotator', '(unused)'],
   other: ['Slew', 'Boom', 'Arm', 'Telescope', 'Rotator'],
 };
+const STICK_HOLD_MS = 1000;
 const joy = { axes: [0, 0, 0, 0, 0], enable: false, timer: null, neutralSince: 0 };
 function joystickTick() {
   const active = joy.enable || joy.axes.some((a) => a !== 0);
@@ -223,9 +228,10 @@ function joystickTick() {
   if (!active && performance.now() - joy.neutralSince > 500) {
     clearInterval(joy.timer);
     joy.timer = null;
+    if (conn) conn.stream(null);
     return;
   }
-  if (conn) conn.send({ type: 'joystick', axes: joy.axes.slice(), enable: joy.enable });
+  if (conn) conn.stream({ type: 'joystick', axes: joy.axes.slice(), enable: joy.enable }, 50, STICK_HOLD_MS);
 }
 function joystickChanged() {
   if (!joy.timer) {

@@ -15,6 +15,8 @@ self.onmessage = (e) => {
     setInterval(() => { if (conn.heartbeatStats) self.postMessage({ ev: 'stats', heartbeat: { ...conn.heartbeatStats } }); }, 500);
   } else if (d.op === 'send' && conn) {
     conn.send(d.obj).then((ack) => self.postMessage({ ev: 'ack', req: d.req, ack }));
+  } else if (d.op === 'stream' && conn) {
+    conn.stream(d.obj, d.periodMs, d.holdMs);
   } else if (d.op === 'close' && conn) {
     conn.close();
   }

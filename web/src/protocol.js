@@ -237,6 +237,31 @@ export class Connection {
     });
   }
 
+  // A stream message (no id, no ack: the joystick) sent at once when it changes and
+  // repeated every periodMs for as long as the caller refreshes it, at most holdMs after
+  // its last refresh; null stops it. In the Worker this keeps the stream steady through
+  // short stalls of a page busy drawing, and still ends it when the page stays frozen.
+  stream(obj, periodMs = 50, holdMs = 1000) {
+    if (!obj) {
+      clearInterval(this.streamTimer);
+      this.streamTimer = null;
+      this.streamed = null;
+      return;
+    }
+    const changed = !this.streamed || JSON.stringify(this.streamed.obj) !== JSON.stringify(obj);
+    this.streamed = { obj, until: performance.now() + holdMs };
+    if (changed) this.send(obj);
+    if (!this.streamTimer) {
+      this.streamTimer = setInterval(() => {
+        if (!this.streamed || performance.now() > this.streamed.until) {
+          this.stream(null);
+          return;
+        }
+        this.send(this.streamed.obj);
+      }, periodMs);
+    }
+  }
+
   failPending(code) {
     for (const [id, p] of this.pending) {
       clearTimeout(p.timer);
@@ -247,6 +272,7 @@ export class Connection {
 
   close() {
     this.stopped = true;
+    this.stream(null);
     this.stopHeartbeat();
     clearInterval(this.watchdogTimer);
     if (this.ws) this.ws.close();
@@ -296,6 +322,8 @@ export class WorkerConnection {
       this.worker.postMessage({ op: 'send', req, obj });
     });
   }
+
+  stream(obj, periodMs = 50, holdMs = 1000) { this.worker.postMessage({ op: 'stream', obj, periodMs, holdMs }); }
 
   close() { this.worker.postMessage({ op: 'close' }); }
 }

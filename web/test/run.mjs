@@ -356,6 +356,10 @@ async function main() {
     });
 
     await test('assist mode: the on-screen joystick slews the crane; let go, it holds without joystick_lost', async () => {
+      // The screenshot mid-move stalls the page's main thread (SwiftShader; seen: over 0.25 s):
+      // the connection's Worker keeps the stick's stream going through it (cab.js); before
+      // it did, that stall alone stopped the crane with joystick_lost.
+      try {
       await cab.tap('#modes button[data-mode="assist"]');
       await waitFor(cab, () => craneassist.lastStatus.mode === 'assist', null, 3000, 'mode assist');
       if (['stopped', 'stopping'].includes(await cab.evaluate(() => craneassist.state))) {
@@ -369,16 +373,23 @@ async function main() {
       const s = await cab.evaluate(() => ({ q: craneassist.lastStatus.q[0], qd: craneassist.lastStatus.qd[0], st: craneassist.state, mode: craneassist.lastStatus.mode, label: document.getElementById('joyLabel0').textContent }));
       assert(s.st === 'moving' && s.mode === 'assist', `status ${JSON.stringify(s)}`);
       assert(s.q - q0 > 0.1 && s.qd > 0.05, `the slew hardly moved: ${JSON.stringify({ q0, ...s })}`);
+      await cab.evaluate(() => document.getElementById('joystick').scrollIntoView({ block: 'center' }));
       await cab.screenshot({ path: path.join(SHOTS, 'cab_joystick.png') });
+      await sleep(300);
+      assert(await cab.evaluate(() => craneassist.state === 'moving' && !craneassist.stopReason), 'the screenshot\'s stall stopped the crane');
       await cab.evaluate(() => document.getElementById('joy0').dispatchEvent(new Event('pointerup')));
       assert(await cab.evaluate(() => document.getElementById('joy0').value === '0' && craneassist.joystick.axes[0] === 0), 'the stick did not spring back');
       await waitFor(cab, () => craneassist.state === 'idle', null, 8000, 'idle after letting go');
       await sleep(1000);
       const after = await cab.evaluate(() => ({ st: craneassist.state, stop: craneassist.stopReason, sending: craneassist.joystick.sending }));
       assert(after.st === 'idle' && !after.stop && !after.sending, `after letting go: ${JSON.stringify(after)}`);
-      await cab.tap('#modes button[data-mode="auto"]');
-      await waitFor(cab, () => craneassist.lastStatus.mode === 'auto', null, 3000, 'mode auto');
       return `slewed ${(s.q - q0).toFixed(2)} rad in 2.5 s at ${s.qd.toFixed(2)} rad/s on a 0.6 stick; idle after letting go`;
+      } finally {
+        // Back to auto for the next test, also when this one failed.
+        await cab.evaluate(() => document.getElementById('joy0').dispatchEvent(new Event('pointerup'))).catch(() => {});
+        await cab.tap('#modes button[data-mode="auto"]').catch(() => {});
+        await waitFor(cab, () => craneassist.lastStatus.mode === 'auto', null, 3000, 'mode auto').catch(() => {});
+      }
     });
 
     await test('killing the server mid-move → lost connection shown within 1 s', async () => {
