@@ -5,6 +5,9 @@
 #include <cmath>
 #include <limits>
 
+#include <sys/resource.h>
+#include <time.h>
+
 #include <IpIpoptApplication.hpp>
 #include <IpTNLP.hpp>
 
@@ -34,6 +37,26 @@ namespace {
 
 double msBetween(Clock::time_point a, Clock::time_point b) {
   return std::chrono::duration<double, std::milli>(b - a).count();
+}
+
+// The calling thread's CPU time and involuntary context switches so far.
+struct ThreadUsage {
+  double cpu_ms = 0;
+  long preemptions = 0;
+};
+ThreadUsage threadUsage() {
+  ThreadUsage u;
+  timespec ts{};
+  if (clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts) == 0) u.cpu_ms = 1e3 * ts.tv_sec + 1e-6 * ts.tv_nsec;
+  rusage ru{};
+  if (getrusage(RUSAGE_THREAD, &ru) == 0) u.preemptions = ru.ru_nivcsw;
+  return u;
+}
+void finishTiming(MpcSolution& out, Clock::time_point started, const ThreadUsage& before) {
+  out.solve_ms = msBetween(started, Clock::now());
+  const ThreadUsage after = threadUsage();
+  out.cpu_ms = after.cpu_ms - before.cpu_ms;
+  out.preemptions = after.preemptions - before.preemptions;
 }
 
 // The primal-dual point Ipopt starts from and ends at.
@@ -422,6 +445,7 @@ const OcpEvaluator::Timing& MpcController::evaluationTiming() const { return imp
 
 MpcSolution MpcController::solve(const MpcInput& in) {
   const Clock::time_point started = Clock::now();
+  const ThreadUsage usage_before = threadUsage();
   Impl& s = *impl_;
   MpcSolution out;
   OcpData data;
@@ -482,7 +506,7 @@ MpcSolution MpcController::solve(const MpcInput& in) {
   if (!iterate) {
     out.status = SolveStatus::kFailed;
     s.have_previous = false;
-    out.solve_ms = msBetween(started, Clock::now());
+    finishTiming(out, started, usage_before);
     return out;
   }
   // The output is checked as the start was: a horizon that runs into contact on the field
@@ -505,7 +529,7 @@ MpcSolution MpcController::solve(const MpcInput& in) {
     out.status = SolveStatus::kFailed;
     s.have_previous = false;
   }
-  out.solve_ms = msBetween(started, Clock::now());
+  finishTiming(out, started, usage_before);
   return out;
 }
 

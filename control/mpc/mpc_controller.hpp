@@ -61,6 +61,10 @@ struct MpcSolution {
   std::array<double, crane::kLinks> min_clearance{};     // over the predicted horizon, on the field (+inf without one)
   int iterations = 0;
   double solve_ms = 0;   // wall time of the whole solve() call
+  // CPU time the calling thread got during solve(), and how often it was preempted
+  // (involuntary context switches): solve_ms - cpu_ms is time the thread waited to run.
+  double cpu_ms = 0;
+  long preemptions = 0;
   double cost = 0;
   bool start_repaired = false;  // the warm start crossed an obstacle and was replaced by a braking one
   bool braked = false;          // the solution's horizon ran into contact: its braking version was used

@@ -241,6 +241,8 @@ class NavigatedRun {
     const mpc::MpcSolution& sol = last_.status.mpc;
     if (last_.status.solved) {  // manual mode while the operator drives solves nothing
       solve_ms_.push_back(sol.solve_ms);
+      cpu_ms_.push_back(sol.cpu_ms);
+      preemptions_.push_back(sol.preemptions);
       iterations_ += sol.iterations;
       if (sol.status == mpc::SolveStatus::kBudget) ++budget_stops_;
       if (!sol.usable) ++failures_;
@@ -253,6 +255,8 @@ class NavigatedRun {
   bool havePlan() const { return have_plan_; }
   const JointVectorD& planGoal() const { return plan_goal_; }
   const std::vector<double>& solveTimes() const { return solve_ms_; }
+  const std::vector<double>& cpuTimes() const { return cpu_ms_; }
+  const std::vector<long>& preemptions() const { return preemptions_; }
   long iterations() const { return iterations_; }
   int budgetStops() const { return budget_stops_; }
   int failures() const { return failures_; }
@@ -271,7 +275,8 @@ class NavigatedRun {
   planning::PlanResult plan_;
   bool have_plan_ = false;
   JointVectorD plan_goal_ = JointVectorD::Zero();
-  std::vector<double> solve_ms_;
+  std::vector<double> solve_ms_, cpu_ms_;
+  std::vector<long> preemptions_;
   long iterations_ = 0;
   int budget_stops_ = 0, failures_ = 0, plans_ = 0;
 };
@@ -482,6 +487,8 @@ ScenarioResult runScenario(const Scenario& s, const RunOptions& options) {
     f.plans = nav_run->plans();
     f.replans = st.replans;
     f.solve_ms = nav_run->solveTimes();
+    f.cpu_ms = nav_run->cpuTimes();
+    f.preemptions = nav_run->preemptions();
     r.mpc = f;
   }
   if (goal_run && !r.collided) {

@@ -35,6 +35,8 @@ struct MpcFigures {
   double iterations_mean = 0;
   int cycles = 0, plans = 0, replans = 0;
   std::vector<double> solve_ms;  // every cycle's, for the benchmark
+  std::vector<double> cpu_ms;    // the same cycles' CPU time of the solving thread
+  std::vector<long> preemptions; // the same cycles' involuntary context switches
 };
 
 // The crane at one control period (true state, before that period's command acts).

@@ -82,7 +82,8 @@ Report benchMpc(const CraneModel& model, const std::string& config_dir, const st
     if (e.path().extension() == ".json") files.push_back(e.path().string());
   }
   std::sort(files.begin(), files.end());
-  std::vector<double> all;
+  std::vector<double> all, all_cpu;
+  std::vector<long> all_preemptions;
   int overruns = 0, budget_stops = 0, failures = 0, scenarios = 0;
   double iterations = 0;
   for (const std::string& file : files) {
@@ -95,6 +96,8 @@ Report benchMpc(const CraneModel& model, const std::string& config_dir, const st
     if (!r.mpc) continue;
     ++scenarios;
     all.insert(all.end(), r.mpc->solve_ms.begin(), r.mpc->solve_ms.end());
+    all_cpu.insert(all_cpu.end(), r.mpc->cpu_ms.begin(), r.mpc->cpu_ms.end());
+    all_preemptions.insert(all_preemptions.end(), r.mpc->preemptions.begin(), r.mpc->preemptions.end());
     overruns += r.mpc->budget_overruns;
     budget_stops += r.mpc->budget_stops;
     failures += r.mpc->failures;
@@ -107,6 +110,29 @@ Report benchMpc(const CraneModel& model, const std::string& config_dir, const st
   report.add("mpc_budget_overruns", overruns, "solves that ended past the budget");
   report.add("mpc_budget_stops", budget_stops, "solves the budget stopped early (iterate used)");
   report.add("mpc_failures", failures, "cycles without a usable iterate");
+  // Where the overshoots come from: the solving thread's own CPU time in those solves
+  // against their wall time (the rest is time the thread waited to run).
+  const double budget_ms = mpc::loadMpcConfig((fs::path(config_dir) / "mpc.json").string()).budget_ms;
+  std::vector<double> over_wall, over_cpu;
+  long over_preempted = 0;
+  for (std::size_t i = 0; i < all.size() && i < all_cpu.size(); ++i) {
+    if (all[i] <= budget_ms) continue;
+    over_wall.push_back(all[i]);
+    over_cpu.push_back(all_cpu[i]);
+    if (i < all_preemptions.size() && all_preemptions[i] > 0) ++over_preempted;
+  }
+  const int over_cpu_past_budget =
+      static_cast<int>(std::count_if(over_cpu.begin(), over_cpu.end(), [&](double ms) { return ms > budget_ms; }));
+  report.add("mpc_solve_cpu_ms_p50", perception::percentile(all_cpu, 0.5), "CPU time of the solving thread");
+  report.add("mpc_solve_cpu_ms_p99", perception::percentile(all_cpu, 0.99), "");
+  report.add("mpc_solve_cpu_ms_max", perception::percentile(all_cpu, 1.0), "");
+  report.add("mpc_overrun_cpu_ms_max", perception::percentile(over_cpu, 1.0),
+             "largest CPU time among the solves past the budget");
+  report.add("mpc_overrun_wall_ms_max", perception::percentile(over_wall, 1.0), "");
+  report.add("mpc_overruns_cpu_past_budget", over_cpu_past_budget,
+             "overruns whose own CPU time alone exceeded the budget");
+  report.add("mpc_overruns_preempted", static_cast<double>(over_preempted),
+             "overruns during which the solving thread was preempted at least once");
   report.add("mpc_iterations_mean", all.empty() ? 0.0 : iterations / static_cast<double>(all.size()), "Ipopt iterations per cycle");
   costGap(model, mpc::loadMpcConfig((fs::path(config_dir) / "mpc.json").string()), report);
   return report;
