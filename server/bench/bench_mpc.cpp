@@ -51,7 +51,12 @@ void costGap(const CraneModel& m, const mpc::MpcConfig& config, Report& report) 
   StateVectorD x = StateVectorD::Zero();
   x.head<kJoints>() = q0;
   double tau = 0;
-  std::vector<double> gaps, converged_ms;
+  // Cycle 0 starts cold: its iterations are slower and the budget stops it early; the
+  // next cycles recover from there. Reported apart from the steady cycles after them.
+  constexpr int kStartCycles = 3;
+  std::vector<double> gaps, start_gaps, converged_ms;
+  int worst_cycle = -1, worst_iterations = 0;
+  double worst_gap = -1, worst_cost = 0, worst_converged_cost = 0;
   for (int cycle = 0; cycle < 60; ++cycle) {
     in.x = x;
     in.tau = tau;
@@ -59,16 +64,33 @@ void costGap(const CraneModel& m, const mpc::MpcConfig& config, Report& report) 
     slow.resetWarmStart();
     const mpc::MpcSolution b = slow.solve(in);
     if (a.usable && b.usable && b.status == mpc::SolveStatus::kConverged) {
-      gaps.push_back((a.cost - b.cost) / std::max(std::abs(b.cost), 1e-9));
+      const double gap = (a.cost - b.cost) / std::max(std::abs(b.cost), 1e-9);
       converged_ms.push_back(b.solve_ms);
+      if (cycle < kStartCycles) {
+        start_gaps.push_back(gap);
+      } else {
+        gaps.push_back(gap);
+        if (gap > worst_gap) {
+          worst_gap = gap;
+          worst_cycle = cycle;
+          worst_cost = a.cost;
+          worst_converged_cost = b.cost;
+          worst_iterations = a.iterations;
+        }
+      }
     }
     if (!a.usable) break;
     x = discreteStep(m, x, a.u0, config.step);
     tau += config.step * a.progress_rate;
   }
   report.add("mpc_cost_gap_median", perception::percentile(gaps, 0.5),
-             "budgeted vs converged objective, relative, median over a stop in front of a wall");
-  report.add("mpc_cost_gap_max", perception::percentile(gaps, 1.0), "... worst cycle");
+             "budgeted vs converged objective, relative, median over a stop in front of a wall (cycles 3-59)");
+  char worst[160];
+  std::snprintf(worst, sizeof worst, "... worst of them (cycle %d: cost %.4g against %.4g converged, %d iterations)",
+                worst_cycle, worst_cost, worst_converged_cost, worst_iterations);
+  report.add("mpc_cost_gap_max", perception::percentile(gaps, 1.0), worst);
+  report.add("mpc_cost_gap_start_max", perception::percentile(start_gaps, 1.0),
+             "worst of cycles 0-2, from a cold start (cycles whose converged solve did not converge left out)");
   report.add("mpc_converged_solve_ms_p50", perception::percentile(converged_ms, 0.5),
              "a cold solve to tol 1e-6 without budget or iteration cap, for comparison");
 }

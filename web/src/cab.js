@@ -252,6 +252,15 @@ for (let i = 0; i < 5; i++) {
   b.addEventListener('pointerdown', (e) => { e.preventDefault(); set(true); });
   for (const ev of ['pointerup', 'pointercancel', 'pointerleave']) b.addEventListener(ev, () => { if (joy.enable) set(false); });
 }
+// A page that goes to the background (its timers throttled to 1 Hz, its sliders out of
+// reach) lets go of every stick and the enable button.
+document.addEventListener('visibilitychange', () => {
+  if (!document.hidden) return;
+  for (let i = 0; i < 5; i++) { $(`joy${i}`).value = '0'; joy.axes[i] = 0; }
+  joy.enable = false;
+  $('enable').classList.remove('on');
+  joystickChanged();
+});
 function renderJoystick(s) {
   // The global plan belongs to auto mode: hidden in the joystick modes, shown again in auto.
   if (s.mode !== app.shownMode) {
