@@ -246,9 +246,13 @@ Report benchServer(const std::string& config_file, const std::string& scene_file
     clients.push_back(std::make_shared<Client>(ioc, port, viewer_hello, subscribe_all, false));
     clients.back()->start();
   }
-  auto op = std::make_shared<Client>(ioc, port, operator_hello, R"({"type":"subscribe","id":"sub","streams":{"status":{"rate_hz":10}}})", true);
+  // The operator is its own machine (the cab's tablet): its own client thread, so that its
+  // acks are not read behind the 100 viewers' traffic in the benchmark's client.
+  net::io_context op_ioc(1);
+  auto op = std::make_shared<Client>(op_ioc, port, operator_hello, R"({"type":"subscribe","id":"sub","streams":{"status":{"rate_hz":10}}})", true);
   op->start();
   std::thread io([&] { ioc.run(); });
+  std::thread op_io([&] { op_ioc.run(); });
 
   std::fprintf(stderr, "  %d viewers subscribed to everything, one operator sending goals (%.0f s) ...\n", viewers,
                seconds);
@@ -264,10 +268,10 @@ Report benchServer(const std::string& config_file, const std::string& scene_file
     for (int tick = 0; !done.load(); ++tick) {
       if (tick % 16 == 0) {
         const bool a = (k % 2) == 0;
-        net::post(ioc, [op, k, a] { op->sendGoal("g" + std::to_string(k), a ? 4.0 : 5.5, a ? 2.5 : -1.0, 1.5); });
+        net::post(op_ioc, [op, k, a] { op->sendGoal("g" + std::to_string(k), a ? 4.0 : 5.5, a ? 2.5 : -1.0, 1.5); });
         ++k;
       } else {
-        net::post(ioc, [op, tick] { op->sendMode("m" + std::to_string(tick)); });
+        net::post(op_ioc, [op, tick] { op->sendMode("m" + std::to_string(tick)); });
       }
       std::this_thread::sleep_for(std::chrono::microseconds(125000 + 7919 * (tick % 5)));
     }
@@ -281,7 +285,9 @@ Report benchServer(const std::string& config_file, const std::string& scene_file
   op->close();
   std::this_thread::sleep_for(std::chrono::milliseconds(300));
   ioc.stop();
+  op_ioc.stop();
   io.join();
+  op_io.join();
   const server::NetworkStats net_stats = service.network();
   service.shutdown();
 
