@@ -1049,6 +1049,10 @@ struct NetworkServer::Impl {
         }
         return;
       }
+      // Small frames (acks, status) go out at once: without TCP_NODELAY, Nagle holds a
+      // frame behind an unacknowledged one until the peer's delayed ACK (40 ms on Linux).
+      beast::error_code nodelay_ec;
+      socket.set_option(tcp::no_delay(true), nodelay_ec);
       std::make_shared<HttpSession>(std::move(socket), hub, ctx.config.web_root)->run();
       accept();
     });

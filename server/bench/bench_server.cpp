@@ -63,6 +63,10 @@ class Client : public std::enable_shared_from_this<Client> {
     beast::get_lowest_layer(ws_).async_connect(tcp::endpoint(net::ip::make_address("127.0.0.1"), port_),
                                                [self = shared_from_this()](beast::error_code ec) {
                                                  if (ec) return self->fail("connect", ec);
+                                                 // As browsers do: no Nagle on a WebSocket.
+                                                 beast::error_code nodelay_ec;
+                                                 beast::get_lowest_layer(self->ws_).socket().set_option(
+                                                     tcp::no_delay(true), nodelay_ec);
                                                  self->ws_.async_handshake("127.0.0.1", "/ws",
                                                                            [self](beast::error_code ec2) {
                                                                              if (ec2) return self->fail("handshake", ec2);
