@@ -134,7 +134,8 @@ Report benchMpc(const CraneModel& model, const std::string& config_dir, const st
   report.add("mpc_failures", failures, "cycles without a usable iterate");
   // Where the overshoots come from: the solving thread's own CPU time in those solves
   // against their wall time (the rest is time the thread waited to run).
-  const double budget_ms = mpc::loadMpcConfig((fs::path(config_dir) / "mpc.json").string()).budget_ms;
+  const mpc::MpcConfig mpc_config = mpc::loadMpcConfig((fs::path(config_dir) / "mpc.json").string());
+  const double budget_ms = mpc_config.budget_ms;
   std::vector<double> over_wall, over_cpu;
   long over_preempted = 0;
   for (std::size_t i = 0; i < all.size() && i < all_cpu.size(); ++i) {
@@ -156,7 +157,7 @@ Report benchMpc(const CraneModel& model, const std::string& config_dir, const st
   report.add("mpc_overruns_preempted", static_cast<double>(over_preempted),
              "overruns during which the solving thread was preempted at least once");
   report.add("mpc_iterations_mean", all.empty() ? 0.0 : iterations / static_cast<double>(all.size()), "Ipopt iterations per cycle");
-  costGap(model, mpc::loadMpcConfig((fs::path(config_dir) / "mpc.json").string()), report);
+  costGap(model, mpc_config, report);
   return report;
 }
 
