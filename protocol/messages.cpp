@@ -71,21 +71,28 @@ struct ParseFindings {
   bool too_deep = false;
 };
 
+// Parses with two checks on the way. Anything nested deeper than kMaxNesting is
+// discarded as it is read (nlohmann's callback: a discarded subtree is lexed but never
+// built), so a frame of deep brackets costs a linear scan, not a tree of its size.
 json parseJson(std::string_view text, ParseFindings& findings) {
-  std::vector<std::set<std::string, std::less<>>> open_objects;  // keys seen, per open object
+  std::vector<std::set<std::string, std::less<>>> open_objects;  // keys seen, per kept open object
   const json::parser_callback_t watch = [&](int depth, json::parse_event_t event, json& parsed) {
+    const bool deep = static_cast<std::size_t>(depth) >= kMaxNesting;
     switch (event) {
       case json::parse_event_t::object_start:
-        open_objects.emplace_back();
-        [[fallthrough]];
       case json::parse_event_t::array_start:
-        if (static_cast<std::size_t>(depth) >= kMaxNesting) findings.too_deep = true;
+        if (deep) {
+          findings.too_deep = true;
+          return false;  // its end is then never reported
+        }
+        if (event == json::parse_event_t::object_start) open_objects.emplace_back();
         break;
       case json::parse_event_t::object_end:
         open_objects.pop_back();
         break;
       case json::parse_event_t::key:
-        if (!open_objects.empty() && !open_objects.back().insert(parsed.get<std::string>()).second &&
+        // A key's depth counts its own object: keys of a discarded object lie deeper still.
+        if (static_cast<std::size_t>(depth) <= kMaxNesting && !open_objects.empty() && !open_objects.back().insert(parsed.get<std::string>()).second &&
             !findings.duplicate_key)
           findings.duplicate_key = parsed.get<std::string>();
         break;
