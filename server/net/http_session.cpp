@@ -1,0 +1,216 @@
+#include "server/net/http_session.hpp"
+
+#include <algorithm>
+#include <chrono>
+
+#include <boost/beast/core/bind_handler.hpp>
+#include <boost/beast/http.hpp>
+#include <boost/beast/websocket/rfc6455.hpp>
+
+#include "server/clock.hpp"
+#include "server/log.hpp"
+#include "server/net/hub.hpp"
+#include "server/net/ws_session.hpp"
+
+namespace craneassist::server::net {
+
+namespace beast = boost::beast;
+namespace http = beast::http;
+namespace websocket = beast::websocket;
+using tcp = boost::asio::ip::tcp;
+
+namespace {
+constexpr const char* kServerName = "craneassist";
+
+template <class Response>
+void secureHeaders(Response& res) {
+  res.set(http::field::server, kServerName);
+  res.set("X-Content-Type-Options", "nosniff");
+  res.set("X-Frame-Options", "DENY");            // the cab is never framed by another page
+  res.set("Referrer-Policy", "no-referrer");     // page URLs carry ?token=
+}
+}  // namespace
+
+HttpSession::HttpSession(tcp::socket&& socket, const HttpShared& shared, std::string address, std::string peer)
+    : stream_(std::move(socket)), delay_(stream_.get_executor()), shared_(shared), address_(std::move(address)),
+      peer_(std::move(peer)) {}
+
+void HttpSession::start() {
+  std::weak_ptr<HttpSession> weak = weak_from_this();
+  ticket_ = shared_.hub.admission().admitHttp(address_, [weak] {
+    // Evicted to make room (the oldest HTTP connection at the cap): closed now.
+    if (auto self = weak.lock()) {
+      self->ticket_ = 0;
+      beast::error_code ec;
+      self->stream_.socket().close(ec);
+    }
+  });
+  if (ticket_ == 0) {
+    log::write(log::kDebug, "network", "%s: connection refused (the address holds its share)", peer_.c_str());
+    beast::error_code ec;
+    stream_.socket().close(ec);
+    return;
+  }
+  ++shared_.hub.stats().accepted;
+  doRead();
+}
+
+void HttpSession::end() {
+  if (ticket_ != 0) shared_.hub.admission().leave(ticket_);
+  ticket_ = 0;
+  beast::error_code ec;
+  stream_.socket().shutdown(tcp::socket::shutdown_both, ec);
+  stream_.socket().close(ec);
+}
+
+void HttpSession::doRead() {
+  parser_.emplace();
+  parser_->header_limit(8 * 1024);
+  parser_->body_limit(1024);
+  stream_.expires_after(std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+      std::chrono::duration<double>(shared_.hub.config().http_request_timeout_s)));
+  http::async_read(stream_, buffer_, *parser_, beast::bind_front_handler(&HttpSession::onRead, shared_from_this()));
+}
+
+void HttpSession::onRead(beast::error_code ec, std::size_t) {
+  if (ec || ticket_ == 0) {
+    end();
+    return;
+  }
+  Request& req = parser_->get();
+  if (websocket::is_upgrade(req)) {
+    upgrade(parser_->release());
+    return;
+  }
+  serve(req);
+}
+
+void HttpSession::upgrade(Request req) {
+  const std::string target(req.target());
+  if (target != "/ws" && target.rfind("/ws?", 0) != 0) {
+    respondText(req, 404, "Not found\n");
+    return;
+  }
+  if (const auto origin = req.find(http::field::origin); origin != req.end()) {
+    const std::string o(origin->value());
+    const auto& allowed = shared_.allowed_origins;
+    if (std::find(allowed.begin(), allowed.end(), o) == allowed.end()) {
+      log::write(log::kWarning, "network", "%s: WebSocket from origin '%.80s' refused (not an allowed origin)",
+                 peer_.c_str(), o.c_str());
+      ++shared_.hub.stats().refused;
+      respondText(req, 403, "Origin not allowed\n");
+      return;
+    }
+  }
+  Hub& hub = shared_.hub;
+  Admission::Ticket ticket = ticket_;
+  // The eviction callback names the session, which exists only once the slot is granted.
+  auto evictable = std::make_shared<std::weak_ptr<WsSession>>();
+  const Refusal r = hub.admission().upgrade(ticket, [evictable] {
+    // Evicted: the oldest connection that has not said hello, closed to make room.
+    if (auto s = evictable->lock()) {
+      s->ticket = 0;
+      s->abort();
+    }
+  });
+  if (r != Refusal::kNone) {
+    respondText(req, 503, "Too many connections from this address are waiting to say hello\n");
+    return;
+  }
+  ticket_ = 0;  // the WebSocket session owns the slot now
+  auto session = std::make_shared<WsSession>(stream_.release_socket(), hub, hub.nextId(), address_, peer_, ticket);
+  *evictable = session;
+  session->run(std::move(req));
+}
+
+template <class Response>
+void HttpSession::send(std::shared_ptr<Response> res) {
+  http::async_write(stream_, *res, [self = shared_from_this(), res](beast::error_code ec, std::size_t) {
+    if (ec || !res->keep_alive() || self->ticket_ == 0) {
+      self->end();
+      return;
+    }
+    self->doRead();
+  });
+}
+
+void HttpSession::respondText(const Request& req, unsigned status, const std::string& body, const std::string& type) {
+  auto res = std::make_shared<http::response<http::string_body>>(static_cast<http::status>(status), req.version());
+  secureHeaders(*res);
+  res->set(http::field::content_type, type);
+  res->set(http::field::cache_control, "no-store");
+  res->keep_alive(req.keep_alive() && status == 200);
+  if (req.method() != http::verb::head) res->body() = body;
+  res->prepare_payload();
+  send(std::move(res));
+}
+
+void HttpSession::health(const Request& req) {
+  Hub& hub = shared_.hub;
+  const auto auth = req.find(http::field::authorization);
+  if (auth == req.end()) {
+    respondText(req, 200, hub.health(false) + "\n", "application/json");
+    return;
+  }
+  const std::string value(auth->value());
+  constexpr std::string_view kBearer = "Bearer ";
+  if (value.rfind(kBearer, 0) == 0 && hub.tokenValid(value.substr(kBearer.size()))) {
+    respondText(req, 200, hub.health(true) + "\n", "application/json");
+    return;
+  }
+  // A wrong token costs what a wrong hello costs: the answer waits.
+  const HelloFailure f = hub.admission().helloFailed(address_, serviceTime());
+  if (f.log) log::write(log::kWarning, "network", "%s: /health with a wrong token", peer_.c_str());
+  auto req_copy = std::make_shared<Request>(req);
+  delay_.expires_after(std::chrono::duration_cast<std::chrono::steady_clock::duration>(std::chrono::duration<double>(f.delay_s)));
+  delay_.async_wait([self = shared_from_this(), req_copy](beast::error_code ec) {
+    if (ec || self->ticket_ == 0) {
+      self->end();
+      return;
+    }
+    self->respondText(*req_copy, 401, "The token opens nothing here.\n");
+  });
+}
+
+void HttpSession::serve(const Request& req) {
+  if (req.method() != http::verb::get && req.method() != http::verb::head) {
+    respondText(req, 405, "GET or HEAD only\n");
+    return;
+  }
+  std::string_view target(req.target().data(), req.target().size());
+  if (target == "/health" || target.rfind("/health?", 0) == 0) {
+    health(req);
+    return;
+  }
+  const std::optional<StaticFile> file = shared_.files.resolve(target);
+  if (!file) {
+    respondText(req, 404, "Not found\n");
+    return;
+  }
+  http::file_body::value_type body;
+  beast::error_code ec;
+  body.open(file->file.c_str(), beast::file_mode::scan, ec);
+  if (ec) {
+    respondText(req, 404, "Not found\n");
+    return;
+  }
+  const auto size = body.size();
+  if (req.method() == http::verb::head) {
+    auto res = std::make_shared<http::response<http::empty_body>>(http::status::ok, req.version());
+    secureHeaders(*res);
+    res->set(http::field::content_type, file->mime);
+    res->content_length(size);
+    res->keep_alive(req.keep_alive());
+    send(std::move(res));
+    return;
+  }
+  auto res = std::make_shared<http::response<http::file_body>>(std::piecewise_construct, std::make_tuple(std::move(body)),
+                                                               std::make_tuple(http::status::ok, req.version()));
+  secureHeaders(*res);
+  res->set(http::field::content_type, file->mime);
+  res->content_length(size);
+  res->keep_alive(req.keep_alive());
+  send(std::move(res));
+}
+
+}  // namespace craneassist::server::net

@@ -1,0 +1,713 @@
+#include "server/net/hub.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+
+#include <nlohmann/json.hpp>
+
+#include "control/crane/inverse_kinematics.hpp"
+#include "server/clock.hpp"
+#include "server/log.hpp"
+#include "server/perception_worker.hpp"
+#include "server/sim_backend.hpp"
+
+namespace craneassist::server::net {
+
+namespace {
+
+using CloseCode = WsSession::CloseCode;
+
+// Compares every byte of the longer string whatever the contents, so the time taken does
+// not tell how much of a token was right.
+bool constantTimeEqual(std::string_view a, std::string_view b) {
+  const std::size_t n = std::max(a.size(), b.size());
+  unsigned char diff = a.size() == b.size() ? 0 : 1;
+  for (std::size_t i = 0; i < n; ++i) {
+    const unsigned char x = i < a.size() ? static_cast<unsigned char>(a[i]) : 0;
+    const unsigned char y = i < b.size() ? static_cast<unsigned char>(b[i]) : 0;
+    diff |= static_cast<unsigned char>(x ^ y);
+  }
+  return diff == 0;
+}
+
+bool tokenMatches(const std::vector<std::string>& tokens, const std::string& token) {
+  bool any = false;
+  for (const std::string& t : tokens) any = constantTimeEqual(t, token) || any;  // no early exit
+  return any;
+}
+
+bool due(const StreamState& st, double now, double tolerance) {
+  return st.rate_hz > 0 && now - st.last_sent >= 1.0 / st.rate_hz - tolerance;
+}
+
+Text errorText(const std::string& code, const std::string& message) {
+  return makeText(protocol::errorJson({code, message}));
+}
+
+constexpr double kTick_s = 0.1;          // lease checks, pings, coalesced events
+constexpr double kPendingGrace_s = 0.25;  // a connection refused before its hello: its answer, then closed
+
+}  // namespace
+
+Hub::Hub(const NetworkContext& ctx, boost::asio::io_context& ioc)
+    : ctx_(ctx),
+      config_(ctx.config),
+      welcome_(ctx.welcome),
+      admission_(AdmissionLimits{
+          .max_http_connections = ctx.config.max_http_connections,
+          .max_http_per_address = ctx.config.max_http_per_address,
+          .max_connections_per_address = ctx.config.max_connections_per_address,
+          .max_pending_hello = ctx.config.max_pending_hello,
+          .max_pending_per_address = ctx.config.max_pending_per_address,
+          .max_sessions = ctx.config.max_sessions,
+          .operator_reserved = ctx.config.operator_reserved_sessions,
+          .hello_backoff_s = ctx.config.hello_backoff_s,
+          .hello_backoff_max_s = ctx.config.hello_backoff_max_s,
+          .hello_failures_forget_s = ctx.config.hello_failures_forget_s,
+      }),
+      tick_timer_(ioc),
+      client_events_(ctx.config.client_events_per_s, ctx.config.client_event_burst) {}
+
+NetworkStats Hub::statsNow() const {
+  NetworkStats s = stats_;
+  const AdmissionCounts c = admission_.counts();
+  s.sessions = sessions_.size();
+  s.http_connections = c.http;
+  s.pending_hello = c.pending;
+  s.viewers = c.viewers;
+  s.operators = c.operators;
+  s.refused += c.refused;
+  s.evicted = c.evicted;
+  s.hello_failures = c.hello_failures;
+  return s;
+}
+
+std::vector<std::shared_ptr<WsSession>> Hub::live() const {
+  // Copied: sending may close a session, and closing erases it from sessions_.
+  std::vector<std::shared_ptr<WsSession>> out;
+  out.reserve(sessions_.size());
+  for (const auto& [id, weak] : sessions_) {
+    if (auto s = weak.lock()) out.push_back(std::move(s));
+  }
+  return out;
+}
+
+bool Hub::tokenValid(const std::string& token) const {
+  return tokenMatches(config_.operator_tokens, token) || tokenMatches(config_.viewer_tokens, token);
+}
+
+// ---- sessions --------------------------------------------------------------------------
+
+void Hub::closed(WsSession& s) {
+  admission_.leave(s.ticket);
+  sessions_.erase(s.id);
+  if (holder_ == s.id) releaseAuthority("the operator's connection closed");
+  if (s.is_authenticated) {
+    if (s.role == protocol::Role::kOperator) {
+      clientEvent("connection", "operator " + s.name + " disconnected.", "", s.name);
+    }
+    updateMapWanted();
+    log::write(log::kInfo, "network", "%s (%s) closed", s.name.c_str(), s.peer.c_str());
+  }
+}
+
+void Hub::helloTimedOut(WsSession& s) {
+  char text[96];
+  std::snprintf(text, sizeof text, "No hello within %.1f s of connecting.", config_.hello_timeout_s);
+  s.sendQueued(errorText("hello_timeout", text), true);
+  ++stats_.refused;
+  s.closeAfterFlush(CloseCode::policy_error, "hello_timeout", kPendingGrace_s);
+}
+
+std::string Hub::holderName() const { return holder_ == 0 ? std::string() : holder_label_; }
+
+bool Hub::takeAuthority(WsSession& s) {
+  if (s.stalled) return false;
+  holder_ = s.id;
+  holder_label_ = s.client.empty() ? s.name + " (" + s.peer + ")" : s.name + " '" + s.client + "' (" + s.peer + ")";
+  holder_heartbeat_ = serviceTime();
+  s.resetPongClock(holder_heartbeat_);
+  last_ping_ = -1e9;
+  ctx_.control.heartbeat(holder_heartbeat_);
+  clientEvent("authority", "Command authority: " + holder_label_ + ".", "", s.name);
+  return true;
+}
+
+void Hub::releaseAuthority(const std::string& why) {
+  if (holder_ == 0) return;
+  const std::string who = holder_label_;
+  holder_ = 0;
+  holder_label_.clear();
+  clientEvent("authority", "Command authority released by " + who + ": " + why + ".", "", "");
+}
+
+void Hub::armTick() {
+  tick_timer_.expires_after(std::chrono::milliseconds(static_cast<int>(kTick_s * 1000)));
+  tick_timer_.async_wait([this](boost::system::error_code ec) {
+    if (ec) return;
+    tick();
+    armTick();
+  });
+}
+
+void Hub::tick() {
+  const double now = serviceTime();
+  if (holder_ != 0) {
+    const auto it = sessions_.find(holder_);
+    const std::shared_ptr<WsSession> h = it == sessions_.end() ? nullptr : it->second.lock();
+    if (!h) {
+      releaseAuthority("its connection is gone");
+    } else if (now - holder_heartbeat_ > config_.authority_lease_s) {
+      log::write(log::kWarning, "network", "authority lease of %s expired (no heartbeat for %.1f s)",
+                 holder_label_.c_str(), now - holder_heartbeat_);
+      releaseAuthority("no heartbeat");
+    } else if (now - h->lastPong() > config_.authority_lease_s) {
+      // Heartbeats arrive, but what the service sends is not read: the cab shows an old
+      // picture. The crane stops; the connection may hold authority again once it reads.
+      log::write(log::kWarning, "network", "%s does not read (no pong for %.1f s): authority released, crane stopped",
+                 holder_label_.c_str(), now - h->lastPong());
+      h->stalled = true;
+      ctx_.control.submit(StopCommand{"operator_link_lost", h->name});
+      releaseAuthority("it does not read what the service sends (no answer to pings)");
+    } else if (now - last_ping_ >= config_.holder_ping_s) {
+      last_ping_ = now;
+      h->ping();
+    }
+  }
+  for (const auto& s : live()) {
+    // A client that does not read: its write waits for ever (status and previews are
+    // latest-only, so its queue need not grow). The holder is judged by its pings instead.
+    if (holder_ != s->id && s->writeStalledFor(now) > config_.write_stall_s) {
+      log::write(log::kWarning, "network", "%s (%s): nothing read for %.1f s: the client is not reading, closed",
+                 s->name.c_str(), s->peer.c_str(), s->writeStalledFor(now));
+      ++stats_.closed_slow;
+      s->abort();
+      continue;
+    }
+    // Sessions that lost authority for not reading are pinged too, so they can recover.
+    if (s->stalled && now - s->lastPong() >= config_.holder_ping_s) s->ping();
+  }
+  flushStopEvents();
+  if (events_suppressed_ > 0 && now - last_summary_ >= 1.0) {
+    last_summary_ = now;
+    protocol::Event e;
+    e.time = now;
+    e.kind = "summary";
+    e.text = std::to_string(events_suppressed_) + " further events caused by clients were not shown (too many at once).";
+    stats_.client_events_coalesced += events_suppressed_;
+    events_suppressed_ = 0;
+    broadcast(makeText(protocol::eventJson(e)));
+  }
+}
+
+bool Hub::message(WsSession& s, const std::string& text, bool binary) {
+  ++stats_.frames_in;
+  if (s.refusing) return false;
+  if (binary) {
+    s.sendQueued(errorText("bad_message", "Binary frames are not accepted from clients."));
+    if (!s.is_authenticated) {
+      ++stats_.refused;
+      s.closeAfterFlush(CloseCode::policy_error, "hello_required");
+    }
+    return false;
+  }
+  protocol::ParseResult parsed = protocol::parseClientMessage(text);
+  if (auto* err = std::get_if<protocol::ParseError>(&parsed)) {
+    if (!s.is_authenticated) {
+      s.sendQueued(errorText("hello_required", "The first message must be a valid hello (" + err->message + ")."), true);
+      ++stats_.refused;
+      s.closeAfterFlush(CloseCode::policy_error, "hello_required", kPendingGrace_s);
+      return false;
+    }
+    if (err->id) {
+      s.sendQueued(makeText(protocol::ackJson(*err->id, protocol::ErrorInfo{err->code, err->message})));
+    } else {
+      s.sendQueued(errorText(err->code, err->message));
+    }
+    return false;
+  }
+  const protocol::ClientMessage& m = std::get<protocol::ClientMessage>(parsed);
+  if (const auto* h = std::get_if<protocol::Hello>(&m)) {
+    hello(s, *h);
+    return false;
+  }
+  if (!s.is_authenticated) {
+    s.sendQueued(errorText("hello_required", "The first message must be a hello."), true);
+    ++stats_.refused;
+    s.closeAfterFlush(CloseCode::policy_error, "hello_required", kPendingGrace_s);
+    return false;
+  }
+  if (std::holds_alternative<protocol::Heartbeat>(m)) {
+    if (s.role == protocol::Role::kOperator && holder_ == s.id) {
+      holder_heartbeat_ = serviceTime();
+      ctx_.control.heartbeat(holder_heartbeat_);
+    }
+    return false;
+  }
+  if (const auto* js = std::get_if<protocol::Joystick>(&m)) {
+    joystick(s, *js);
+    return false;
+  }
+  return command(s, m);
+}
+
+void Hub::joystick(WsSession& s, const protocol::Joystick& js) {
+  // A stream, not a command (no id, no ack): refusals are error frames, the connection stays.
+  if (s.role == protocol::Role::kViewer) {
+    s.sendQueued(errorText("forbidden", "A viewer may not send joystick input."));
+    return;
+  }
+  if (holder_ != s.id) {
+    if (holder_ != 0) {
+      s.sendQueued(errorText("authority_held", "Command authority is held by " + holder_label_ + "."));
+      return;
+    }
+    if (!takeAuthority(s)) {
+      s.sendQueued(errorText("not_reading", "This connection does not read what the service sends, so it may not drive."));
+      return;
+    }
+  }
+  if (!ctx_.sim) {
+    s.sendQueued(errorText("not_simulated",
+                           "The real crane's joysticks are on CAN; joystick messages drive the simulated crane only."));
+    return;
+  }
+  crane::ActuatedVectorD axes;
+  for (int j = 0; j < crane::kActuated; ++j) axes[j] = js.axes[j];
+  ctx_.sim->setJoystick(axes, js.enable);
+}
+
+void Hub::hello(WsSession& s, const protocol::Hello& h) {
+  if (s.is_authenticated) {
+    s.sendQueued(errorText("bad_message", "hello was already received on this connection."));
+    return;
+  }
+  if (h.protocol && *h.protocol != protocol::kVersion) {
+    s.sendQueued(errorText("unsupported_protocol", "This server speaks protocol " + std::to_string(protocol::kVersion) +
+                                                       ", not " + std::to_string(*h.protocol) + "."),
+                 true);
+    ++stats_.refused;
+    s.closeAfterFlush(CloseCode::policy_error, "unsupported_protocol", kPendingGrace_s);
+    return;
+  }
+  const bool op = h.role == protocol::Role::kOperator;
+  if (!tokenMatches(op ? config_.operator_tokens : config_.viewer_tokens, h.token)) {
+    const HelloFailure f = admission_.helloFailed(s.address, serviceTime());
+    if (f.log) {
+      if (f.suppressed > 0) {
+        log::write(log::kWarning, "network", "%s: wrong token for role %s: refused (%llu more since the last line)",
+                   s.peer.c_str(), protocol::toString(h.role), static_cast<unsigned long long>(f.suppressed));
+      } else {
+        log::write(log::kWarning, "network", "%s: wrong token for role %s: refused", s.peer.c_str(),
+                   protocol::toString(h.role));
+      }
+    }
+    // The answer waits (doubling per failure from this address) in the connection's
+    // pending slot, so guessing is slow; the right token is never delayed.
+    s.refuseAfter(f.delay_s, errorText("bad_token", "The token does not open that role."), CloseCode::policy_error,
+                  "bad_token");
+    return;
+  }
+  if (shutting_down_) {
+    s.sendQueued(errorText("shutting_down", "The service is shutting down."), true);
+    s.closeAfterFlush(CloseCode::going_away, "shutting_down");
+    return;
+  }
+  if (admission_.authenticate(s.ticket, op) != Refusal::kNone) {
+    s.sendQueued(errorText("server_full", op ? "Every session slot is taken." :
+                                               "Every viewer slot is taken (the rest are kept for operators)."),
+                 true);
+    s.closeAfterFlush(CloseCode::try_again_later, "server_full");
+    return;
+  }
+  if (op) {
+    s.authenticated(h.role, config_.message_bytes, config_.frames_per_s, config_.frame_burst);
+  } else {
+    s.authenticated(h.role, config_.viewer_message_bytes, config_.viewer_frames_per_s, config_.viewer_frame_burst);
+  }
+  s.client = h.client;
+  s.streams["status"].rate_hz = config_.status_hz;
+  log::write(log::kInfo, "network", "%s (%s): %s%s%s", s.name.c_str(), s.peer.c_str(), protocol::toString(h.role),
+             h.client.empty() ? "" : " ", h.client.c_str());
+  if (op && holder_ == 0) takeAuthority(s);
+  protocol::Welcome w = welcome_;
+  w.session = s.name;
+  w.role = h.role;
+  w.authority = holder_ == s.id;
+  w.authority_holder = holderName();
+  s.sendQueued(makeText(protocol::welcomeJson(w)), true);
+  if (op) clientEvent("connection", "operator " + s.name + " connected from " + s.peer + ".", "", s.name);
+}
+
+void Hub::subscribe(WsSession& s, const protocol::Subscribe& sub) {
+  for (const protocol::StreamRequest& r : sub.streams) {
+    if (r.rate_hz > config_.max_stream_hz) {
+      refuse(s, sub.id, "bad_message",
+             "streams." + r.name + ".rate_hz: at most " + std::to_string(static_cast<int>(config_.max_stream_hz)) +
+                 " Hz on this server");
+      return;
+    }
+  }
+  for (const protocol::StreamRequest& r : sub.streams) {
+    StreamState& st = s.streams[r.name];
+    st.rate_hz = r.rate_hz;
+    if (r.z) st.z = *r.z;
+    if (r.radius) st.radius = *r.radius;
+    st.last_sent = -1e9;
+    if (r.name == "reference") s.sent_plan = 0;  // the current plan is sent again
+    if (r.name == "map") s.sent_map.reset();
+  }
+  updateMapWanted();
+  ack(s, sub.id);
+}
+
+void Hub::updateMapWanted() {
+  double radius = 0;
+  for (const auto& s : live()) {
+    const auto it = s->streams.find("map");
+    if (s->is_authenticated && it != s->streams.end() && it->second.rate_hz > 0) radius = std::max(radius, it->second.radius);
+  }
+  ctx_.perception.wantMap(radius);
+}
+
+void Hub::ack(WsSession& s, const std::string& id, bool exempt) { s.sendQueued(makeText(protocol::ackJson(id)), exempt); }
+
+void Hub::refuse(WsSession& s, const std::string& id, const std::string& code, const std::string& message) {
+  // To its sender only: a refusal is nobody else's business, and broadcasting it would let
+  // one client's traffic fill every other client's queue.
+  s.sendQueued(makeText(protocol::ackJson(id, protocol::ErrorInfo{code, message})));
+}
+
+bool Hub::command(WsSession& s, const protocol::ClientMessage& m) {
+  const std::string id = protocol::commandId(m);
+  const std::string type = protocol::typeName(m);
+  const double now = serviceTime();
+  // STOP from any operator, with or without authority, is exempt from every limit and
+  // acted on even while the service shuts down: stopping is always safe.
+  if (std::holds_alternative<protocol::Stop>(m) && s.role == protocol::Role::kOperator) {
+    ctx_.control.submit(StopCommand{"operator_stop", s.name});
+    ack(s, id, true);
+    ++stops_pending_[s.name];
+    return true;
+  }
+  // The rate limit comes first, whatever the role: a refusal costs the sender its budget.
+  if (!s.commands.take(now)) {
+    refuse(s, id, "rate_limited",
+           "Too many commands; at most " + std::to_string(static_cast<int>(config_.commands_per_s)) + " a second.");
+    return false;
+  }
+  if (const auto* sub = std::get_if<protocol::Subscribe>(&m)) {
+    subscribe(s, *sub);
+    return false;
+  }
+  if (s.role == protocol::Role::kViewer) {
+    refuse(s, id, "forbidden", "A viewer may not send " + type + " commands; this connection is read-only.");
+    return false;
+  }
+  if (shutting_down_) {
+    refuse(s, id, "shutting_down", "The service is shutting down; the crane is being stopped.");
+    return false;
+  }
+  if (std::holds_alternative<protocol::Release>(m)) {
+    if (holder_ != s.id) {
+      refuse(s, id, "no_authority", "This connection does not hold command authority.");
+      return false;
+    }
+    releaseAuthority("released on request");
+    ack(s, id);
+    return false;
+  }
+  // Everything else needs command authority, taken here when nobody holds it.
+  if (holder_ != s.id) {
+    if (holder_ != 0) {
+      refuse(s, id, "authority_held", "Command authority is held by " + holder_label_ + ".");
+      return false;
+    }
+    if (!takeAuthority(s)) {
+      refuse(s, id, "not_reading",
+             "This connection does not read what the service sends (no answer to pings), so it may not command.");
+      return false;
+    }
+  }
+  if (std::holds_alternative<protocol::Claim>(m)) {
+    ack(s, id);
+    return false;
+  }
+  if (const auto* g = std::get_if<protocol::Goal>(&m)) {
+    const crane::GripperPose pose{g->pose.x, g->pose.y, g->pose.z, g->pose.yaw};
+    crane::JointVectorD seed = crane::JointVectorD::Zero();
+    if (latest_) {
+      for (int i = 0; i < crane::kJoints; ++i) seed[i] = latest_->status.q[i];
+    }
+    crane::IkOptions ik;
+    ik.ground_z = ctx_.ground_z;
+    const crane::IkResult r = crane::solveInverseKinematics(ctx_.model, pose, seed, ik);
+    if (!r.ok) {
+      refuse(s, id, "goal_unreachable",
+             std::string("No crane configuration reaches that gripper pose (") + crane::toString(r.failure) + "): " +
+                 r.message);
+      return false;
+    }
+    if (latest_ && latest_->status.mode != "auto") {
+      refuse(s, id, "wrong_mode",
+             "Goals are driven in auto mode; the crane is in " + latest_->status.mode + " mode (switch to auto first).");
+      return false;
+    }
+    if (latest_ && !latest_->feedback_fresh) {
+      refuse(s, id, "joint_feedback_stale", "No current joint readings from the crane, so it cannot be moved.");
+      return false;
+    }
+    if (!latest_ || latest_->status.map_version == 0 || latest_->status.map_age > ctx_.map_stale_s) {
+      refuse(s, id, "map_stale",
+             "The obstacle map is not ready (no recent scan), so no path can be planned yet; try again shortly.");
+      return false;
+    }
+    ctx_.control.submit(GoalCommand{pose, s.name});
+    ack(s, id);
+    char text[160];
+    std::snprintf(text, sizeof text, "Goal x %.2f, y %.2f, z %.2f m, yaw %.2f rad from %s.", pose.x, pose.y, pose.z,
+                  pose.yaw, s.name.c_str());
+    clientEvent("command", text, "", s.name);
+    return false;
+  }
+  if (const auto* mode = std::get_if<protocol::ModeRequest>(&m)) {
+    const std::optional<assist::Mode> wanted = assist::parseMode(mode->mode);
+    if (!wanted) {  // the schema's enum makes this unreachable; kept for a future mode
+      refuse(s, id, "mode_unavailable", "Mode '" + mode->mode + "' is not offered.");
+      return false;
+    }
+    ctx_.control.submit(ModeCommand{*wanted, s.name});
+    ack(s, id);
+    clientEvent("command", "Mode " + mode->mode + " requested by " + s.name + ".", "", s.name);
+    return false;
+  }
+  if (std::holds_alternative<protocol::Resume>(m)) {
+    const bool stopped = latest_ && (latest_->status.state == "stopped" || latest_->status.state == "stopping");
+    const bool joystick_mode = latest_ && latest_->status.mode != "auto";
+    if (!stopped || (!latest_->status.goal && !joystick_mode)) {
+      refuse(s, id, "nothing_to_resume", "There is no stopped goal to resume.");
+      return false;
+    }
+    ctx_.control.submit(ResumeCommand{s.name});
+    ack(s, id);
+    clientEvent("command", "Resume from " + s.name + ".", "", s.name);
+    return false;
+  }
+  if (const auto* d = std::get_if<protocol::Disturb>(&m)) {
+    if (!ctx_.sim) {
+      refuse(s, id, "not_simulated", "Pulling the gripper exists only on the simulated crane.");
+      return false;
+    }
+    ctx_.sim->disturb(Eigen::Vector3d(d->force[0], d->force[1], d->force[2]), d->duration);
+    ack(s, id);
+    char text[160];
+    std::snprintf(text, sizeof text, "Pull on the gripper (%.0f, %.0f, %.0f) N for %.2f s from %s.", d->force[0],
+                  d->force[1], d->force[2], d->duration, s.name.c_str());
+    clientEvent("command", text, "", s.name);
+    return false;
+  }
+  if (const auto* e = std::get_if<protocol::SceneEdit>(&m)) {
+    if (!ctx_.sim) {
+      refuse(s, id, "not_simulated", "Scene edits exist only on the simulated crane.");
+      return false;
+    }
+    std::string text;
+    switch (e->op) {
+      case protocol::SceneEdit::Op::kAdd: {
+        std::string added;
+        if (const auto* b = std::get_if<protocol::SceneBox>(&e->object)) {
+          perception::Box box;
+          box.center = Eigen::Vector3d(b->center[0], b->center[1], b->center[2]);
+          box.size = Eigen::Vector3d(b->size[0], b->size[1], b->size[2]);
+          box.yaw = b->yaw;
+          added = ctx_.sim->add(e->object_id.empty() ? id : e->object_id, box);
+          text = "Box '" + added + "' added";
+        } else if (const auto* c = std::get_if<protocol::SceneCylinder>(&e->object)) {
+          perception::Cylinder cyl;
+          cyl.base = Eigen::Vector3d(c->base[0], c->base[1], c->base[2]);
+          cyl.radius = c->radius;
+          cyl.height = c->height;
+          added = ctx_.sim->add(e->object_id.empty() ? id : e->object_id, cyl);
+          text = "Cylinder '" + added + "' added";
+        }
+        if (added.empty()) {
+          refuse(s, id, "object_exists", "An object named '" + id + "' exists already.");
+          return false;
+        }
+        break;
+      }
+      case protocol::SceneEdit::Op::kRemove:
+        if (!ctx_.sim->remove(e->object_id)) {
+          refuse(s, id, "unknown_object", "No object with id '" + e->object_id + "'.");
+          return false;
+        }
+        text = "Object '" + e->object_id + "' removed";
+        break;
+      case protocol::SceneEdit::Op::kClear:
+        ctx_.sim->clear();
+        text = "All obstacles removed";
+        break;
+    }
+    ack(s, id);
+    clientEvent("command", text + " by " + s.name + ".", "", s.name);
+    return false;
+  }
+  refuse(s, id, "bad_message", "'" + type + "' is not a command this server handles.");
+  return false;
+}
+
+// ---- fan-out ---------------------------------------------------------------------------
+
+void Hub::broadcast(const Text& text) {
+  for (const auto& s : live()) {
+    if (s->is_authenticated) s->sendQueued(text);
+  }
+}
+
+void Hub::clientEvent(const std::string& kind, const std::string& text, const std::string& code,
+                      const std::string& session) {
+  const double now = serviceTime();
+  if (!client_events_.take(now)) {
+    ++events_suppressed_;
+    return;
+  }
+  protocol::Event e;
+  e.time = now;
+  e.kind = kind;
+  e.text = text;
+  e.code = code;
+  e.session = session;
+  broadcast(makeText(protocol::eventJson(e)));
+}
+
+void Hub::flushStopEvents() {
+  // Every stop is acted on at once; its event is one per session and tick, however many came.
+  for (const auto& [session, n] : stops_pending_) {
+    clientEvent("command", n == 1 ? "Stop from " + session + "." : "Stop from " + session + " (" + std::to_string(n) + " times).",
+                "operator_stop", session);
+  }
+  stops_pending_.clear();
+}
+
+void Hub::snapshot(const std::shared_ptr<const ControlSnapshot>& snap) {
+  try {
+    deliver(snap);
+  } catch (const std::exception& e) {
+    log::write(log::kError, "network", "snapshot %llu not delivered: %s", static_cast<unsigned long long>(snap->status.seq),
+               e.what());
+  }
+}
+
+Text Hub::edfSlice(const perception::DistanceFieldSnapshot& field, double z) {
+  const perception::GridSpec& g = field.grid();
+  const int iz = std::clamp(static_cast<int>(std::floor((z - g.min_corner.z()) / g.resolution)), 0, g.size.z() - 1);
+  if (field.version() != edf_version_) {
+    edf_cache_.clear();
+    edf_version_ = field.version();
+  }
+  if (auto it = edf_cache_.find(iz); it != edf_cache_.end()) return it->second;
+  protocol::EdfSlice s;
+  s.version = field.version();
+  s.stamp = field.stamp();
+  s.z = static_cast<float>(g.min_corner.z() + (iz + 0.5) * g.resolution);
+  s.x0 = static_cast<float>(g.min_corner.x() + 0.5 * g.resolution);
+  s.y0 = static_cast<float>(g.min_corner.y() + 0.5 * g.resolution);
+  s.resolution = static_cast<float>(g.resolution);
+  s.max_distance = static_cast<float>(field.maxDistance());
+  s.nx = static_cast<std::uint32_t>(g.size.x());
+  s.ny = static_cast<std::uint32_t>(g.size.y());
+  s.cells.resize(static_cast<std::size_t>(s.nx) * s.ny);
+  const double scale = 255.0 / field.maxDistance();
+  for (int y = 0; y < g.size.y(); ++y) {
+    for (int x = 0; x < g.size.x(); ++x) {
+      const double d = field.cellDistance(g.index(x, y, iz));
+      s.cells[static_cast<std::size_t>(y) * s.nx + x] =
+          static_cast<std::uint8_t>(std::clamp(std::lround(d * scale), 0L, 255L));
+    }
+  }
+  Text t = makeText(protocol::encodeEdfSlice(s));
+  edf_cache_[iz] = t;
+  return t;
+}
+
+void Hub::deliver(const std::shared_ptr<const ControlSnapshot>& snap) {
+  latest_ = snap;
+  const double now = snap->status.time;
+  const double tolerance = 0.5 / config_.control_hz;
+  protocol::Status status = snap->status;
+  status.authority_holder = holderName();
+  const Text status_text = makeText(protocol::statusJson(status));
+  std::vector<Text> events;
+  for (const protocol::Event& e : snap->events) events.push_back(makeText(protocol::eventJson(e)));
+  Text horizon_text;
+  if (snap->reference != last_reference_) {
+    last_reference_ = snap->reference;
+    reference_text_ = snap->reference ? makeText(protocol::referenceJson(*snap->reference)) : nullptr;
+  }
+  const Text map_text = ctx_.perception.mapMessage();
+
+  for (const auto& s : live()) {
+    if (!s->is_authenticated) continue;
+    for (const Text& e : events) s->sendQueued(e);
+    auto& streams = s->streams;
+    if (auto st = streams.find("status"); st != streams.end() && due(st->second, now, tolerance)) {
+      st->second.last_sent = now;
+      s->sendSlot(kSlotStatus, status_text, false);
+    }
+    if (auto st = streams.find("horizon"); st != streams.end() && due(st->second, now, tolerance) &&
+                                           !snap->horizon.frames.empty()) {
+      st->second.last_sent = now;
+      if (!horizon_text) horizon_text = makeText(protocol::horizonJson(snap->horizon));
+      s->sendSlot(kSlotHorizon, horizon_text, false);
+    }
+    if (auto st = streams.find("reference"); st != streams.end() && st->second.rate_hz > 0 && snap->reference &&
+                                             s->sent_plan != snap->reference->plan_id) {
+      s->sent_plan = snap->reference->plan_id;
+      s->sendSlot(kSlotReference, reference_text_, false);
+    }
+    if (auto st = streams.find("map"); st != streams.end() && map_text && s->sent_map != map_text &&
+                                       due(st->second, now, tolerance)) {
+      st->second.last_sent = now;
+      s->sent_map = map_text;
+      s->sendSlot(kSlotMap, map_text, false);
+    }
+    if (auto st = streams.find("edf_slice"); st != streams.end() && snap->field && due(st->second, now, tolerance)) {
+      st->second.last_sent = now;
+      s->sendSlot(kSlotEdf, edfSlice(*snap->field, st->second.z), true);
+    }
+  }
+}
+
+void Hub::beginShutdown() {
+  if (shutting_down_) return;
+  shutting_down_ = true;
+  protocol::Event e;
+  e.time = serviceTime();
+  e.kind = "state";
+  e.text = "The assist service is shutting down; the crane is being brought to rest.";
+  e.code = "service_shutdown";
+  broadcast(makeText(protocol::eventJson(e)));
+}
+
+void Hub::closeAll() {
+  for (const auto& s : live()) s->closeAfterFlush(CloseCode::going_away, "shutting_down");
+}
+
+std::string Hub::health(bool detailed) const {
+  nlohmann::json j;
+  j["ok"] = latest_ != nullptr;
+  j["state"] = latest_ ? latest_->status.state : "starting";
+  j["protocol"] = protocol::kVersion;
+  if (detailed) {
+    const AdmissionCounts c = admission_.counts();
+    j["sessions"] = sessions_.size();
+    j["viewers"] = c.viewers;
+    j["operators"] = c.operators;
+    j["authority_holder"] = holderName();
+  }
+  return j.dump();
+}
+
+}  // namespace craneassist::server::net

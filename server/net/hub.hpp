@@ -1,0 +1,107 @@
+// The hub: every session's shared state on the network thread (no locks): admission,
+// authentication, command authority and its lease, rate limits, subscriptions, the
+// command policy, event fan-out, /health. Sessions call in; other threads reach it only
+// through NetworkServer, which posts.
+//
+// Authority: one operator session holds it. It renews its lease with heartbeats and by
+// answering pings (sent every holder_ping_s): without a heartbeat, or without a pong, for
+// authority_lease_s it loses authority; a holder that stopped reading also gets the crane
+// stopped (operator_link_lost) and may not take authority again until it answers a ping.
+//
+// Fan-out: the control loop's events go to everyone, always. Events that clients cause
+// (commands, authority, operator connections) pass a token bucket (client_events_per_s);
+// past it they are counted and summed up in one event a second, so no client's traffic
+// can fill another's queue. Refusals go to their sender only.
+#pragma once
+
+#include <cstdint>
+#include <map>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <boost/asio/io_context.hpp>
+#include <boost/asio/steady_timer.hpp>
+
+#include "server/net/admission.hpp"
+#include "server/net/token_bucket.hpp"
+#include "server/net/ws_session.hpp"
+#include "server/ws_server.hpp"
+
+namespace craneassist::server::net {
+
+class Hub {
+ public:
+  Hub(const NetworkContext& ctx, boost::asio::io_context& ioc);
+
+  void startTimers() { armTick(); }
+  void stopTimers() { tick_timer_.cancel(); }
+
+  std::uint64_t nextId() { return next_id_++; }
+  std::size_t count() const { return sessions_.size(); }
+  const ServerConfig& config() const { return config_; }
+  NetworkStats& stats() { return stats_; }
+  NetworkStats statsNow() const;
+  Admission& admission() { return admission_; }
+  bool holds(const WsSession& s) const { return holder_ == s.id; }
+
+  void opened(const std::shared_ptr<WsSession>& s) { sessions_[s->id] = s; }
+  void closed(WsSession& s);
+  // One frame. True when it was exempt from the frame limit (STOP from an operator).
+  bool message(WsSession& s, const std::string& text, bool binary);
+  void helloTimedOut(WsSession& s);
+  // Delivers one cycle's snapshot; a builder that refuses a value (non-finite) costs
+  // that cycle's delivery and a log line, never the network thread.
+  void snapshot(const std::shared_ptr<const ControlSnapshot>& snap);
+  void beginShutdown();
+  void closeAll();
+  // /health: the state for anyone; sessions and the authority holder only when `detailed`
+  // (the request carried a valid token).
+  std::string health(bool detailed) const;
+  bool tokenValid(const std::string& token) const;
+
+ private:
+  void deliver(const std::shared_ptr<const ControlSnapshot>& snap);
+  std::vector<std::shared_ptr<WsSession>> live() const;
+  void hello(WsSession& s, const protocol::Hello& h);
+  bool command(WsSession& s, const protocol::ClientMessage& m);
+  void subscribe(WsSession& s, const protocol::Subscribe& sub);
+  void ack(WsSession& s, const std::string& id, bool exempt = false);
+  void refuse(WsSession& s, const std::string& id, const std::string& code, const std::string& message);
+  void joystick(WsSession& s, const protocol::Joystick& js);
+  void broadcast(const Text& text);
+  void clientEvent(const std::string& kind, const std::string& text, const std::string& code, const std::string& session);
+  void flushStopEvents();
+  bool takeAuthority(WsSession& s);
+  void releaseAuthority(const std::string& why);
+  std::string holderName() const;
+  void armTick();
+  void tick();
+  void updateMapWanted();
+  Text edfSlice(const perception::DistanceFieldSnapshot& field, double z);
+
+  NetworkContext ctx_;
+  const ServerConfig& config_;
+  protocol::Welcome welcome_;
+  Admission admission_;
+  std::map<std::uint64_t, std::weak_ptr<WsSession>> sessions_;
+  std::uint64_t next_id_ = 1;
+  std::uint64_t holder_ = 0;       // session holding command authority, 0: nobody
+  std::string holder_label_;
+  double holder_heartbeat_ = 0;    // service time of the holder's last heartbeat
+  double last_ping_ = -1e9;
+  boost::asio::steady_timer tick_timer_;
+  TokenBucket client_events_;
+  std::uint64_t events_suppressed_ = 0;
+  double last_summary_ = -1e9;
+  std::map<std::string, int> stops_pending_;  // stop events not yet broadcast, by session
+  std::shared_ptr<const ControlSnapshot> latest_;
+  std::shared_ptr<const protocol::Reference> last_reference_;  // held: its address is never reused
+  Text reference_text_;
+  std::uint64_t edf_version_ = 0;
+  std::map<int, Text> edf_cache_;  // by z cell, for edf_version_
+  bool shutting_down_ = false;
+  NetworkStats stats_;
+};
+
+}  // namespace craneassist::server::net
