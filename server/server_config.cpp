@@ -5,6 +5,7 @@
 #include <nlohmann/json.hpp>
 
 #include "control/crane/json_reader.hpp"
+#include "server/net/static_files.hpp"
 
 namespace craneassist::server {
 
@@ -61,7 +62,7 @@ ServerConfig parseServerConfig(const nlohmann::json& j, const std::string& base_
   ServerConfig c;
   c.bind_address = r.string("bind_address");
   c.port = static_cast<int>(count(r, "port", 0, 65535));
-  c.allowed_origins = stringList(r, "allowed_origins", true);
+  if (r.has("allowed_origins")) c.allowed_origins = stringList(r, "allowed_origins", true);
   c.web_root = resolve(base_dir, r.string("web_root"));
   {
     const nlohmann::json& t = r.at("tokens");
@@ -98,16 +99,54 @@ ServerConfig parseServerConfig(const nlohmann::json& j, const std::string& base_
     if (c.authority_lease_s < c.operator_heartbeat_s) {
       fail(w.pathOf("authority_lease_s"), "must be at least operator_heartbeat_s");
     }
+    c.holder_ping_s = w.has("holder_ping_s") ? w.positive("holder_ping_s") : c.holder_ping_s;
+    if (c.holder_ping_s * 2 > c.authority_lease_s) {
+      fail(w.pathOf("holder_ping_s"), "must be at most half of authority_lease_s (two pings per lease)");
+    }
   }
   {
     Reader l(r.at("limits"), r.pathOf("limits"));
+    const auto countOr = [&](const std::string& key, std::size_t fallback, double min, double max) {
+      return l.has(key) ? count(l, key, min, max) : fallback;
+    };
+    const auto positiveOr = [&](const std::string& key, double fallback) {
+      return l.has(key) ? l.positive(key) : fallback;
+    };
     c.message_bytes = count(l, "message_bytes", 1024, 16 * 1024 * 1024);
+    c.viewer_message_bytes = countOr("viewer_message_bytes", c.viewer_message_bytes, 512, 16 * 1024 * 1024);
+    c.hello_message_bytes = countOr("hello_message_bytes", c.hello_message_bytes, 256, 64 * 1024);
     c.commands_per_s = l.positive("commands_per_s");
     c.command_burst = l.positive("command_burst");
     c.frames_per_s = l.positive("frames_per_s");
     c.frame_burst = l.positive("frame_burst");
+    c.viewer_frames_per_s = positiveOr("viewer_frames_per_s", c.viewer_frames_per_s);
+    c.viewer_frame_burst = positiveOr("viewer_frame_burst", c.viewer_frame_burst);
     c.queue_messages = count(l, "queue_messages", 8, 100000);
+    c.write_stall_s = positiveOr("write_stall_s", c.write_stall_s);
     c.max_sessions = count(l, "max_sessions", 1, 10000);
+    c.operator_reserved_sessions = countOr("operator_reserved_sessions", c.operator_reserved_sessions, 1, 100);
+    if (c.operator_reserved_sessions >= c.max_sessions) {
+      fail(l.pathOf("operator_reserved_sessions"), "must be below max_sessions (viewers need a slot too)");
+    }
+    c.max_pending_hello = countOr("max_pending_hello", c.max_pending_hello, 1, 10000);
+    c.max_pending_per_address = countOr("max_pending_per_address", c.max_pending_per_address, 1, 10000);
+    c.max_http_connections = countOr("max_http_connections", c.max_http_connections, 1, 100000);
+    c.max_http_per_address = countOr("max_http_per_address", c.max_http_per_address, 1, 100000);
+    c.max_connections_per_address = countOr("max_connections_per_address", c.max_connections_per_address, 2, 100000);
+    c.http_request_timeout_s = positiveOr("http_request_timeout_s", c.http_request_timeout_s);
+    c.hello_backoff_s = positiveOr("hello_backoff_s", c.hello_backoff_s);
+    c.hello_backoff_max_s = positiveOr("hello_backoff_max_s", c.hello_backoff_max_s);
+    if (c.hello_backoff_max_s < c.hello_backoff_s) fail(l.pathOf("hello_backoff_max_s"), "must be at least hello_backoff_s");
+    c.hello_failures_forget_s = positiveOr("hello_failures_forget_s", c.hello_failures_forget_s);
+    c.client_events_per_s = positiveOr("client_events_per_s", c.client_events_per_s);
+    c.client_event_burst = positiveOr("client_event_burst", c.client_event_burst);
+    c.open_files = countOr("open_files", c.open_files, 64, 1048576);
+    // Every connection is a descriptor; the service needs some of its own (files, CAN, logs).
+    const std::size_t needed = c.max_sessions + c.max_pending_hello + c.max_http_connections + 64;
+    if (c.open_files < needed) {
+      fail(l.pathOf("open_files"), "must be at least max_sessions + max_pending_hello + max_http_connections + 64 = " +
+                                       std::to_string(needed));
+    }
     c.map_voxels_max = count(l, "map_voxels_max", 100, 10000000);
   }
   {
@@ -161,10 +200,27 @@ ServerConfig parseServerConfig(const nlohmann::json& j, const std::string& base_
   return c;
 }
 
+void checkWebRootHoldsNoConfiguration(const ServerConfig& c, const std::string& config_file) {
+  if (c.web_root.empty()) return;
+  const std::vector<std::pair<const char*, std::string>> files = {
+      {"this configuration", config_file},     {"backend.crane", c.crane_file},
+      {"backend.mpc", c.mpc_file},             {"backend.navigator", c.navigator_file},
+      {"backend.perception", c.perception_file}, {"backend.crane_io.can_config", c.can_config_file},
+      {"backend.sim.scene", c.scene_file}};
+  for (const auto& [what, file] : files) {
+    if (!file.empty() && net::isInside(file, c.web_root)) {
+      fail("server.web_root", "must not hold configuration files, but " + std::string(what) + " ('" + file +
+                                  "') lies under '" + c.web_root + "' and would be served over HTTP");
+    }
+  }
+}
+
 ServerConfig loadServerConfig(const std::string& path) {
   const nlohmann::json j = config::readJsonFile(path, "server configuration");
   try {
-    return parseServerConfig(j, fs::absolute(path).parent_path().string());
+    ServerConfig c = parseServerConfig(j, fs::absolute(path).parent_path().string());
+    checkWebRootHoldsNoConfiguration(c, fs::absolute(path).string());
+    return c;
   } catch (const crane::ConfigError& e) {
     throw crane::ConfigError(path + ": " + e.what());
   }

@@ -17,7 +17,10 @@ struct ServerConfig {
   // Network.
   std::string bind_address = "127.0.0.1";
   int port = 8080;                       // 0: any free port (tests)
-  std::vector<std::string> allowed_origins;  // browser Origin headers accepted; a request without one is a non-browser client
+  // Browser Origin headers accepted besides the service's own (http://<bind_address>:<port>,
+  // and http://localhost:<port> / http://127.0.0.1:<port> on a loopback or wildcard bind, with
+  // the port actually bound); a request without Origin is a non-browser client.
+  std::vector<std::string> allowed_origins;
   std::string web_root;                  // static files served over HTTP (resolved to an absolute path)
   // Roles: the tokens that open each role.
   std::vector<std::string> operator_tokens, viewer_tokens;
@@ -33,17 +36,36 @@ struct ServerConfig {
   double joint_feedback_s = 0.2;         // joint readings older than this: joint_feedback_stale
   double joystick_s = 0.2;               // joystick readings older than this: none (joystick_lost while it drives)
   double hello_timeout_s = 2.0;          // a connection must say hello within this
-  double authority_lease_s = 2.0;        // authority released after this long without heartbeats
+  double authority_lease_s = 2.0;        // authority released after this long without heartbeats, or without a pong
+  double holder_ping_s = 0.5;            // the authority holder is pinged this often: a holder that stops reading loses authority
   double shutdown_timeout_s = 15.0;      // SIGTERM: longest wait for the crane to come to rest
 
-  // Limits.
-  std::size_t message_bytes = 64 * 1024; // largest client frame
+  // Limits (README.md, "Security model"). Frame sizes by the state of the connection.
+  std::size_t message_bytes = 16 * 1024; // largest frame from an operator
+  std::size_t viewer_message_bytes = 4096;  // ... from a viewer (it only subscribes)
+  std::size_t hello_message_bytes = 2048;   // ... before the hello
   double commands_per_s = 10;            // per connection, token bucket rate ...
-  double command_burst = 20;             // ... and depth
-  double frames_per_s = 50;              // every client frame (heartbeats included), rate ...
-  double frame_burst = 100;              // ... and depth
-  std::size_t queue_messages = 256;      // status/events/acks waiting for a slow client; past it, closed
-  std::size_t max_sessions = 256;        // connections beyond this are refused
+  double command_burst = 20;             // ... and depth (stop from an operator is exempt)
+  double frames_per_s = 50;              // every frame and ping of an operator, rate ...
+  double frame_burst = 100;              // ... and depth; past it the connection is read more slowly
+  double viewer_frames_per_s = 10;       // the same for a viewer
+  double viewer_frame_burst = 20;
+  std::size_t queue_messages = 256;      // events/acks waiting for a slow client; past it, closed (not the authority holder)
+  double write_stall_s = 5;              // a write the client has not taken for this long: closed (not the authority holder)
+  std::size_t max_sessions = 256;        // authenticated connections
+  std::size_t operator_reserved_sessions = 2;  // of max_sessions, never given to viewers
+  std::size_t max_pending_hello = 32;    // connections that have not said hello (the oldest is closed at the cap)
+  std::size_t max_pending_per_address = 8;
+  std::size_t max_http_connections = 128;  // HTTP connections not upgraded (the oldest is closed at the cap)
+  std::size_t max_http_per_address = 16;
+  std::size_t max_connections_per_address = 128;  // every kind from one IP address
+  double http_request_timeout_s = 10;    // a request (or the next one on a kept-alive connection) must arrive within this
+  double hello_backoff_s = 0.25;         // a failed hello's answer waits this, doubling per failure from that address ...
+  double hello_backoff_max_s = 8;        // ... up to this ...
+  double hello_failures_forget_s = 60;   // ... and the address is forgiven after this long without a failure
+  double client_events_per_s = 20;       // events caused by clients (commands, authority) broadcast at most this often ...
+  double client_event_burst = 40;        // ... beyond which they are summed up into one summary event a second
+  std::size_t open_files = 4096;         // RLIMIT_NOFILE asked for at start (never above the hard limit)
   std::size_t map_voxels_max = 50000;    // occupied voxels in one map message
 
   // Backend.
@@ -69,6 +91,10 @@ struct ServerConfig {
 
 // `base_dir` resolves the relative file names in the config (the config file's folder).
 ServerConfig parseServerConfig(const nlohmann::json& j, const std::string& base_dir);
+// Also refuses a web_root that holds the configuration or any file it names (they would be
+// served over HTTP, tokens included).
 ServerConfig loadServerConfig(const std::string& path);
+// The check loadServerConfig makes (also for a scene given on the command line).
+void checkWebRootHoldsNoConfiguration(const ServerConfig& c, const std::string& config_file);
 
 }  // namespace craneassist::server

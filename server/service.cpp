@@ -115,6 +115,7 @@ ServerConfig resolveServeConfig(const ServeOptions& o) {
     c.port = *o.port;
   }
   if (o.log_level) c.log_level = *o.log_level;
+  checkWebRootHoldsNoConfiguration(c, std::filesystem::absolute(file).string());
   return c;
 }
 

@@ -35,9 +35,14 @@ struct ServeOptions {
 ServerConfig resolveServeConfig(const ServeOptions& options);
 
 struct NetworkStats {
-  std::size_t sessions = 0;              // open WebSocket sessions
-  std::uint64_t accepted = 0, refused = 0, closed_slow = 0;
+  std::size_t sessions = 0;              // open WebSocket sessions (authenticated or not)
+  std::size_t http_connections = 0, pending_hello = 0, viewers = 0, operators = 0;  // now
+  std::uint64_t accepted = 0, refused = 0, closed_slow = 0, closed_flooding = 0;
+  std::uint64_t evicted = 0;             // connections closed to make room (oldest HTTP / pending at the cap)
+  std::uint64_t hello_failures = 0;      // hellos with a token that opened nothing
+  std::uint64_t accept_backoffs = 0;     // episodes of accept() failing for want of descriptors
   std::uint64_t frames_in = 0, frames_out = 0, bytes_out = 0;
+  std::uint64_t client_events_coalesced = 0;  // client-caused events summed up instead of broadcast
 };
 
 // What tests replace. The default is what the service runs with.

@@ -1,14 +1,17 @@
-// The network side: Boost.Beast HTTP (static files of web/, /health) and WebSocket
-// (/ws, protocol/README.md) on one Asio thread. Beast stays inside ws_server.cpp.
+// The network side: Boost.Beast HTTP (the web pages, /health) and WebSocket (/ws,
+// protocol/README.md) on one Asio thread. This class is the listener and the thread's
+// lifecycle; the pieces live in net/: admission (limits per address and per kind),
+// static_files (what HTTP may serve), http_session, ws_session (one connection, its
+// queue and back-pressure), hub (authentication, authority, commands, fan-out).
+// Beast stays inside net/.
 //
-// Threading: one network thread runs every session's handlers and the hub (sessions,
-// authentication, command authority, subscriptions), so none of that state is locked.
-// Other threads reach it only through publish() and beginShutdown(), which post.
+// Threading: one network thread runs every session's handlers and the hub, so none of
+// that state is locked. Other threads reach it only through publish() and
+// beginShutdown(), which post.
 //
-// Slow clients (one policy, in one place): status, events and acks go into a bounded
-// per-session queue; previews (reference, horizon, map, edf_slice) into latest-only slots
-// that a newer one overwrites; one write outstanding per session; a session whose queue
-// passes queue_messages is closed. Memory per client is therefore bounded.
+// Accepting: a failure for want of descriptors (EMFILE, ENFILE) waits, doubling from
+// 10 ms to 1 s, and is logged once per episode; the soft RLIMIT_NOFILE is raised towards
+// limits.open_files at start.
 #pragma once
 
 #include <memory>

@@ -55,11 +55,18 @@ double rssMiB() {
 // operator also sends heartbeats and goals and times each goal's ack.
 class Client : public std::enable_shared_from_this<Client> {
  public:
-  Client(net::io_context& ioc, int port, std::string hello, std::string subscribe, bool op)
-      : ws_(net::make_strand(ioc)), timer_(ws_.get_executor()), port_(port), hello_(std::move(hello)),
-        subscribe_(std::move(subscribe)), operator_(op) {}
+  // `source`: the client's own loopback address (each dashboard is its own machine, and
+  // the service limits what one address may hold).
+  Client(net::io_context& ioc, int port, std::string source, std::string hello, std::string subscribe, bool op)
+      : ws_(net::make_strand(ioc)), timer_(ws_.get_executor()), port_(port), source_(std::move(source)),
+        hello_(std::move(hello)), subscribe_(std::move(subscribe)), operator_(op) {}
 
   void start() {
+    beast::error_code bind_ec;
+    auto& socket = beast::get_lowest_layer(ws_).socket();
+    socket.open(tcp::v4(), bind_ec);
+    if (!bind_ec) socket.bind(tcp::endpoint(net::ip::make_address(source_), 0), bind_ec);
+    if (bind_ec) return fail("bind " + source_, bind_ec);
     beast::get_lowest_layer(ws_).async_connect(tcp::endpoint(net::ip::make_address("127.0.0.1"), port_),
                                                [self = shared_from_this()](beast::error_code ec) {
                                                  if (ec) return self->fail("connect", ec);
@@ -103,10 +110,10 @@ class Client : public std::enable_shared_from_this<Client> {
   std::string failure;
 
  private:
-  void fail(const char* what, beast::error_code ec) {
+  void fail(const std::string& what, beast::error_code ec) {
     if (closing_) return;
     failed = true;
-    failure = std::string(what) + ": " + ec.message();
+    failure = what + ": " + ec.message();
   }
   void opened() {
     ws_.binary(false);
@@ -166,7 +173,7 @@ class Client : public std::enable_shared_from_this<Client> {
   beast::flat_buffer buffer_;
   std::deque<std::string> out_;
   int port_;
-  std::string hello_, subscribe_;
+  std::string source_, hello_, subscribe_;
   bool operator_;
   bool closing_ = false;
   std::map<std::string, Clock::time_point> pending_;
@@ -247,13 +254,14 @@ Report benchServer(const std::string& config_file, const std::string& scene_file
       R"("reference":{"rate_hz":1},"map":{"rate_hz":1,"radius":12},"edf_slice":{"rate_hz":1,"z":1.0}}})";
   std::vector<std::shared_ptr<Client>> clients;
   for (int i = 0; i < viewers; ++i) {
-    clients.push_back(std::make_shared<Client>(ioc, port, viewer_hello, subscribe_all, false));
+    const std::string source = "127.0.1." + std::to_string(i % 250 + 1);
+    clients.push_back(std::make_shared<Client>(ioc, port, source, viewer_hello, subscribe_all, false));
     clients.back()->start();
   }
   // The operator is its own machine (the cab's tablet): its own client thread, so that its
   // acks are not read behind the 100 viewers' traffic in the benchmark's client.
   net::io_context op_ioc(1);
-  auto op = std::make_shared<Client>(op_ioc, port, operator_hello, R"({"type":"subscribe","id":"sub","streams":{"status":{"rate_hz":10}}})", true);
+  auto op = std::make_shared<Client>(op_ioc, port, "127.0.0.1", operator_hello, R"({"type":"subscribe","id":"sub","streams":{"status":{"rate_hz":10}}})", true);
   op->start();
   std::thread io([&] { ioc.run(); });
   std::thread op_io([&] { op_ioc.run(); });

@@ -38,13 +38,55 @@ TEST(ServerConfig, ShippedFileLoadsWithItsDocumentedDefaults) {
   EXPECT_DOUBLE_EQ(c.operator_heartbeat_s, 0.5);
   EXPECT_DOUBLE_EQ(c.joint_feedback_s, 0.2);
   EXPECT_DOUBLE_EQ(c.hello_timeout_s, 2.0);
-  EXPECT_EQ(c.message_bytes, 64u * 1024u);
+  EXPECT_EQ(c.message_bytes, 16u * 1024u);
+  EXPECT_EQ(c.viewer_message_bytes, 4096u);
+  EXPECT_EQ(c.hello_message_bytes, 2048u);
+  EXPECT_EQ(c.max_pending_hello, 32u);
+  EXPECT_EQ(c.max_http_connections, 128u);
+  EXPECT_EQ(c.operator_reserved_sessions, 2u);
+  EXPECT_TRUE(c.allowed_origins.empty()) << "the service's own origins are derived from bind_address and the port";
   EXPECT_TRUE(std::filesystem::path(c.crane_file).is_absolute());
   EXPECT_TRUE(std::filesystem::is_regular_file(c.crane_file));
   ASSERT_FALSE(c.operator_tokens.empty());
   // the CAN frame map sits beside server.json, resolved like the other files
   EXPECT_EQ(c.can_config_file, (std::filesystem::path(kConfigDir) / "can.json").lexically_normal().string());
   EXPECT_DOUBLE_EQ(c.velocity_filter_s, 0.05);
+}
+
+TEST(ServerConfig, AWebRootThatHoldsTheConfigurationIsRefused) {
+  // The web root is served over HTTP: a root above the configuration would serve the
+  // tokens (the hole an absolute request path once opened).
+  const std::string dir = ::testing::TempDir() + "/craneassist_cfg_in_webroot";
+  std::filesystem::create_directories(dir);
+  for (const char* f : {"crane.json", "mpc.json", "navigator.json", "perception.json", "can.json"}) {
+    std::filesystem::copy_file(kConfigDir + "/" + f, dir + "/" + f, std::filesystem::copy_options::overwrite_existing);
+  }
+  nlohmann::json j = shipped();
+  j["web_root"] = ".";
+  j["backend"]["sim"].erase("scene");
+  std::ofstream(dir + "/server.json") << j.dump();
+  try {
+    loadServerConfig(dir + "/server.json");
+    ADD_FAILURE() << "a web root holding server.json was accepted";
+  } catch (const crane::ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find("server.web_root: must not hold configuration files"), std::string::npos)
+        << e.what();
+  }
+  std::filesystem::remove_all(dir);
+}
+
+TEST(ServerConfig, LimitsThatNeedMoreDescriptorsThanOpenFilesAreRefused) {
+  nlohmann::json j = shipped();
+  j["limits"]["open_files"] = 256;
+  EXPECT_NE(errorOf(j).find("server.limits.open_files: must be at least"), std::string::npos) << errorOf(j);
+  j = shipped();
+  j["limits"]["operator_reserved_sessions"] = j["limits"]["max_sessions"];
+  EXPECT_NE(errorOf(j).find("server.limits.operator_reserved_sessions"), std::string::npos) << errorOf(j);
+  j = shipped();
+  j["watchdogs"]["holder_ping_s"] = 1.5;
+  EXPECT_NE(errorOf(j).find("server.watchdogs.holder_ping_s: must be at most half of authority_lease_s"),
+            std::string::npos)
+      << errorOf(j);
 }
 
 TEST(ServerConfig, APortThatIsNotANumberIsNamed) {
