@@ -135,3 +135,12 @@ foreach(mode sigterm bad_config no_can)
                    ${CRANEASSIST_ROOT} ${CMAKE_CURRENT_BINARY_DIR})
   set_tests_properties(serve.process_${mode} PROPERTIES RUN_SERIAL TRUE TIMEOUT 120)
 endforeach()
+
+# The security suite (README.md, "Security model"): one test per attack of the hostile-
+# network probe, through real sockets; attackers connect from their own 127.0.x.y.
+add_executable(security_test ws_test_client.cpp security_test.cpp)
+target_link_libraries(security_test PRIVATE craneassist_server GTest::gtest_main Boost::system Threads::Threads)
+target_compile_definitions(security_test PRIVATE CRANEASSIST_SOURCE_DIR="${CRANEASSIST_ROOT}"
+                                                 CRANEASSIST_BINARY="$<TARGET_FILE:craneassist>")
+add_dependencies(security_test craneassist)
+gtest_discover_tests(security_test DISCOVERY_TIMEOUT 60 PROPERTIES RUN_SERIAL TRUE TIMEOUT 300)

@@ -861,20 +861,24 @@ TEST_F(Api, ScansWithheldMidMoveStopWithMapStale) {
 // ---- 12. Origin ------------------------------------------------------------------------------------
 
 TEST_F(Api, HandshakeFromAForeignOriginIsRefusedWith403) {
+  // The service's own origin is derived from bind_address and the port actually bound
+  // (here a free one), so a page it serves on any --port may connect; another port's is
+  // foreign.
   start();
-  ASSERT_FALSE(config_.allowed_origins.empty());
-  {
+  const std::string own = "http://127.0.0.1:" + std::to_string(port());
+  const std::string other_port = "http://127.0.0.1:" + std::to_string(port() == 8080 ? 8081 : 8080);
+  for (const std::string& foreign : {std::string("http://evil.example"), other_port}) {
     WsTestClient c;
-    const ConnectResult r = c.connect(kHost, port(), "/ws", std::string("http://evil.example"));
-    EXPECT_FALSE(r.ok);
-    EXPECT_EQ(r.http_status, 403) << r.error;
+    const ConnectResult r = c.connect(kHost, port(), "/ws", foreign);
+    EXPECT_FALSE(r.ok) << foreign;
+    EXPECT_EQ(r.http_status, 403) << foreign << ": " << r.error;
   }
-  {
+  for (const std::string& origin : {own, "http://localhost:" + std::to_string(port())}) {
     WsTestClient c;
-    const ConnectResult r = c.connect(kHost, port(), "/ws", config_.allowed_origins.front());
-    ASSERT_TRUE(r.ok) << r.error;
+    const ConnectResult r = c.connect(kHost, port(), "/ws", origin);
+    ASSERT_TRUE(r.ok) << origin << ": " << r.error;
     c.send(msg::hello("viewer", viewerToken()));
-    EXPECT_TRUE(c.next("welcome", 3.0).has_value());
+    EXPECT_TRUE(c.next("welcome", 3.0).has_value()) << origin;
   }
   {
     WsTestClient c;  // no Origin: a non-browser client
@@ -897,7 +901,8 @@ TEST_F(Api, CommandBurstBeyondTheBucketIsRateLimitedAndEveryCommandIsAckedOnce) 
     id += std::to_string(i);
     return id;
   };
-  for (int i = 0; i < kBurst; ++i) op->queue(msg::stop(burstId(i)).dump());
+  // claim: a command like any other (stop is exempt from every limit, see security_test).
+  for (int i = 0; i < kBurst; ++i) op->queue(msg::claim(burstId(i)).dump());
   op->waitFor([&](const json&) { return op->countOf("ack") >= static_cast<std::size_t>(kBurst); }, 5.0);
   op->pump(0.5);  // anything extra would arrive now
 
@@ -925,9 +930,10 @@ TEST_F(Api, CommandBurstBeyondTheBucketIsRateLimitedAndEveryCommandIsAckedOnce) 
 // ---- 14. slow client ------------------------------------------------------------------------------
 
 TEST_F(Api, ClientThatNeverReadsIsClosedWhileMemoryAndOtherClientsStayFine) {
-  // queue_messages lowered from 256 to 32 so that the close comes within the test's time
-  // (it takes queue_messages status frames after the socket buffers are full).
-  start([](ServerConfig& c) { c.queue_messages = 32; });
+  // Status and previews are latest-only, so a client that does not read is found by its
+  // write that waits: closed once the socket buffers are full and one write has waited
+  // write_stall_s (5 s shipped).
+  start();
   const double hz = config_.max_stream_hz;
   const json everything = {{"status", {{"rate_hz", hz}}},
                            {"horizon", {{"rate_hz", hz}}},

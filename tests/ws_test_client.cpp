@@ -87,6 +87,7 @@ ConnectResult WsTestClient::connect(const std::string& host, int port, const Con
     if (!ec && options.receive_buffer_bytes) {
       socket.set_option(asio::socket_base::receive_buffer_size(*options.receive_buffer_bytes), ec);
     }
+    if (!ec && options.source) socket.bind(tcp::endpoint(asio::ip::make_address(*options.source, ec), 0), ec);
     if (ec) {
       result.error = "socket: " + ec.message();
       return result;

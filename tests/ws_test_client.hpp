@@ -39,6 +39,7 @@ struct ConnectOptions {
   std::string path = "/ws";
   std::optional<std::string> origin;           // the Origin header, none when empty
   std::optional<int> receive_buffer_bytes;     // SO_RCVBUF before connecting (a slow reader's small window)
+  std::optional<std::string> source;           // the client's own address (127.0.0.x: another machine on loopback)
   double timeout_s = 5;
 };
 
