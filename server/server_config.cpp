@@ -62,7 +62,7 @@ ServerConfig parseServerConfig(const nlohmann::json& j, const std::string& base_
   ServerConfig c;
   c.bind_address = r.string("bind_address");
   c.port = static_cast<int>(count(r, "port", 0, 65535));
-  if (r.has("allowed_origins")) c.allowed_origins = stringList(r, "allowed_origins", true);
+  c.allowed_origins = stringList(r, "allowed_origins", true);
   c.web_root = resolve(base_dir, r.string("web_root"));
   {
     const nlohmann::json& t = r.at("tokens");
@@ -99,48 +99,42 @@ ServerConfig parseServerConfig(const nlohmann::json& j, const std::string& base_
     if (c.authority_lease_s < c.operator_heartbeat_s) {
       fail(w.pathOf("authority_lease_s"), "must be at least operator_heartbeat_s");
     }
-    c.holder_ping_s = w.has("holder_ping_s") ? w.positive("holder_ping_s") : c.holder_ping_s;
+    c.holder_ping_s = w.positive("holder_ping_s");
     if (c.holder_ping_s * 2 > c.authority_lease_s) {
       fail(w.pathOf("holder_ping_s"), "must be at most half of authority_lease_s (two pings per lease)");
     }
   }
   {
     Reader l(r.at("limits"), r.pathOf("limits"));
-    const auto countOr = [&](const std::string& key, std::size_t fallback, double min, double max) {
-      return l.has(key) ? count(l, key, min, max) : fallback;
-    };
-    const auto positiveOr = [&](const std::string& key, double fallback) {
-      return l.has(key) ? l.positive(key) : fallback;
-    };
     c.message_bytes = count(l, "message_bytes", 1024, 16 * 1024 * 1024);
-    c.viewer_message_bytes = countOr("viewer_message_bytes", c.viewer_message_bytes, 512, 16 * 1024 * 1024);
-    c.hello_message_bytes = countOr("hello_message_bytes", c.hello_message_bytes, 256, 64 * 1024);
+    c.viewer_message_bytes = count(l, "viewer_message_bytes", 512, 16 * 1024 * 1024);
+    c.hello_message_bytes = count(l, "hello_message_bytes", 256, 64 * 1024);
     c.commands_per_s = l.positive("commands_per_s");
     c.command_burst = l.positive("command_burst");
     c.frames_per_s = l.positive("frames_per_s");
     c.frame_burst = l.positive("frame_burst");
-    c.viewer_frames_per_s = positiveOr("viewer_frames_per_s", c.viewer_frames_per_s);
-    c.viewer_frame_burst = positiveOr("viewer_frame_burst", c.viewer_frame_burst);
+    c.viewer_frames_per_s = l.positive("viewer_frames_per_s");
+    c.viewer_frame_burst = l.positive("viewer_frame_burst");
     c.queue_messages = count(l, "queue_messages", 8, 100000);
-    c.write_stall_s = positiveOr("write_stall_s", c.write_stall_s);
+    c.write_stall_s = l.positive("write_stall_s");
     c.max_sessions = count(l, "max_sessions", 1, 10000);
-    c.operator_reserved_sessions = countOr("operator_reserved_sessions", c.operator_reserved_sessions, 1, 100);
+    c.operator_reserved_sessions = count(l, "operator_reserved_sessions", 1, 100);
     if (c.operator_reserved_sessions >= c.max_sessions) {
       fail(l.pathOf("operator_reserved_sessions"), "must be below max_sessions (viewers need a slot too)");
     }
-    c.max_pending_hello = countOr("max_pending_hello", c.max_pending_hello, 1, 10000);
-    c.max_pending_per_address = countOr("max_pending_per_address", c.max_pending_per_address, 1, 10000);
-    c.max_http_connections = countOr("max_http_connections", c.max_http_connections, 1, 100000);
-    c.max_http_per_address = countOr("max_http_per_address", c.max_http_per_address, 1, 100000);
-    c.max_connections_per_address = countOr("max_connections_per_address", c.max_connections_per_address, 2, 100000);
-    c.http_request_timeout_s = positiveOr("http_request_timeout_s", c.http_request_timeout_s);
-    c.hello_backoff_s = positiveOr("hello_backoff_s", c.hello_backoff_s);
-    c.hello_backoff_max_s = positiveOr("hello_backoff_max_s", c.hello_backoff_max_s);
+    c.max_pending_hello = count(l, "max_pending_hello", 1, 10000);
+    c.max_pending_per_address = count(l, "max_pending_per_address", 1, 10000);
+    c.max_http_connections = count(l, "max_http_connections", 1, 100000);
+    c.max_http_per_address = count(l, "max_http_per_address", 1, 100000);
+    c.max_connections_per_address = count(l, "max_connections_per_address", 2, 100000);
+    c.http_request_timeout_s = l.positive("http_request_timeout_s");
+    c.hello_backoff_s = l.positive("hello_backoff_s");
+    c.hello_backoff_max_s = l.positive("hello_backoff_max_s");
     if (c.hello_backoff_max_s < c.hello_backoff_s) fail(l.pathOf("hello_backoff_max_s"), "must be at least hello_backoff_s");
-    c.hello_failures_forget_s = positiveOr("hello_failures_forget_s", c.hello_failures_forget_s);
-    c.client_events_per_s = positiveOr("client_events_per_s", c.client_events_per_s);
-    c.client_event_burst = positiveOr("client_event_burst", c.client_event_burst);
-    c.open_files = countOr("open_files", c.open_files, 64, 1048576);
+    c.hello_failures_forget_s = l.positive("hello_failures_forget_s");
+    c.client_events_per_s = l.positive("client_events_per_s");
+    c.client_event_burst = l.positive("client_event_burst");
+    c.open_files = count(l, "open_files", 64, 1048576);
     // Every connection is a descriptor; the service needs some of its own (files, CAN, logs).
     const std::size_t needed = c.max_sessions + c.max_pending_hello + c.max_http_connections + 64;
     if (c.open_files < needed) {

@@ -92,6 +92,14 @@ class Client : public std::enable_shared_from_this<Client> {
     pending_[id] = Clock::now();
     send(nlohmann::json({{"type", "mode"}, {"id", id}, {"mode", "auto"}}).dump());
   }
+  // An attacker: after the hello, `frame` is written again as soon as the last write is
+  // done, for as long as the client lives (the server decides how fast it is read).
+  void flood(std::string frame) { flood_ = std::move(frame); }
+  // Called on the client's own thread: the acks so far belong to the phase before.
+  void mark() {
+    ack_mark = ack_ms.size();
+    mode_ack_mark = mode_ack_ms.size();
+  }
   void close() {
     closing_ = true;
     net::post(ws_.get_executor(), [self = shared_from_this()] {
@@ -105,6 +113,7 @@ class Client : public std::enable_shared_from_this<Client> {
   std::atomic<long> bytes{0};
   std::vector<double> ack_ms;       // goals; io thread only until the run ends
   std::vector<double> mode_ack_ms;  // mode commands
+  std::size_t ack_mark = 0, mode_ack_mark = 0;  // where the flood phase's acks begin
   std::vector<double> status_times; // io thread only: arrival times of status frames
   bool failed = false;
   std::string failure;
@@ -118,9 +127,10 @@ class Client : public std::enable_shared_from_this<Client> {
   void opened() {
     ws_.binary(false);
     send(hello_);
-    send(subscribe_);
+    if (!subscribe_.empty()) send(subscribe_);
     read();
     if (operator_) heartbeat();
+    if (!flood_.empty()) send(flood_);
   }
   void heartbeat() {
     send(R"({"type":"heartbeat"})");
@@ -138,6 +148,7 @@ class Client : public std::enable_shared_from_this<Client> {
     ws_.async_write(net::buffer(out_.front()), [self = shared_from_this()](beast::error_code ec, std::size_t) {
       if (ec) return self->fail("write", ec);
       self->out_.pop_front();
+      if (self->out_.empty() && !self->flood_.empty() && !self->closing_) self->out_.push_back(self->flood_);
       if (!self->out_.empty()) self->write();
     });
   }
@@ -173,7 +184,7 @@ class Client : public std::enable_shared_from_this<Client> {
   beast::flat_buffer buffer_;
   std::deque<std::string> out_;
   int port_;
-  std::string source_, hello_, subscribe_;
+  std::string source_, hello_, subscribe_, flood_;
   bool operator_;
   bool closing_ = false;
   std::map<std::string, Clock::time_point> pending_;
@@ -291,8 +302,31 @@ Report benchServer(const std::string& config_file, const std::string& scene_file
   const Phase loaded = measurePhase(service, seconds);
   const double t_end = std::chrono::duration<double>(Clock::now().time_since_epoch()).count();
   const double rss_loaded = rssMiB();
+
+  // The same, while 30 more viewers (each its own address) flood the worst frames a
+  // viewer may send: 4 KiB of nested brackets inside a command, as fast as they are read.
+  const int attackers = 30;
+  const double flood_seconds = std::max(10.0, seconds / 2);
+  std::fprintf(stderr, "  and %d viewers flooding nested 4 KiB frames (%.0f s) ...\n", attackers, flood_seconds);
+  const std::size_t depth = (config.viewer_message_bytes - 64) / 2;
+  const std::string nested =
+      R"({"type":"stop","id":"x","a":)" + std::string(depth, '[') + std::string(depth, ']') + "}";
+  net::io_context flood_ioc(1);
+  std::vector<std::shared_ptr<Client>> flooders;
+  for (int i = 0; i < attackers; ++i) {
+    flooders.push_back(std::make_shared<Client>(flood_ioc, port, "127.0.2." + std::to_string(i + 1), viewer_hello, "", false));
+    flooders.back()->flood(nested);
+    flooders.back()->start();
+  }
+  net::post(op_ioc, [op] { op->mark(); });
+  std::thread flood_io([&] { flood_ioc.run(); });
+  const Phase flooded = measurePhase(service, flood_seconds);
   done = true;
   goals.join();
+  for (auto& c : flooders) c->close();
+  std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  flood_ioc.stop();
+  flood_io.join();
   for (auto& c : clients) c->close();
   op->close();
   std::this_thread::sleep_for(std::chrono::milliseconds(300));
@@ -318,13 +352,29 @@ Report benchServer(const std::string& config_file, const std::string& scene_file
   }
   if (clients.empty()) rate_min = 0;
 
+  const auto split = [](const std::vector<double>& v, std::size_t at, bool after) {
+    at = std::min(at, v.size());
+    return after ? std::vector<double>(v.begin() + static_cast<long>(at), v.end())
+                 : std::vector<double>(v.begin(), v.begin() + static_cast<long>(at));
+  };
+  const std::vector<double> goal_acks = split(op->ack_ms, op->ack_mark, false);
+  const std::vector<double> mode_acks = split(op->mode_ack_ms, op->mode_ack_mark, false);
+  const std::vector<double> flood_goal_acks = split(op->ack_ms, op->ack_mark, true);
+  const std::vector<double> flood_mode_acks = split(op->mode_ack_ms, op->mode_ack_mark, true);
   Report r;
-  r.add("ack_ms_p50", perception::percentile(op->ack_ms, 0.5), "goal sent -> its ack, under load (loopback)");
-  r.add("ack_ms_p99", perception::percentile(op->ack_ms, 0.99), "target <= 20 ms");
-  r.add("ack_count", static_cast<double>(op->ack_ms.size()), "goals acknowledged during the loaded phase");
-  r.add("command_ack_ms_p50", perception::percentile(op->mode_ack_ms, 0.5), "mode command -> its ack, under load");
-  r.add("command_ack_ms_p99", perception::percentile(op->mode_ack_ms, 0.99), "");
-  r.add("command_ack_count", static_cast<double>(op->mode_ack_ms.size()), "");
+  r.add("ack_ms_p50", perception::percentile(goal_acks, 0.5), "goal sent -> its ack, under load (loopback)");
+  r.add("ack_ms_p99", perception::percentile(goal_acks, 0.99), "target <= 20 ms");
+  r.add("ack_count", static_cast<double>(goal_acks.size()), "goals acknowledged during the loaded phase");
+  r.add("command_ack_ms_p50", perception::percentile(mode_acks, 0.5), "mode command -> its ack, under load");
+  r.add("command_ack_ms_p99", perception::percentile(mode_acks, 0.99), "");
+  r.add("command_ack_count", static_cast<double>(mode_acks.size()), "");
+  r.add("flood_ack_ms_p99", perception::percentile(flood_goal_acks, 0.99),
+        "goal -> ack while 30 more viewers flood nested 4 KiB frames (target <= 20 ms)");
+  r.add("flood_ack_count", static_cast<double>(flood_goal_acks.size()), "");
+  r.add("flood_command_ack_ms_p99", perception::percentile(flood_mode_acks, 0.99), "mode command -> ack under the flood");
+  r.add("flood_command_ack_count", static_cast<double>(flood_mode_acks.size()), "");
+  r.add("flood_control_jitter_ms_p99", flooded.jitter_p99, "control-cycle start lateness under the flood");
+  r.add("flood_control_overruns", static_cast<double>(flooded.overruns), "");
   r.add("machine_wake_jitter_ms_p99", bare.jitter_p99,
         "a bare thread (same priority, period, no work) on this machine before the service starts: the floor");
   r.add("machine_wake_jitter_ms_max", bare.jitter_max, "");
