@@ -54,7 +54,7 @@ struct ServerConfig {
   double write_stall_s = 5;              // a write the client has not taken for this long: closed (not the authority holder)
   std::size_t max_sessions = 256;        // authenticated connections
   std::size_t operator_reserved_sessions = 2;  // of max_sessions, never given to viewers
-  std::size_t max_pending_hello = 32;    // connections that have not said hello (the oldest is closed at the cap)
+  std::size_t max_pending_hello = 128;   // connections that have not said hello (the oldest is closed at the cap)
   std::size_t max_pending_per_address = 8;
   std::size_t max_http_connections = 128;  // HTTP connections not upgraded (the oldest is closed at the cap)
   std::size_t max_http_per_address = 16;

@@ -481,8 +481,9 @@ TEST(SecurityProcess, AcceptBacksOffWhenDescriptorsRunOutLogsOnceAndRecovers) {
 
 TEST_F(Security, TokenlessUpgradeFloodFromManyAddressesNeverRefusesTheOperator) {
   // Before: about 64 tokenless upgrades a second filled the 256 session slots and 36 of
-  // 40 operator logins were refused. Now pending connections have their own cap (32, the
-  // oldest closed for a newcomer) and a per-address share (8).
+  // 40 operator logins were refused. Now pending connections have their own cap (128, the
+  // oldest closed for a newcomer) and a per-address share (8): 40 addresses holding up to
+  // 8 each press against the cap the whole time.
   start();
   std::atomic<bool> stop{false};
   std::atomic<int> upgrades{0};
@@ -490,10 +491,10 @@ TEST_F(Security, TokenlessUpgradeFloodFromManyAddressesNeverRefusesTheOperator) 
     std::vector<std::unique_ptr<RawWs>> held;
     int k = 0;
     while (!stop) {
-      auto ws = std::make_unique<RawWs>(sourceAddress(3, k % 16), port());
+      auto ws = std::make_unique<RawWs>(sourceAddress(3, k % 40), port());
       if (ws->fd >= 0) ++upgrades;
       held.push_back(std::move(ws));
-      if (held.size() > 200) held.erase(held.begin());
+      if (held.size() > 400) held.erase(held.begin());
       ++k;
       std::this_thread::sleep_for(std::chrono::milliseconds(2));
     }
@@ -516,7 +517,9 @@ TEST_F(Security, TokenlessUpgradeFloodFromManyAddressesNeverRefusesTheOperator) 
   flood.join();
   EXPECT_EQ(welcomed, 40);
   EXPECT_GT(upgrades.load() / std::max(elapsed, 0.1), 64.0) << "the flood was too slow to prove anything";
-  EXPECT_LE(service_->network().pending_hello, config_.max_pending_hello);
+  const server::NetworkStats stats = service_->network();
+  EXPECT_LE(stats.pending_hello, config_.max_pending_hello);
+  EXPECT_GT(stats.evicted, 0u) << "the flood never reached the pending cap";
 }
 
 TEST_F(Security, ViewersCanNeverTakeTheSlotsKeptForOperators) {

@@ -342,7 +342,7 @@ Report benchServer(const std::string& config_file, const std::string& scene_file
   int failed = 0;
   long bytes = 0;
   for (const auto& c : clients) {
-    if (c->failed) ++failed;
+    if (c->failed && failed++ == 0) std::fprintf(stderr, "  a viewer failed: %s\n", c->failure.c_str());
     const long n = std::count_if(c->status_times.begin(), c->status_times.end(),
                                  [&](double t) { return t >= t_start + 1 && t <= t_end - 1; });
     const double rate = static_cast<double>(n) / (t_end - t_start - 2);

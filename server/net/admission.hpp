@@ -32,7 +32,7 @@ struct AdmissionLimits {
   std::size_t max_http_connections = 128;
   std::size_t max_http_per_address = 16;
   std::size_t max_connections_per_address = 128;
-  std::size_t max_pending_hello = 32;
+  std::size_t max_pending_hello = 128;
   std::size_t max_pending_per_address = 8;
   std::size_t max_sessions = 256;
   std::size_t operator_reserved = 2;

@@ -41,7 +41,7 @@ TEST(ServerConfig, ShippedFileLoadsWithItsDocumentedDefaults) {
   EXPECT_EQ(c.message_bytes, 16u * 1024u);
   EXPECT_EQ(c.viewer_message_bytes, 4096u);
   EXPECT_EQ(c.hello_message_bytes, 2048u);
-  EXPECT_EQ(c.max_pending_hello, 32u);
+  EXPECT_EQ(c.max_pending_hello, 128u);
   EXPECT_EQ(c.max_http_connections, 128u);
   EXPECT_EQ(c.operator_reserved_sessions, 2u);
   EXPECT_TRUE(c.allowed_origins.empty()) << "the service's own origins are derived from bind_address and the port";
