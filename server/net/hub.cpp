@@ -5,6 +5,7 @@
 #include <cmath>
 #include <cstdio>
 
+#include <boost/asio/post.hpp>
 #include <nlohmann/json.hpp>
 
 #include "control/crane/inverse_kinematics.hpp"
@@ -53,6 +54,7 @@ constexpr double kPendingGrace_s = 0.25;  // a connection refused before its hel
 
 Hub::Hub(const NetworkContext& ctx, boost::asio::io_context& ioc)
     : ctx_(ctx),
+      ioc_(ioc),
       config_(ctx.config),
       welcome_(ctx.welcome),
       admission_(AdmissionLimits{
@@ -632,51 +634,86 @@ Text Hub::edfSlice(const perception::DistanceFieldSnapshot& field, double z) {
   return t;
 }
 
+// One snapshot's messages, built once and shared by its chunks.
+struct Hub::Fanout {
+  std::shared_ptr<const ControlSnapshot> snap;
+  double now = 0, tolerance = 0;
+  Text status_text, horizon_text, map_text, reference_text;
+  std::vector<Text> events;
+  std::vector<std::weak_ptr<WsSession>> targets;
+  std::size_t next = 0;
+};
+
+namespace {
+constexpr std::size_t kFanoutChunk = 16;  // sessions served per turn of the loop
+}  // namespace
+
 void Hub::deliver(const std::shared_ptr<const ControlSnapshot>& snap) {
   latest_ = snap;
-  const double now = snap->status.time;
-  const double tolerance = 0.5 / config_.control_hz;
+  auto f = std::make_shared<Fanout>();
+  f->snap = snap;
+  f->now = snap->status.time;
+  f->tolerance = 0.5 / config_.control_hz;
   protocol::Status status = snap->status;
   status.authority_holder = holderName();
-  const Text status_text = makeText(protocol::statusJson(status));
-  std::vector<Text> events;
-  for (const protocol::Event& e : snap->events) events.push_back(makeText(protocol::eventJson(e)));
-  Text horizon_text;
+  f->status_text = makeText(protocol::statusJson(status));
+  for (const protocol::Event& e : snap->events) f->events.push_back(makeText(protocol::eventJson(e)));
   if (snap->reference != last_reference_) {
     last_reference_ = snap->reference;
     reference_text_ = snap->reference ? makeText(protocol::referenceJson(*snap->reference)) : nullptr;
   }
-  const Text map_text = ctx_.perception.mapMessage();
+  f->reference_text = reference_text_;
+  f->map_text = ctx_.perception.mapMessage();
+  // The holder first: the operator's picture is never behind the viewers'.
+  if (const auto h = sessions_.find(holder_); h != sessions_.end()) f->targets.push_back(h->second);
+  for (const auto& [id, weak] : sessions_) {
+    if (id != holder_) f->targets.push_back(weak);
+  }
+  deliverChunk(f);
+}
 
-  for (const auto& s : live()) {
-    if (!s->is_authenticated) continue;
-    for (const Text& e : events) s->sendQueued(e);
-    auto& streams = s->streams;
-    if (auto st = streams.find("status"); st != streams.end() && due(st->second, now, tolerance)) {
-      st->second.last_sent = now;
-      s->sendSlot(kSlotStatus, status_text, false);
+void Hub::deliverChunk(const std::shared_ptr<Fanout>& f) {
+  try {
+    const std::size_t end = std::min(f->targets.size(), f->next + kFanoutChunk);
+    for (; f->next < end; ++f->next) {
+      if (const auto s = f->targets[f->next].lock(); s && s->is_authenticated && !s->finished()) deliverTo(*s, *f);
     }
-    if (auto st = streams.find("horizon"); st != streams.end() && due(st->second, now, tolerance) &&
-                                           !snap->horizon.frames.empty()) {
-      st->second.last_sent = now;
-      if (!horizon_text) horizon_text = makeText(protocol::horizonJson(snap->horizon));
-      s->sendSlot(kSlotHorizon, horizon_text, false);
-    }
-    if (auto st = streams.find("reference"); st != streams.end() && st->second.rate_hz > 0 && snap->reference &&
-                                             s->sent_plan != snap->reference->plan_id) {
-      s->sent_plan = snap->reference->plan_id;
-      s->sendSlot(kSlotReference, reference_text_, false);
-    }
-    if (auto st = streams.find("map"); st != streams.end() && map_text && s->sent_map != map_text &&
-                                       due(st->second, now, tolerance)) {
-      st->second.last_sent = now;
-      s->sent_map = map_text;
-      s->sendSlot(kSlotMap, map_text, false);
-    }
-    if (auto st = streams.find("edf_slice"); st != streams.end() && snap->field && due(st->second, now, tolerance)) {
-      st->second.last_sent = now;
-      s->sendSlot(kSlotEdf, edfSlice(*snap->field, st->second.z), true);
-    }
+  } catch (const std::exception& e) {
+    log::write(log::kError, "network", "snapshot %llu not delivered: %s",
+               static_cast<unsigned long long>(f->snap->status.seq), e.what());
+    return;
+  }
+  if (f->next < f->targets.size()) boost::asio::post(ioc_, [this, f] { deliverChunk(f); });
+}
+
+void Hub::deliverTo(WsSession& s, Fanout& f) {
+  const ControlSnapshot& snap = *f.snap;
+  for (const Text& e : f.events) s.sendQueued(e);
+  auto& streams = s.streams;
+  if (auto st = streams.find("status"); st != streams.end() && due(st->second, f.now, f.tolerance)) {
+    st->second.last_sent = f.now;
+    s.sendSlot(kSlotStatus, f.status_text, false);
+  }
+  if (auto st = streams.find("horizon"); st != streams.end() && due(st->second, f.now, f.tolerance) &&
+                                         !snap.horizon.frames.empty()) {
+    st->second.last_sent = f.now;
+    if (!f.horizon_text) f.horizon_text = makeText(protocol::horizonJson(snap.horizon));
+    s.sendSlot(kSlotHorizon, f.horizon_text, false);
+  }
+  if (auto st = streams.find("reference"); st != streams.end() && st->second.rate_hz > 0 && snap.reference &&
+                                           s.sent_plan != snap.reference->plan_id) {
+    s.sent_plan = snap.reference->plan_id;
+    s.sendSlot(kSlotReference, f.reference_text, false);
+  }
+  if (auto st = streams.find("map"); st != streams.end() && f.map_text && s.sent_map != f.map_text &&
+                                     due(st->second, f.now, f.tolerance)) {
+    st->second.last_sent = f.now;
+    s.sent_map = f.map_text;
+    s.sendSlot(kSlotMap, f.map_text, false);
+  }
+  if (auto st = streams.find("edf_slice"); st != streams.end() && snap.field && due(st->second, f.now, f.tolerance)) {
+    st->second.last_sent = f.now;
+    s.sendSlot(kSlotEdf, edfSlice(*snap.field, st->second.z), true);
   }
 }
 

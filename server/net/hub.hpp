@@ -11,7 +11,9 @@
 // Fan-out: the control loop's events go to everyone, always. Events that clients cause
 // (commands, authority, operator connections) pass a token bucket (client_events_per_s);
 // past it they are counted and summed up in one event a second, so no client's traffic
-// can fill another's queue. Refusals go to their sender only.
+// can fill another's queue. Refusals go to their sender only. A snapshot reaches the
+// authority holder first, then the others in chunks of 16 sessions, each chunk its own
+// turn of the loop, so that a command never waits behind the whole fan-out.
 #pragma once
 
 #include <cstdint>
@@ -61,7 +63,10 @@ class Hub {
   bool tokenValid(const std::string& token) const;
 
  private:
+  struct Fanout;
   void deliver(const std::shared_ptr<const ControlSnapshot>& snap);
+  void deliverChunk(const std::shared_ptr<Fanout>& f);
+  void deliverTo(WsSession& s, Fanout& f);
   std::vector<std::shared_ptr<WsSession>> live() const;
   void hello(WsSession& s, const protocol::Hello& h);
   bool command(WsSession& s, const protocol::ClientMessage& m);
@@ -81,6 +86,7 @@ class Hub {
   Text edfSlice(const perception::DistanceFieldSnapshot& field, double z);
 
   NetworkContext ctx_;
+  boost::asio::io_context& ioc_;
   const ServerConfig& config_;
   protocol::Welcome welcome_;
   Admission admission_;
