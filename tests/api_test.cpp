@@ -38,6 +38,7 @@
 #include "server/server_config.hpp"
 #include "server/service.hpp"
 #include "server/sim_backend.hpp"
+#include "tests/service_test_support.hpp"
 #include "tests/ws_test_client.hpp"
 
 namespace craneassist::tests {
@@ -47,12 +48,9 @@ using nlohmann::json;
 using server::ServerConfig;
 using server::Service;
 
-const std::string kRoot = CRANEASSIST_SOURCE_DIR;
-const std::string kHost = "127.0.0.1";
 
 // ---- small helpers ------------------------------------------------------------------------
 
-double secondsSince(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
 
 json readJson(const std::string& path) {
   std::ifstream in(path);
@@ -170,16 +168,9 @@ std::array<double, 5> accelerationLimits(const std::string& crane_file) {
 class Api : public ::testing::Test {
  protected:
   // The shipped config with the test's changes: open yard, short shutdown wait.
-  static ServerConfig baseConfig() {
-    ServerConfig c = server::resolveServeConfig(
-        {.config_file = kRoot + "/deploy/config/server.json", .sim = true, .scene_file = "", .port = 0, .log_level = {}});
-    c.scene_file = kRoot + "/deploy/scenes/yard_open.json";
-    c.shutdown_timeout_s = 5;
-    return c;
-  }
 
   void start(const std::function<void(ServerConfig&)>& adjust = nullptr, server::ServiceSeams seams = {}) {
-    config_ = baseConfig();
+    config_ = shippedTestConfig();
     if (adjust) adjust(config_);
     service_ = std::make_unique<Service>(config_, seams);
     service_->start();

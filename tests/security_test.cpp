@@ -25,6 +25,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <iostream>
 #include <functional>
 #include <memory>
 #include <optional>
@@ -38,6 +39,7 @@
 
 #include "server/server_config.hpp"
 #include "server/service.hpp"
+#include "tests/service_test_support.hpp"
 #include "tests/ws_test_client.hpp"
 
 namespace craneassist::tests {
@@ -47,10 +49,7 @@ using nlohmann::json;
 using server::ServerConfig;
 using server::Service;
 
-const std::string kRoot = CRANEASSIST_SOURCE_DIR;
-const std::string kHost = "127.0.0.1";
 
-double secondsSince(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
 
 // ---- raw sockets: what an attacker sends is not what a well-behaved client would ----------
 
@@ -230,15 +229,8 @@ class Security : public ::testing::Test {
  protected:
   static void SetUpTestSuite() { raiseOwnDescriptorLimit(); }
 
-  static ServerConfig baseConfig() {
-    ServerConfig c = server::resolveServeConfig(
-        {.config_file = kRoot + "/deploy/config/server.json", .sim = true, .scene_file = "", .port = 0, .log_level = {}});
-    c.scene_file = kRoot + "/deploy/scenes/yard_open.json";
-    c.shutdown_timeout_s = 5;
-    return c;
-  }
   void start(const std::function<void(ServerConfig&)>& adjust = nullptr) {
-    config_ = baseConfig();
+    config_ = shippedTestConfig();
     if (adjust) adjust(config_);
     service_ = std::make_unique<Service>(config_);
     service_->start();
@@ -272,6 +264,24 @@ class Security : public ::testing::Test {
     }
     if (role == "operator") c->setHeartbeat(true);
     return c;
+  }
+
+  // n logins of the operator from its own address (connect, hello, welcome, close), `pause_s`
+  // apart; the number welcomed, each failure reported.
+  int operatorLogins(int n, double pause_s) {
+    int welcomed = 0;
+    for (int i = 0; i < n; ++i) {
+      std::string why;
+      auto op = join("operator", "127.0.0.1", &why);
+      if (op) {
+        ++welcomed;
+        op->close();
+      } else {
+        ADD_FAILURE() << "operator login " << i << ": " << why;
+      }
+      std::this_thread::sleep_for(std::chrono::duration<double>(pause_s));
+    }
+    return welcomed;
   }
 
   static void waitForMap(WsTestClient& c) {
@@ -340,18 +350,7 @@ TEST_F(Security, ElevenHundredIdleHttpConnectionsNeverLockTheOperatorOut) {
   }
   ASSERT_GE(idle.size(), 1100u) << "the test could not open its connections";
   std::this_thread::sleep_for(std::chrono::milliseconds(500));  // accepted from the backlog
-  int welcomed = 0;
-  std::string why;
-  for (int i = 0; i < 7; ++i) {
-    auto op = join("operator", "127.0.0.1", &why);
-    if (op) {
-      ++welcomed;
-      op->close();
-    } else {
-      ADD_FAILURE() << "operator login " << i << ": " << why;
-    }
-  }
-  EXPECT_EQ(welcomed, 7);
+  EXPECT_EQ(operatorLogins(7, 0.0), 7);
   const server::NetworkStats stats = service_->network();
   EXPECT_LE(stats.http_connections, config_.max_http_connections);
   EXPECT_GT(stats.evicted + stats.refused, 0u);
@@ -447,6 +446,8 @@ TEST(SecurityProcess, AcceptBacksOffWhenDescriptorsRunOutLogsOnceAndRecovers) {
   for (std::size_t at = flood_log.find("accept:"); at != std::string::npos; at = flood_log.find("accept:", at + 1)) {
     ++accept_lines;
   }
+  std::cout << "[ info ] descriptors exhausted: " << accept_lines << " accept line(s), " << flood_log.size()
+            << " bytes of log, CPU " << cpu << " s in 3 s (" << baseline << " s without the flood)\n";
   EXPECT_GE(accept_lines, 1u) << "the flood never ran the service out of descriptors:\n" << flood_log;
   EXPECT_LE(accept_lines, 2u) << flood_log.substr(0, 2000);
   EXPECT_LT(flood_log.size(), 4000u) << "the log grew by " << flood_log.size() << " bytes in 3 s";
@@ -500,18 +501,7 @@ TEST_F(Security, TokenlessUpgradeFloodFromManyAddressesNeverRefusesTheOperator) 
     }
   });
   const auto t0 = Clock::now();
-  int welcomed = 0;
-  std::string why;
-  for (int i = 0; i < 40; ++i) {
-    auto op = join("operator", "127.0.0.1", &why);
-    if (op) {
-      ++welcomed;
-      op->close();
-    } else {
-      ADD_FAILURE() << "operator login " << i << ": " << why;
-    }
-    std::this_thread::sleep_for(std::chrono::milliseconds(100));
-  }
+  const int welcomed = operatorLogins(40, 0.1);
   const double elapsed = secondsSince(t0);
   stop = true;
   flood.join();
@@ -545,12 +535,7 @@ TEST_F(Security, ViewersCanNeverTakeTheSlotsKeptForOperators) {
   }
   EXPECT_EQ(viewers.size(), 38u);
   EXPECT_EQ(refused_full, 12);
-  for (int i = 0; i < 3; ++i) {
-    std::string why;
-    auto op = join("operator", "127.0.0.1", &why);
-    EXPECT_TRUE(op != nullptr) << "operator login " << i << ": " << why;
-    if (op) op->close();
-  }
+  EXPECT_EQ(operatorLogins(3, 0.0), 3);
 }
 
 TEST_F(Security, OneAddressHoldsAtMostItsShareOfConnectionsWithoutHello) {
@@ -625,6 +610,8 @@ TEST_F(Security, WrongTokenGuessesAreSlowedPerAddressAndTheRightTokenIsNot) {
 
   ASSERT_TRUE(op != nullptr) << why;
   EXPECT_LT(login_s, 0.5);
+  std::cout << "[ info ] wrong-token flood, 5 s: answers " << answered[0] << " / " << answered[1] << " (sent "
+            << sent[0] << " / " << sent[1] << "), operator login " << 1000 * login_s << " ms\n";
   for (int a = 0; a < 2; ++a) {
     // 8 pending slots, answers after 0.25, 0.5, 1, 2, 4 s, ... : at most about 8 + 5 in 5 s.
     EXPECT_LE(answered[a], 16) << "address " << a << " got " << answered[a] << " answers (" << sent[a] << " sent)";
@@ -820,6 +807,7 @@ TEST_F(Security, APingFloodIsClosedAndNeverAnsweredBeyondTheFrameLimit) {
   EXPECT_TRUE(closed) << "the ping flood was served";
   std::size_t pongs = 0;  // a pong from the server: 0x8A, length 1, 'p'
   for (std::size_t at = answer.find("\x8a\x01p"); at != std::string::npos; at = answer.find("\x8a\x01p", at + 1)) ++pongs;
+  std::cout << "[ info ] ping flood of 5000: " << pongs << " pongs before the close\n";
   EXPECT_LE(pongs, static_cast<std::size_t>(config_.viewer_frame_burst) + 5);
 }
 
@@ -869,7 +857,9 @@ TEST_F(Security, ThirtyViewersFloodingTheWorstFramesDoNotDelayTheOperatorsAcks) 
   flood.join();
   std::sort(ack_ms.begin(), ack_ms.end());
   const double p99 = ack_ms[static_cast<std::size_t>(0.99 * (ack_ms.size() - 1))];
-  EXPECT_LT(p99, 60.0) << "command ack p99 " << p99 << " ms under the flood";
+  std::cout << "[ info ] command ack under the flood: median " << ack_ms[ack_ms.size() / 2] << " ms, p99 " << p99
+            << " ms, max " << ack_ms.back() << " ms\n";
+  EXPECT_LT(p99, 20.0) << "command ack p99 " << p99 << " ms under the flood";
 }
 
 // ---- 8. small fixes --------------------------------------------------------------------------------

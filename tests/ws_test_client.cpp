@@ -114,6 +114,13 @@ ConnectResult WsTestClient::connect(const std::string& host, int port, const Con
     return result;
   }
 
+  // As browsers do: no Nagle on a WebSocket (a small frame would otherwise wait for the
+  // peer's delayed ACK of the one before, up to 40 ms on Linux).
+  {
+    error_code ec;
+    socket.set_option(tcp::no_delay(true), ec);
+  }
+
   // WebSocket handshake.
   ws_->set_option(websocket::stream_base::timeout{websocket::stream_base::none(), websocket::stream_base::none(), false});
   if (options.origin) {
