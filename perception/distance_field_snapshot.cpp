@@ -2,11 +2,16 @@
 
 #include <chrono>
 #include <cstring>
+#include <stdexcept>
 
 namespace craneassist::perception {
 
 DistanceFieldSnapshot::DistanceFieldSnapshot(const DistanceField& field, std::uint64_t version,
                                              double stamp)
+    : DistanceFieldSnapshot(field, nullptr, 0.0, version, stamp) {}
+
+DistanceFieldSnapshot::DistanceFieldSnapshot(const DistanceField& field, const DistanceField* not_known_free,
+                                             double relief, std::uint64_t version, double stamp)
     : grid_(field.grid()),
       max_distance_(field.maxDistance()),
       version_(version),
@@ -14,11 +19,19 @@ DistanceFieldSnapshot::DistanceFieldSnapshot(const DistanceField& field, std::ui
       inv_resolution_(1.0 / field.grid().resolution),
       first_centre_(field.grid().centerOf(Eigen::Vector3i::Zero())),
       stride_y_(field.grid().size.x()),
-      stride_z_(int64_t{field.grid().size.x()} * field.grid().size.y()) {
+      stride_z_(int64_t{field.grid().size.x()} * field.grid().size.y()),
+      relief_(relief) {
   const auto start = std::chrono::steady_clock::now();
   const size_t count = static_cast<size_t>(grid_.cellCount());
   distances_ = std::make_unique_for_overwrite<float[]>(count);
   std::memcpy(distances_.get(), field.distances(), count * sizeof(float));
+  if (not_known_free) {
+    if (not_known_free->grid().cellCount() != grid_.cellCount()) {
+      throw std::invalid_argument("DistanceFieldSnapshot: the two fields must share one grid");
+    }
+    unobserved_ = std::make_unique_for_overwrite<float[]>(count);
+    std::memcpy(unobserved_.get(), not_known_free->distances(), count * sizeof(float));
+  }
   copy_ms_ =
       std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
 }
@@ -27,38 +40,42 @@ DistanceFieldSnapshot::DistanceFieldSnapshot(const DistanceField& field, std::ui
 // centre i is at u = i. u is clamped to [0, size - 1] (the clamped axes get a zero
 // gradient), the interpolation cell is [i, i + 1] with i = min(floor(u), size - 2) and
 // t = u - i in [0, 1]. A single-cell axis has no second corner: its step is 0.
-template <bool kWithGradient>
-double DistanceFieldSnapshot::interpolate(const Eigen::Vector3d& p,
-                                          Eigen::Vector3d* gradient) const {
+DistanceFieldSnapshot::Stencil DistanceFieldSnapshot::stencil(const Eigen::Vector3d& p) const {
   const int64_t strides[3] = {1, stride_y_, stride_z_};
-  double t[3];
+  Stencil s;
   int64_t step[3];
-  bool free_axis[3];
-  int64_t base = 0;
   for (int a = 0; a < 3; ++a) {
     const int cells = grid_.size[a];
     const double last = cells - 1;
     double u = (p[a] - first_centre_[a]) * inv_resolution_;
-    free_axis[a] = true;
+    s.free_axis[a] = true;
     if (!(u >= 0)) {  // also catches NaN
       u = 0;
-      free_axis[a] = false;
+      s.free_axis[a] = false;
     } else if (u > last) {
       u = last;
-      free_axis[a] = false;
+      s.free_axis[a] = false;
     }
-    if (cells == 1) free_axis[a] = false;
+    if (cells == 1) s.free_axis[a] = false;
     int i = static_cast<int>(u);
     if (i > cells - 2) i = cells > 1 ? cells - 2 : 0;
-    t[a] = u - i;
+    s.t[a] = u - i;
     step[a] = cells > 1 ? strides[a] : 0;
-    base += i * strides[a];
+    s.base += i * strides[a];
   }
-  const float* d = distances_.get() + base;
-  const int64_t sx = step[0], sy = step[1], sz = step[2];
+  s.sx = step[0];
+  s.sy = step[1];
+  s.sz = step[2];
+  return s;
+}
+
+template <bool kWithGradient>
+double DistanceFieldSnapshot::sample(const float* field, const Stencil& s, Eigen::Vector3d* gradient) const {
+  const float* d = field + s.base;
+  const int64_t sx = s.sx, sy = s.sy, sz = s.sz;
   const double c000 = d[0], c100 = d[sx], c010 = d[sy], c110 = d[sx + sy];
   const double c001 = d[sz], c101 = d[sx + sz], c011 = d[sy + sz], c111 = d[sx + sy + sz];
-  const double tx = t[0], ty = t[1], tz = t[2];
+  const double tx = s.t[0], ty = s.t[1], tz = s.t[2];
 
   // Along x, then y, then z.
   const double c00 = c000 + tx * (c100 - c000), c10 = c010 + tx * (c110 - c010);
@@ -72,11 +89,39 @@ double DistanceFieldSnapshot::interpolate(const Eigen::Vector3d& p,
     const double dx = (1 - tz) * dx0 + tz * dx1;
     const double dy = (1 - tz) * (c10 - c00) + tz * (c11 - c01);
     const double dz = c1 - c0;
-    *gradient = Eigen::Vector3d(free_axis[0] ? dx * inv_resolution_ : 0.0,
-                                free_axis[1] ? dy * inv_resolution_ : 0.0,
-                                free_axis[2] ? dz * inv_resolution_ : 0.0);
+    *gradient = Eigen::Vector3d(s.free_axis[0] ? dx * inv_resolution_ : 0.0,
+                                s.free_axis[1] ? dy * inv_resolution_ : 0.0,
+                                s.free_axis[2] ? dz * inv_resolution_ : 0.0);
   }
   return value;
+}
+
+// The effective distance: the smaller of the two interpolants (continuous; its gradient is
+// the binding one's).
+template <bool kWithGradient>
+double DistanceFieldSnapshot::interpolate(const Eigen::Vector3d& p, Eigen::Vector3d* gradient) const {
+  const Stencil s = stencil(p);
+  const double occupied = sample<kWithGradient>(distances_.get(), s, gradient);
+  if (!unobserved_) return occupied;
+  Eigen::Vector3d g_unobserved;
+  const double unobserved = sample<kWithGradient>(unobserved_.get(), s, &g_unobserved) + relief_;
+  if (unobserved >= occupied) return occupied;
+  if constexpr (kWithGradient) *gradient = g_unobserved;
+  return unobserved;
+}
+
+double DistanceFieldSnapshot::occupiedDistance(const Eigen::Vector3d& p) const {
+  return sample<false>(distances_.get(), stencil(p), nullptr);
+}
+
+double DistanceFieldSnapshot::notKnownFreeDistance(const Eigen::Vector3d& p) const {
+  return sample<false>(unobserved_ ? unobserved_.get() : distances_.get(), stencil(p), nullptr);
+}
+
+bool DistanceFieldSnapshot::unobservedBinds(const Eigen::Vector3d& p) const {
+  if (!unobserved_) return false;
+  const Stencil s = stencil(p);
+  return sample<false>(unobserved_.get(), s, nullptr) + relief_ < sample<false>(distances_.get(), s, nullptr);
 }
 
 double DistanceFieldSnapshot::distance(const Eigen::Vector3d& p) const {

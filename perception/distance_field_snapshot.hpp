@@ -16,24 +16,45 @@
 
 #include <Eigen/Core>
 
+#include <algorithm>
 #include <cstdint>
 #include <memory>
 
 namespace craneassist::perception {
 
+// Observed space (policy not_known_free, DESIGN.md "Observed space"): a snapshot may carry
+// a second field, the distance to space that is not known free (occupied, or never
+// observed within reach and not swept by the crane). distance() is then the effective
+// distance, min(occupied, not_known_free + relief): unobserved space is an obstacle that
+// may be approached `relief` closer than occupied space (so a margin eps to the effective
+// distance is eps to occupied space and eps - relief to unobserved space). Every consumer
+// (planner, MPC, joystick gate, status) sees it through distance(); occupiedDistance() and
+// notKnownFreeDistance() tell which one binds.
 class DistanceFieldSnapshot {
  public:
   // Copies the field's distances (one memcpy of floats); `version` and `stamp` (seconds,
   // the time of the data the field was built from) are carried along for the readers.
   DistanceFieldSnapshot(const DistanceField& field, std::uint64_t version, double stamp);
+  // With the not-known-free field (null: none, as the constructor above).
+  DistanceFieldSnapshot(const DistanceField& occupied, const DistanceField* not_known_free, double relief,
+                        std::uint64_t version, double stamp);
 
   std::uint64_t version() const { return version_; }
   double stamp() const { return stamp_; }
   const GridSpec& grid() const { return grid_; }
   double maxDistance() const { return max_distance_; }
 
-  // The cell's distance as copied from the field, metres.
-  float cellDistance(int64_t index) const { return distances_[index]; }
+  // The cell's effective distance, metres.
+  float cellDistance(int64_t index) const {
+    return unobserved_ ? std::min(distances_[index], unobserved_[index] + static_cast<float>(relief_)) : distances_[index];
+  }
+  // Whether the snapshot knows what has been seen (a not-known-free field).
+  bool tracksObservedSpace() const { return unobserved_ != nullptr; }
+  // The cell is not known free (without the field: occupied).
+  bool cellNotKnownFree(int64_t index) const {
+    return unobserved_ ? unobserved_[index] <= 0.0f : distances_[index] <= 0.0f;
+  }
+  double relief() const { return relief_; }
 
   // Trilinear interpolation of the cell-centre distances at p (world frame, metres).
   // Points outside the grid, or within half a cell of its border, are first clamped per
@@ -42,6 +63,13 @@ class DistanceFieldSnapshot {
   // that gradient component is 0; an axis with a single cell is always clamped.
   double distance(const Eigen::Vector3d& p) const;
   double distance(const Eigen::Vector3d& p, Eigen::Vector3d& gradient) const;
+
+  // The two fields apart (both equal to distance() without a not-known-free field).
+  double occupiedDistance(const Eigen::Vector3d& p) const;
+  double notKnownFreeDistance(const Eigen::Vector3d& p) const;  // without the relief
+  // Whether unobserved space, not an occupied cell, is what the effective distance at p
+  // measures (false without the field).
+  bool unobservedBinds(const Eigen::Vector3d& p) const;
 
   // Batched: out[i] = distance(points[i], gradients[i]) for 0 <= i < n; `gradients` may
   // be nullptr when only distances are wanted.
@@ -52,6 +80,15 @@ class DistanceFieldSnapshot {
   double copyMilliseconds() const { return copy_ms_; }
 
  private:
+  // The interpolation cell of a query and its weights, shared by both fields.
+  struct Stencil {
+    int64_t base = 0, sx = 0, sy = 0, sz = 0;
+    double t[3] = {0, 0, 0};
+    bool free_axis[3] = {false, false, false};
+  };
+  Stencil stencil(const Eigen::Vector3d& p) const;
+  template <bool kWithGradient>
+  double sample(const float* field, const Stencil& s, Eigen::Vector3d* gradient) const;
   template <bool kWithGradient>
   double interpolate(const Eigen::Vector3d& p, Eigen::Vector3d* gradient) const;
 
@@ -64,6 +101,8 @@ class DistanceFieldSnapshot {
   Eigen::Vector3d first_centre_;  // world position of cell (0,0,0)'s centre
   int64_t stride_y_, stride_z_;
   std::unique_ptr<float[]> distances_;
+  std::unique_ptr<float[]> unobserved_;  // not-known-free distances, null without the field
+  double relief_ = 0;
 };
 
 }  // namespace craneassist::perception

@@ -28,6 +28,14 @@ OccupancyMap::OccupancyMap(const PerceptionConfig& config, const GridSpec& grid,
   if (config.unknown_policy == UnknownPolicy::kOccupiedWithinReach) {
     for (std::int64_t i = 0; i < grid.cellCount(); ++i) obstacle_[i] = inReach(i) ? 1 : 0;
   }
+  if (config.unknown_policy == UnknownPolicy::kNotKnownFree) {
+    const auto n = static_cast<std::size_t>(grid.cellCount());
+    observed_.assign(n, 0);
+    not_known_free_.assign(n, 0);
+    swept_until_.assign(n, -std::numeric_limits<float>::infinity());
+    for (std::int64_t i = 0; i < grid.cellCount(); ++i) not_known_free_[i] = inReach(i) ? 1 : 0;
+    nkf_changes_.reserve(1 << 16);
+  }
   changes_.reserve(1 << 16);
 }
 
@@ -36,6 +44,72 @@ OccupancyMap::~OccupancyMap() = default;
 bool OccupancyMap::inReach(std::int64_t index) const {
   const Eigen::Vector3d c = grid_.centerOf(grid_.cellAt(index));
   return c.head<2>().norm() <= reach_.radius && c.z() <= reach_.z_max;
+}
+
+std::vector<std::int64_t> OccupancyMap::initialNotKnownFree() const {
+  std::vector<std::int64_t> out;
+  for (std::int64_t i = 0; i < static_cast<std::int64_t>(not_known_free_.size()); ++i) {
+    if (not_known_free_[i]) out.push_back(i);
+  }
+  return out;
+}
+
+std::size_t OccupancyMap::sweptCount() const {
+  std::size_t n = 0;
+  for (const float t : swept_until_) n += t > now_ ? 1 : 0;
+  return n;
+}
+
+// The one rule: not known free = occupied, or in reach and neither observed nor swept.
+void OccupancyMap::reevaluate(std::int64_t index) {
+  const bool swept = swept_until_[index] > now_;
+  const bool nkf = obstacle_[index] != 0 || (inReach(index) && observed_[index] == 0 && !swept);
+  if (nkf != (not_known_free_[index] != 0)) {
+    not_known_free_[index] = nkf ? 1 : 0;
+    nkf_changes_.push_back({index, nkf});
+  }
+}
+
+void OccupancyMap::expireSweeps() {
+  const auto later = [](const auto& a, const auto& b) { return a.first > b.first; };
+  while (!expiry_heap_.empty() && expiry_heap_.front().first <= now_) {
+    std::pop_heap(expiry_heap_.begin(), expiry_heap_.end(), later);
+    const std::int64_t index = expiry_heap_.back().second;
+    expiry_heap_.pop_back();
+    if (swept_until_[index] > now_) {  // swept again since: wait for the new time
+      expiry_heap_.emplace_back(swept_until_[index], index);
+      std::push_heap(expiry_heap_.begin(), expiry_heap_.end(), later);
+      continue;
+    }
+    reevaluate(index);
+  }
+}
+
+void OccupancyMap::sweep(const std::vector<SweptSphere>& crane) {
+  const auto later = [](const auto& a, const auto& b) { return a.first > b.first; };
+  const auto until = static_cast<float>(now_ + config_.swept_free_s);
+  for (const SweptSphere& sphere : crane) {
+    const Eigen::Vector3d r = Eigen::Vector3d::Constant(sphere.radius);
+    const Eigen::Vector3i lo = grid_.cellOf(sphere.center - r).cwiseMax(0);
+    const Eigen::Vector3i hi = grid_.cellOf(sphere.center + r).cwiseMin(grid_.size - Eigen::Vector3i::Ones());
+    const double r2 = sphere.radius * sphere.radius;
+    for (int z = lo.z(); z <= hi.z(); ++z) {
+      for (int y = lo.y(); y <= hi.y(); ++y) {
+        for (int x = lo.x(); x <= hi.x(); ++x) {
+          const Eigen::Vector3i cell(x, y, z);
+          if ((grid_.centerOf(cell) - sphere.center).squaredNorm() > r2) continue;
+          const std::int64_t index = grid_.index(cell);
+          const bool pending = swept_until_[index] > now_;
+          swept_until_[index] = until;
+          if (!pending) {
+            expiry_heap_.emplace_back(until, index);
+            std::push_heap(expiry_heap_.begin(), expiry_heap_.end(), later);
+            reevaluate(index);
+          }
+        }
+      }
+    }
+  }
 }
 
 std::vector<std::int64_t> OccupancyMap::initialObstacles() const {
@@ -116,8 +190,15 @@ void OccupancyMap::update(std::int64_t index, bool hit) {
   clamped_[index] = log_odds <= t.getClampingThresMinLog() ? 1 : log_odds >= t.getClampingThresMaxLog() ? 2 : 0;
 }
 
-const std::vector<OccupancyChange>& OccupancyMap::insert(const PointCloud& cloud) {
+const std::vector<OccupancyChange>& OccupancyMap::insert(const PointCloud& cloud, const std::vector<SweptSphere>& crane,
+                                                         double now) {
   changes_.clear();
+  nkf_changes_.clear();
+  if (tracksKnownFree()) {
+    now_ = std::max(now_, now);
+    expireSweeps();
+    sweep(crane);
+  }
   free_cells_.clear();
   hit_cells_.clear();
   if (++scan_ == 0) {  // the stamps wrapped (after 2^32 scans): start them afresh
@@ -164,6 +245,10 @@ const std::vector<OccupancyChange>& OccupancyMap::insert(const PointCloud& cloud
     if (obstacle != (obstacle_[index] != 0)) {
       obstacle_[index] = obstacle ? 1 : 0;
       changes_.push_back({index, obstacle});
+    }
+    if (tracksKnownFree()) {
+      observed_[index] = node ? 1 : 0;
+      reevaluate(index);
     }
   }
   t.resetChangeDetection();

@@ -17,8 +17,18 @@
 //
 // The obstacle state of a grid cell, as the distance field sees it:
 //   occupied in OctoMap, or never observed and inside the reach region when the unknown
-//   policy is kOccupiedWithinReach. Observed-free and (under kFree) unknown cells are not
-//   obstacles. `obstacle_` mirrors that state per cell, so only true changes are emitted.
+//   policy is kOccupiedWithinReach. Observed-free and (under kFree and kNotKnownFree)
+//   unknown cells are not obstacles. `obstacle_` mirrors that state per cell, so only true
+//   changes are emitted.
+//
+// Under kNotKnownFree a second state per cell, "not known free", feeds a second field:
+//   occupied, or inside the reach region and neither observed (OctoMap has no node: no ray
+//   ever crossed or ended in it, which keeps the shadow behind every surface) nor swept by
+//   the crane. Swept: the cell's centre lay inside one of the crane's collision spheres at
+//   measured joints (the self-filter blinds the sensors there, and the crane itself proves
+//   the space empty); it stays known free for swept_free_s after the last sweep, unless a
+//   sensor sees it occupied (occupied always wins, at once). `not_known_free_` mirrors the
+//   state, so only true changes are emitted.
 #pragma once
 
 #include <cstdint>
@@ -47,6 +57,12 @@ struct ReachRegion {
   double z_max = 0;    // m
 };
 
+// A ball of the crane's collision model (world frame).
+struct SweptSphere {
+  Eigen::Vector3d center;
+  double radius = 0;
+};
+
 class OccupancyMap {
  public:
   OccupancyMap(const PerceptionConfig& config, const GridSpec& grid, const ReachRegion& reach);
@@ -58,8 +74,20 @@ class OccupancyMap {
   std::vector<std::int64_t> initialObstacles() const;
 
   // Inserts one (self-filtered) scan and returns the cells whose obstacle state changed.
-  // The returned reference stays valid until the next call.
-  const std::vector<OccupancyChange>& insert(const PointCloud& cloud);
+  // The returned reference stays valid until the next call. Under kNotKnownFree, first
+  // the sweeps older than swept_free_s at `now` (seconds, the scan's clock) expire, then
+  // `crane` (the collision spheres at the measured joints) is swept; the cells whose
+  // not-known-free state changed are in lastNotKnownFreeChanges().
+  const std::vector<OccupancyChange>& insert(const PointCloud& cloud, const std::vector<SweptSphere>& crane = {},
+                                             double now = 0);
+
+  // Under kNotKnownFree: the not-known-free cells before any scan (the reach region).
+  std::vector<std::int64_t> initialNotKnownFree() const;
+  const std::vector<OccupancyChange>& lastNotKnownFreeChanges() const { return nkf_changes_; }
+  bool isNotKnownFree(std::int64_t index) const { return !not_known_free_.empty() && not_known_free_[index] != 0; }
+  bool tracksKnownFree() const { return !not_known_free_.empty(); }
+  // Cells swept by the crane and still known free at the last insert.
+  std::size_t sweptCount() const;
 
   const std::vector<OccupancyChange>& lastChanges() const { return changes_; }
   CellState state(const Eigen::Vector3d& point) const;
@@ -71,6 +99,9 @@ class OccupancyMap {
 
  private:
   bool inReach(std::int64_t index) const;
+  void reevaluate(std::int64_t index);
+  void sweep(const std::vector<SweptSphere>& crane);
+  void expireSweeps();
   void traceFree(const Eigen::Vector3d& from, const Eigen::Vector3d& to, bool skip_first);
   void update(std::int64_t index, bool hit);
 
@@ -86,6 +117,13 @@ class OccupancyMap {
   std::uint32_t scan_ = 0;
   std::vector<std::int64_t> free_cells_, hit_cells_;
   std::vector<OccupancyChange> changes_;
+  // kNotKnownFree only (empty otherwise).
+  std::vector<std::uint8_t> observed_;         // 1: OctoMap has a node for the cell
+  std::vector<std::uint8_t> not_known_free_;
+  std::vector<float> swept_until_;             // known free by sweeping until this time
+  std::vector<std::pair<float, std::int64_t>> expiry_heap_;  // (time, cell), a min-heap: one entry per swept cell
+  std::vector<OccupancyChange> nkf_changes_;
+  double now_ = 0;
 };
 
 }  // namespace craneassist::perception

@@ -10,7 +10,12 @@ using config::fail;
 using config::Reader;
 
 const char* toString(UnknownPolicy policy) {
-  return policy == UnknownPolicy::kFree ? "free" : "occupied_within_reach";
+  switch (policy) {
+    case UnknownPolicy::kFree: return "free";
+    case UnknownPolicy::kOccupiedWithinReach: return "occupied_within_reach";
+    case UnknownPolicy::kNotKnownFree: break;
+  }
+  return "not_known_free";
 }
 
 namespace {
@@ -58,8 +63,11 @@ PerceptionConfig parsePerceptionConfig(const nlohmann::json& j) {
     const std::string policy = u.string("policy");
     if (policy == "free") c.unknown_policy = UnknownPolicy::kFree;
     else if (policy == "occupied_within_reach") c.unknown_policy = UnknownPolicy::kOccupiedWithinReach;
-    else fail(u.pathOf("policy"), "must be \"free\" or \"occupied_within_reach\", got \"" + policy + "\"");
+    else if (policy == "not_known_free") c.unknown_policy = UnknownPolicy::kNotKnownFree;
+    else fail(u.pathOf("policy"), "must be \"free\", \"occupied_within_reach\" or \"not_known_free\", got \"" + policy + "\"");
     c.reach_margin = u.nonNegative("reach_margin");
+    c.swept_free_s = u.nonNegative("swept_free_s");
+    c.margin_relief = u.nonNegative("margin_relief");
   }
   {
     Reader e(root.at("edf"), root.pathOf("edf"));

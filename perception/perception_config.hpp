@@ -15,6 +15,9 @@ namespace craneassist::perception {
 enum class UnknownPolicy {
   kFree,                  // only observed-occupied cells are obstacles
   kOccupiedWithinReach,   // unobserved cells within the crane's reach are obstacles too
+  kNotKnownFree,          // a second field: distance to what is not known free (occupied, or within
+                          // reach and neither observed free nor swept by the crane); the effective
+                          // distance is the smaller of the two, the second relieved by margin_relief
 };
 const char* toString(UnknownPolicy policy);
 
@@ -24,7 +27,9 @@ struct PerceptionConfig {
   double max_range = 15.0;      // m, rays are cut here when inserted into OctoMap
   double prob_hit = 0.7, prob_miss = 0.3, clamp_min = 0.12, clamp_max = 0.8;
   UnknownPolicy unknown_policy = UnknownPolicy::kFree;
-  double reach_margin = 0.5;    // m beyond the crane's reach for kOccupiedWithinReach
+  double reach_margin = 0.5;    // m beyond the crane's reach for kOccupiedWithinReach and kNotKnownFree
+  double swept_free_s = 60.0;   // kNotKnownFree: space the crane's spheres swept stays known free this long
+  double margin_relief = 0.1;   // kNotKnownFree: m by which not-known-free space may be approached closer than occupied
   double max_distance = 3.0;    // m, the distance field saturates here
   double self_filter_inflation = 0.1;  // m added to every collision sphere's radius
   // Simulated Livox Avia.

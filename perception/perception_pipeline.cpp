@@ -4,6 +4,7 @@
 
 #include "perception/stopwatch.hpp"
 
+#include "control/crane/collision_spheres.hpp"
 #include "control/crane/types.hpp"
 
 namespace craneassist::perception {
@@ -39,12 +40,18 @@ ReachRegion reachRegion(const crane::CraneModel& m, double margin) {
 
 PerceptionPipeline::PerceptionPipeline(const crane::CraneModel& model, const PerceptionConfig& config)
     : config_(config),
+      model_(model),
       grid_(GridSpec::around(config.map_min, config.map_max, config.resolution)),
       filter_(model, config.self_filter_inflation, config.resolution, config.max_range),
       occupancy_(config, grid_, reachRegion(model, config.reach_margin)),
       field_(grid_, config.max_distance) {
   for (std::int64_t index : occupancy_.initialObstacles()) field_.setOccupiedIndex(index, true);
   field_.update();
+  if (occupancy_.tracksKnownFree()) {
+    nkf_field_ = std::make_unique<DistanceField>(grid_, config.max_distance);
+    for (std::int64_t index : occupancy_.initialNotKnownFree()) nkf_field_->setOccupiedIndex(index, true);
+    nkf_field_->update();
+  }
   publish(0.0, nullptr);
 }
 
@@ -54,13 +61,28 @@ PerceptionStepStats PerceptionPipeline::process(const PointCloud& scan, const cr
   const PointCloud filtered = filter_.apply(scan, q_measured, &stats.filter);
 
   auto t = std::chrono::steady_clock::now();
-  const std::vector<OccupancyChange>& changes = occupancy_.insert(filtered);
+  swept_.clear();
+  if (nkf_field_) {
+    const crane::SphereSet<double> spheres = crane::collisionSpheres(model_, q_measured);
+    for (int link = 0; link < crane::kLinks; ++link) {
+      for (int k = 0; k < spheres.count[link]; ++k) swept_.push_back({spheres.center[link][k], spheres.radius[link][k]});
+    }
+  }
+  const std::vector<OccupancyChange>& changes = occupancy_.insert(filtered, swept_, scan.stamp);
   stats.insert_ms = msSince(t);
   stats.changes = static_cast<int>(changes.size());
 
   t = std::chrono::steady_clock::now();
   for (const OccupancyChange& c : changes) field_.setOccupiedIndex(c.index, c.obstacle);
   stats.edf = field_.update();
+  if (nkf_field_) {
+    const auto tk = std::chrono::steady_clock::now();
+    const std::vector<OccupancyChange>& nkf = occupancy_.lastNotKnownFreeChanges();
+    stats.nkf_changes = static_cast<int>(nkf.size());
+    for (const OccupancyChange& c : nkf) nkf_field_->setOccupiedIndex(c.index, c.obstacle);
+    nkf_field_->update();
+    stats.known_free_ms = msSince(tk);
+  }
   stats.edf_ms = msSince(t);
 
   publish(scan.stamp, &stats);
@@ -70,7 +92,8 @@ PerceptionStepStats PerceptionPipeline::process(const PointCloud& scan, const cr
 
 void PerceptionPipeline::publish(double stamp, PerceptionStepStats* stats) {
   const auto t = std::chrono::steady_clock::now();
-  auto snapshot = std::make_shared<const DistanceFieldSnapshot>(field_, ++version_, stamp);
+  auto snapshot =
+      std::make_shared<const DistanceFieldSnapshot>(field_, nkf_field_.get(), config_.margin_relief, ++version_, stamp);
   published_.store(std::move(snapshot));
   if (stats) stats->snapshot_ms = msSince(t);
 }

@@ -24,7 +24,9 @@ namespace craneassist::perception {
 struct PerceptionStepStats {
   SelfFilterStats filter;
   double insert_ms = 0;     // OctoMap insert + change extraction
-  double edf_ms = 0;        // distance field update
+  double edf_ms = 0;        // distance field update (both fields under not_known_free)
+  double known_free_ms = 0; // of that, the not-known-free field's update
+  int nkf_changes = 0;      // cells whose not-known-free state changed
   double snapshot_ms = 0;   // copy into the published snapshot
   double total_ms = 0;
   int changes = 0;          // cells whose obstacle state changed
@@ -40,6 +42,7 @@ ReachRegion reachRegion(const crane::CraneModel& model, double margin);
 
 class PerceptionPipeline {
  public:
+  // `model` must outlive the pipeline (the self-filter and the sweep read it).
   PerceptionPipeline(const crane::CraneModel& model, const PerceptionConfig& config);
 
   PerceptionStepStats process(const PointCloud& scan, const crane::JointVectorD& q_measured);
@@ -50,6 +53,8 @@ class PerceptionPipeline {
   const OccupancyMap& occupancy() const { return occupancy_; }
   const std::vector<OccupancyChange>& lastChanges() const { return occupancy_.lastChanges(); }
   const DistanceField& field() const { return field_; }
+  // The not-known-free field (policy not_known_free), else null.
+  const DistanceField* notKnownFreeField() const { return nkf_field_.get(); }
   const SelfFilter& selfFilter() const { return filter_; }
   const PerceptionConfig& config() const { return config_; }
 
@@ -57,10 +62,13 @@ class PerceptionPipeline {
   void publish(double stamp, PerceptionStepStats* stats);
 
   PerceptionConfig config_;
+  const crane::CraneModel& model_;
   GridSpec grid_;
   SelfFilter filter_;
   OccupancyMap occupancy_;
   DistanceField field_;
+  std::unique_ptr<DistanceField> nkf_field_;
+  std::vector<SweptSphere> swept_;
   std::uint64_t version_ = 0;
   std::atomic<std::shared_ptr<const DistanceFieldSnapshot>> published_;
 };

@@ -334,6 +334,123 @@ TEST_F(Security, HttpServesOnlyFilesUnderTheWebRootAndNeverTheConfiguration) {
   fs::remove_all(root);
 }
 
+// ---- what held, and must keep holding --------------------------------------------------------
+
+std::size_t openDescriptors() {
+  std::size_t n = 0;
+  for ([[maybe_unused]] const auto& e : std::filesystem::directory_iterator("/proc/self/fd")) ++n;
+  return n;
+}
+
+double rssMiB() {
+  std::ifstream in("/proc/self/status");
+  std::string key;
+  while (in >> key) {
+    if (key == "VmRSS:") {
+      double kb = 0;
+      in >> kb;
+      return kb / 1024.0;
+    }
+    std::getline(in, key);
+  }
+  return 0;
+}
+
+void resetClose(int fd) {
+  linger l{1, 0};  // close with RST, as a crashing or hostile client does
+  ::setsockopt(fd, SOL_SOCKET, SO_LINGER, &l, sizeof l);
+  ::close(fd);
+}
+
+TEST_F(Security, ThousandsOfConnectResetCyclesLeaveNoDescriptorOrMemoryBehind) {
+  // Held before the fixes (12k cycles, no growth); must keep holding with admission's
+  // bookkeeping: every kind of connection, reset at every stage.
+  start();
+  const auto settle = [&] {
+    for (int i = 0; i < 40; ++i) {
+      const server::NetworkStats n = service_->network();
+      if (n.http_connections == 0 && n.pending_hello == 0 && n.viewers == 0) return;
+      std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    }
+  };
+  // Warm-up: allocations that stay (buffers, the map preview) happen before the baseline.
+  for (int i = 0; i < 200; ++i) {
+    RawWs ws(sourceAddress(12, i % 50), port());
+    resetClose(ws.fd);
+    ws.fd = -1;
+  }
+  settle();
+  const std::size_t fds0 = openDescriptors();
+  const double rss0 = rssMiB();
+  const std::string hello = json({{"type", "hello"}, {"role", "viewer"}, {"token", config_.viewer_tokens.front()}}).dump();
+  for (int i = 0; i < 3000; ++i) {
+    const std::string source = sourceAddress(13, i % 100);
+    switch (i % 3) {
+      case 0: {  // TCP only
+        const int fd = connectFrom(source, port());
+        if (fd >= 0) resetClose(fd);
+        break;
+      }
+      case 1: {  // upgraded, no hello
+        RawWs ws(source, port());
+        resetClose(ws.fd);
+        ws.fd = -1;
+        break;
+      }
+      default: {  // a viewer, reset right after its hello
+        RawWs ws(source, port());
+        ws.send(hello);
+        resetClose(ws.fd);
+        ws.fd = -1;
+        break;
+      }
+    }
+  }
+  settle();
+  const server::NetworkStats n = service_->network();
+  std::cout << "[ info ] 3000 connect/reset cycles: descriptors " << fds0 << " -> " << openDescriptors() << ", VmRSS "
+            << rss0 << " -> " << rssMiB() << " MiB\n";
+  EXPECT_EQ(n.http_connections + n.pending_hello + n.viewers + n.operators, 0u);
+  EXPECT_LE(openDescriptors(), fds0 + 2);
+  EXPECT_LT(rssMiB() - rss0, 20.0);
+  EXPECT_EQ(operatorLogins(1, 0.0), 1);
+}
+
+TEST_F(Security, AHundredViewersThatNeverReadAreClosedAndTheOperatorIsNot) {
+  // Held before (closed at about 34 s); now a stalled write closes them (write_stall_s).
+  start();
+  auto op = join("operator");
+  ASSERT_TRUE(op);
+  const double hz = config_.max_stream_hz;
+  const std::string subscribe =
+      msg::subscribe("all", {{"status", {{"rate_hz", hz}}}, {"horizon", {{"rate_hz", hz}}},
+                             {"map", {{"rate_hz", hz}, {"radius", 12}}}, {"edf_slice", {{"rate_hz", hz}, {"z", 1.0}}}})
+          .dump();
+  const std::string hello = json({{"type", "hello"}, {"role", "viewer"}, {"token", config_.viewer_tokens.front()}}).dump();
+  std::vector<std::unique_ptr<RawWs>> silent;
+  for (int i = 0; i < 100; ++i) {
+    auto ws = std::make_unique<RawWs>(sourceAddress(14, i), port());
+    int small = 4096;
+    ::setsockopt(ws->fd, SOL_SOCKET, SO_RCVBUF, &small, sizeof small);
+    ws->send(hello);
+    ws->send(subscribe);
+    silent.push_back(std::move(ws));
+  }
+  const auto t0 = Clock::now();
+  double closed_after = -1;
+  while (secondsSince(t0) < 40) {
+    op->pump(0.5);
+    if (service_->network().closed_slow >= 100) {
+      closed_after = secondsSince(t0);
+      break;
+    }
+  }
+  std::cout << "[ info ] 100 viewers that never read: all closed after " << closed_after << " s\n";
+  EXPECT_GE(closed_after, 0.0) << service_->network().closed_slow << " of 100 closed in 40 s";
+  EXPECT_FALSE(op->closed().has_value());
+  EXPECT_TRUE(op->next("status", 1.0).has_value());
+}
+
 // ---- 2. resource limits -------------------------------------------------------------------
 
 TEST_F(Security, ElevenHundredIdleHttpConnectionsNeverLockTheOperatorOut) {

@@ -9,6 +9,7 @@
 #include "control/crane/test/test_model.hpp"
 #include <nlohmann/json.hpp>
 
+#include "control/crane/collision_spheres.hpp"
 #include "control/crane/dynamics.hpp"
 #include "perception/scene.hpp"
 #include "perception/simulated_lidar.hpp"
@@ -171,6 +172,147 @@ TEST(PerceptionPipeline, SnapshotsAreVersionedAndStayUnchangedWhileTheNextScanIs
   EXPECT_EQ(pipeline.snapshot()->version(), version + 3);
   EXPECT_NEAR(pipeline.snapshot()->stamp(), t - 0.1, 1e-9);
   EXPECT_LT(pipeline.snapshot()->distance(probe), before);
+}
+
+}  // namespace
+}  // namespace craneassist::perception
+
+// ---- observed space (policy not_known_free) -------------------------------------------------
+
+namespace craneassist::perception {
+namespace {
+namespace observed {
+
+// A small map around a point: ground-level box of 4 x 4 x 2 m at 0.1 m, reach region all of it.
+PerceptionConfig smallConfig() {
+  PerceptionConfig c = defaultConfig();
+  c.map_min = {0.0, -2.0, 0.0};
+  c.map_max = {4.0, 2.0, 2.0};
+  c.unknown_policy = UnknownPolicy::kNotKnownFree;
+  c.swept_free_s = 60.0;
+  return c;
+}
+
+GridSpec smallGrid(const PerceptionConfig& c) { return GridSpec::around(c.map_min, c.map_max, c.resolution); }
+
+std::int64_t indexOf(const GridSpec& g, const Eigen::Vector3d& p) { return g.index(g.cellOf(p)); }
+
+PointCloud cloudFrom(const Eigen::Vector3d& origin, const std::vector<Eigen::Vector3d>& points, double stamp) {
+  PointCloud c;
+  c.origin = origin;
+  c.stamp = stamp;
+  for (const Eigen::Vector3d& p : points) c.points.push_back(p.cast<float>());
+  return c;
+}
+
+}  // namespace observed
+
+TEST(ObservedSpace, WhatNoRayCrossedIsNotKnownFreeAndTheShadowBehindAHitStaysSo) {
+  using namespace observed;
+  const PerceptionConfig c = smallConfig();
+  const GridSpec g = smallGrid(c);
+  OccupancyMap map(c, g, ReachRegion{100.0, 100.0});
+  const Eigen::Vector3d origin(0.05, 0.05, 1.05), hit(2.05, 0.05, 1.05);
+  const Eigen::Vector3d before_hit(1.05, 0.05, 1.05), behind_hit(3.05, 0.05, 1.05), aside(1.05, 1.05, 1.05);
+  EXPECT_TRUE(map.isNotKnownFree(indexOf(g, before_hit)));
+  map.insert(cloudFrom(origin, {hit}, 0.0));
+  EXPECT_FALSE(map.isNotKnownFree(indexOf(g, before_hit))) << "crossed by the ray: observed free";
+  EXPECT_TRUE(map.isNotKnownFree(indexOf(g, hit))) << "occupied";
+  EXPECT_TRUE(map.isNotKnownFree(indexOf(g, behind_hit))) << "the shadow behind the hit was never observed";
+  EXPECT_TRUE(map.isNotKnownFree(indexOf(g, aside))) << "no ray went there";
+  // Every change reported once, with its new state.
+  int freed = 0;
+  for (const OccupancyChange& ch : map.lastNotKnownFreeChanges()) freed += ch.obstacle ? 0 : 1;
+  EXPECT_GE(freed, 18);  // the ray's cells from the origin to just before the hit
+}
+
+TEST(ObservedSpace, SpaceTheCraneSweptIsKnownFreeForSweptFreeSecondsAndAnObstacleSeenThereWinsAtOnce) {
+  using namespace observed;
+  const PerceptionConfig c = smallConfig();
+  const GridSpec g = smallGrid(c);
+  OccupancyMap map(c, g, ReachRegion{100.0, 100.0});
+  const Eigen::Vector3d ball(2.05, 0.05, 1.05), other(1.05, -1.05, 0.55);
+  const std::vector<SweptSphere> at_ball = {{ball, 0.3}}, at_other = {{other, 0.3}};
+  const PointCloud nothing = cloudFrom({0.05, 0.05, 1.05}, {}, 0.0);
+  map.insert(nothing, at_ball, 0.0);
+  EXPECT_FALSE(map.isNotKnownFree(indexOf(g, ball)));
+  EXPECT_FALSE(map.isNotKnownFree(indexOf(g, ball + Eigen::Vector3d(0.2, 0, 0))));
+  EXPECT_TRUE(map.isNotKnownFree(indexOf(g, ball + Eigen::Vector3d(0.4, 0, 0)))) << "outside the sphere";
+  // The crane has moved on; 30 s later its old volume is still known free ...
+  map.insert(nothing, at_other, 30.0);
+  EXPECT_FALSE(map.isNotKnownFree(indexOf(g, ball)));
+  // ... and after swept_free_s (60 s) without a sweep it is not, while the new one is.
+  map.insert(nothing, at_other, 61.0);
+  EXPECT_TRUE(map.isNotKnownFree(indexOf(g, ball)));
+  EXPECT_FALSE(map.isNotKnownFree(indexOf(g, other)));
+  // An obstacle a sensor sees inside swept space is not free, the same scan.
+  map.insert(cloudFrom({0.05, -1.05, 0.55}, {other}, 62.0), at_other, 62.0);
+  EXPECT_TRUE(map.isNotKnownFree(indexOf(g, other)));
+  for (int k = 0; k < 3; ++k) map.insert(cloudFrom({0.05, -1.05, 0.55}, {other}, 62.1 + k), at_other, 62.1 + k);
+  EXPECT_TRUE(map.isNotKnownFree(indexOf(g, other))) << "sweeping does not clear what is occupied";
+}
+
+TEST(ObservedSpace, TheEffectiveDistanceIsTheSmallerOfOccupiedAndNotKnownFreePlusTheRelief) {
+  using namespace observed;
+  PerceptionConfig c = smallConfig();
+  c.margin_relief = 0.1;
+  const GridSpec g = smallGrid(c);
+  DistanceField occupied(g, c.max_distance), unknown(g, c.max_distance);
+  const Eigen::Vector3d obstacle(3.55, 0.05, 1.05), unobserved(0.55, 0.05, 1.05);
+  occupied.setOccupiedIndex(indexOf(g, obstacle), true);
+  unknown.setOccupiedIndex(indexOf(g, obstacle), true);  // occupied is never known free
+  unknown.setOccupiedIndex(indexOf(g, unobserved), true);
+  occupied.update();
+  unknown.update();
+  const DistanceFieldSnapshot s(occupied, &unknown, c.margin_relief, 1, 0.0);
+  ASSERT_TRUE(s.tracksObservedSpace());
+  // Next to the unobserved cell: 0.5 m from it, 2.5 m from the obstacle.
+  const Eigen::Vector3d p(1.05, 0.05, 1.05);
+  EXPECT_NEAR(s.occupiedDistance(p), 2.5, 1e-5);
+  EXPECT_NEAR(s.notKnownFreeDistance(p), 0.5, 1e-5);
+  EXPECT_NEAR(s.distance(p), 0.6, 1e-5);
+  EXPECT_TRUE(s.unobservedBinds(p));
+  Eigen::Vector3d grad;
+  s.distance(p, grad);
+  EXPECT_NEAR(grad.x(), 1.0, 1e-4) << "the gradient points away from the unobserved cell";
+  // Next to the obstacle the occupied field binds.
+  const Eigen::Vector3d q(3.05, 0.05, 1.05);
+  EXPECT_NEAR(s.distance(q), 0.5, 1e-5);
+  EXPECT_FALSE(s.unobservedBinds(q));
+  s.distance(q, grad);
+  EXPECT_NEAR(grad.x(), -1.0, 1e-4);
+  // Without the second field nothing changes.
+  const DistanceFieldSnapshot plain(occupied, 1, 0.0);
+  EXPECT_FALSE(plain.tracksObservedSpace());
+  EXPECT_NEAR(plain.distance(p), 2.5, 1e-5);
+  EXPECT_FALSE(plain.unobservedBinds(p));
+}
+
+TEST(ObservedSpace, ThePipelineKnowsWhatItsSensorSawAndWhatTheCraneSwept) {
+  const crane::CraneModel& m = defaultCrane();
+  PerceptionConfig config = testConfig(UnknownPolicy::kNotKnownFree);
+  PerceptionPipeline pipeline(m, config);
+  SimulatedLidar lidar(m, lidarMount(m.lidar_mount), lidarConfig(config));
+  const Eigen::Vector3d in_view(4.0, 1.5, 0.8), behind(-4.0, 0.0, 1.2);
+  EXPECT_NEAR(pipeline.snapshot()->distance(in_view), config.margin_relief, 1e-6) << "nothing observed yet";
+  double t = 0;
+  scanFrames(pipeline, lidar, Scene{}, startPose(), t, 10);
+  const auto s = pipeline.snapshot();
+  EXPECT_GT(s->distance(in_view), 0.5) << "seen free";
+  EXPECT_NEAR(s->distance(behind), config.margin_relief, 1e-6) << "never seen, within reach";
+  EXPECT_TRUE(s->unobservedBinds(behind));
+  EXPECT_GT(s->occupiedDistance(behind), 2.9) << "nothing occupied there";
+  // The crane's own spheres at the measured joints are known free, above the sensor's view too.
+  const crane::SphereSet<double> spheres = crane::collisionSpheres(m, startPose());
+  for (int link = 0; link < crane::kLinks; ++link) {
+    for (int k = 0; k < spheres.count[link]; ++k) {
+      const Eigen::Vector3d& centre = spheres.center[link][k];
+      if (!pipeline.grid().contains(pipeline.grid().cellOf(centre))) continue;
+      EXPECT_FALSE(pipeline.occupancy().isNotKnownFree(pipeline.grid().index(pipeline.grid().cellOf(centre))))
+          << crane::kLinkNames[link] << " sphere " << k;
+    }
+  }
+  EXPECT_GT(pipeline.occupancy().sweptCount(), 100u);
 }
 
 }  // namespace

@@ -71,6 +71,13 @@ ErrorStats compare(const std::vector<float>& exact, std::int64_t count, double c
 
 Report benchEdf(const crane::CraneModel& model, const PerceptionConfig& config, int scans) {
   PerceptionPipeline pipeline(model, config);
+  // The same scans through a pipeline that knows what has been seen (DESIGN.md "Observed
+  // space"): the not-known-free field beside the occupied one, the crane's sweeps.
+  PerceptionConfig observed_config = config;
+  observed_config.unknown_policy = UnknownPolicy::kNotKnownFree;
+  const auto build_start = std::chrono::steady_clock::now();
+  PerceptionPipeline observed(model, observed_config);
+  const double observed_build_ms = msSince(build_start);
   const GridSpec& grid = pipeline.grid();
   SimulatedLidar lidar(model, lidarMount(model.lidar_mount), lidarConfig(config));
   const Scene scene = benchScene();
@@ -86,6 +93,7 @@ Report benchEdf(const crane::CraneModel& model, const PerceptionConfig& config, 
   reference.update(true);
 
   std::vector<double> lidar_ms, filter_ms, insert_ms, edf_ms, ref_ms, snapshot_ms, step_ms, changes;
+  std::vector<double> observed_step_ms, observed_known_free_ms, observed_changes;
   long crane_points = 0, crane_survived = 0, obstacle_points_lost = 0;
   const int warmup = static_cast<int>(std::ceil(1.0 / config.lidar_frame_period));  // the first second maps
   std::vector<std::uint8_t> kept;
@@ -107,6 +115,7 @@ Report benchEdf(const crane::CraneModel& model, const PerceptionConfig& config, 
       }
     }
     const PerceptionStepStats s = pipeline.process(cloud, q);
+    const PerceptionStepStats so = observed.process(cloud, q);
     // The same changes into dynamicEDT3D.
     start = std::chrono::steady_clock::now();
     const auto& changed = pipeline.lastChanges();
@@ -130,6 +139,9 @@ Report benchEdf(const crane::CraneModel& model, const PerceptionConfig& config, 
     step_ms.push_back(s.total_ms);
     ref_ms.push_back(reference_ms);
     changes.push_back(s.changes);
+    observed_step_ms.push_back(so.total_ms);
+    observed_known_free_ms.push_back(so.known_free_ms);
+    observed_changes.push_back(so.nkf_changes);
   }
 
   // Accuracy against the exact transform of the final obstacle set.
@@ -144,6 +156,14 @@ Report benchEdf(const crane::CraneModel& model, const PerceptionConfig& config, 
     return static_cast<double>(reference.getDistance(c.x(), c.y(), c.z()));
   });
 
+  // The not-known-free field against the exact transform of its own cell set.
+  std::vector<std::uint8_t> not_known_free(grid.cellCount());
+  for (std::int64_t i = 0; i < grid.cellCount(); ++i) not_known_free[i] = observed.occupancy().isNotKnownFree(i) ? 1 : 0;
+  const std::vector<float> exact_nkf = exactDistanceTransform(grid.size, not_known_free);
+  const ErrorStats nkf_error = compare(exact_nkf, grid.cellCount(), cap, [&](std::int64_t i) {
+    return observed.notKnownFreeField()->distance(i) / config.resolution;
+  });
+
   // Queries: distance and gradient at random points in the crane's working volume.
   const auto snapshot = pipeline.snapshot();
   std::mt19937 rng(3);
@@ -155,6 +175,13 @@ Report benchEdf(const crane::CraneModel& model, const PerceptionConfig& config, 
   const double query_ns = nanosecondsPerCall(
       [&] {
         doNotOptimize(snapshot->distance(points[next++ & 4095], gradient));
+        doNotOptimize(gradient);
+      },
+      200000);
+  const auto observed_snapshot = observed.snapshot();
+  const double observed_query_ns = nanosecondsPerCall(
+      [&] {
+        doNotOptimize(observed_snapshot->distance(points[next++ & 4095], gradient));
         doNotOptimize(gradient);
       },
       200000);
@@ -174,6 +201,18 @@ Report benchEdf(const crane::CraneModel& model, const PerceptionConfig& config, 
   r.add("lidar_scan_ms_p50", percentile(lidar_ms, 0.5), "simulated Avia frame (not part of the step), median");
   r.add("changes_per_scan_p50", percentile(changes, 0.5), "cells whose obstacle state changed, median");
   r.add("edf_query_ns", query_ns, "one distance + gradient query (trilinear), random points");
+  r.add("edf_not_known_free_query_ns", observed_query_ns,
+        "effective distance + gradient with the not-known-free field (both fields interpolated), target <= 50 ns");
+  r.add("observed_perception_step_ms_p50", percentile(observed_step_ms, 0.5),
+        "the step with the not-known-free field and the crane's sweeps (one sensor), median");
+  r.add("observed_perception_step_ms_p95", percentile(observed_step_ms, 0.95), "... 95th percentile");
+  r.add("observed_step_vs_dynamicedt3d", percentile(observed_step_ms, 0.5) / std::max(percentile(ref_ms, 0.5), 1e-9),
+        "that median over dynamicEDT3D's median update in this run (target <= 0.45 with the shipped sensor set)");
+  r.add("observed_known_free_ms_p50", percentile(observed_known_free_ms, 0.5), "of it, the not-known-free field's update");
+  r.add("observed_changes_per_scan_p50", percentile(observed_changes, 0.5), "cells whose not-known-free state changed");
+  r.add("observed_field_build_ms", observed_build_ms, "building both fields at start (the reach region unknown)");
+  r.add("not_known_free_rmse_voxels", nkf_error.rmse, "the not-known-free field against the exact transform, RMS");
+  r.add("not_known_free_max_error_voxels", nkf_error.max, "... worst voxel");
   r.add("edf_bytes_per_voxel", pipeline.field().bytesPerVoxel(), "the incremental field's memory per voxel");
   r.add("edf_rmse_voxels", ours.rmse, "error against the exact transform, RMS over all voxels");
   r.add("edf_max_error_voxels", ours.max, "... worst voxel");
