@@ -86,6 +86,8 @@ class OccupancyMap {
   const std::vector<OccupancyChange>& lastNotKnownFreeChanges() const { return nkf_changes_; }
   bool isNotKnownFree(std::int64_t index) const { return !not_known_free_.empty() && not_known_free_[index] != 0; }
   bool tracksKnownFree() const { return !not_known_free_.empty(); }
+  // Under kNotKnownFree: a sensor has observed the cell (OctoMap holds a node for it).
+  bool isObserved(std::int64_t index) const { return !observed_.empty() && observed_[index] != 0; }
   // Cells swept by the crane and still known free at the last insert.
   std::size_t sweptCount() const;
 

@@ -16,7 +16,7 @@ target_link_libraries(craneassist_server PUBLIC protocol assist crane_sim percep
 target_compile_definitions(craneassist_server PRIVATE CRANEASSIST_VERSION="${PROJECT_VERSION}"
                                                       CRANEASSIST_SOURCE_DIR="${CRANEASSIST_ROOT}")
 
-add_executable(craneassist main.cpp edf_command.cpp plan_command.cpp)
+add_executable(craneassist main.cpp cli_input.cpp edf_command.cpp plan_command.cpp coverage_command.cpp)
 target_compile_definitions(craneassist PRIVATE CRANEASSIST_SOURCE_DIR="${CRANEASSIST_ROOT}")
 target_link_libraries(craneassist PRIVATE craneassist_server craneassist_can crane_sim perception planning craneassist_bench craneassist_bench_server CLI11::CLI11)
 install(TARGETS craneassist RUNTIME DESTINATION bin)

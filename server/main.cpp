@@ -19,6 +19,7 @@
 #include "server/bench/bench_plan.hpp"
 #include "server/bench/bench_server.hpp"
 #include "server/can/can_tools.hpp"
+#include "server/coverage_command.hpp"
 #include "server/edf_command.hpp"
 #include "server/plan_command.hpp"
 #include "server/paths.hpp"
@@ -161,6 +162,20 @@ int main(int argc, char** argv) {
   plan->add_option("--crane", plan_command.crane_file, "Crane description")->check(CLI::ExistingFile);
   plan->add_option("--perception", plan_command.perception_file, "Map settings")->check(CLI::ExistingFile);
 
+  server::CoverageCommand coverage_command;
+  coverage_command.crane_file = server::findDataFile("config/crane.json");
+  coverage_command.perception_file = server::findDataFile("config/perception.json");
+  CLI::App* coverage = app.add_subcommand(
+      "coverage", "How much of the crane's reachable link volume its sensors observe: after mapping at the start pose, "
+                  "and after one full slew (the pipeline under the not_known_free policy)");
+  coverage->add_option("--crane", coverage_command.crane_file, "Crane description (its lidar mount)")->check(CLI::ExistingFile);
+  coverage->add_option("--perception", coverage_command.perception_file, "Map and sensor settings")->check(CLI::ExistingFile);
+  coverage->add_option("--scene", coverage_command.scene_file, "Scene file (default: open ground)")->check(CLI::ExistingFile);
+  coverage->add_option("--start", coverage_command.start, "Start joints \"q1 ... q7\" (default \"0 0.6 -1.6 0.5 0 0 0\")");
+  coverage->add_option("--svg", coverage_command.svg_file, "Write top and side views (share of each column not known)");
+  coverage->add_flag("--json", coverage_command.json, "One JSON object instead of the table");
+  coverage->add_option("--samples", coverage_command.samples, "Configurations sampled for the reachable volume (default 20000)");
+
   server::ServeOptions serve_options;
   int serve_port = -1;
   std::string serve_log_level;
@@ -218,6 +233,7 @@ int main(int argc, char** argv) {
     if (*bench) return runBenchCommand(bench_name, bench_json, crane_file, perception_file, server_bench);
     if (*edf) return server::runEdfCommand(edf_command);
     if (*plan) return server::runPlanCommand(plan_command);
+    if (*coverage) return server::runCoverageCommand(coverage_command);
     if (*can_dump) return can::runCanDumpCommand(can_dump_command);
     if (*can_sim) return can::runCanSimCommand(can_sim_command);
     if (*serve) {

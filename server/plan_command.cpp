@@ -1,5 +1,7 @@
 #include "server/plan_command.hpp"
 
+#include "server/cli_input.hpp"
+
 #include <cstdio>
 #include <fstream>
 #include <sstream>
@@ -16,48 +18,13 @@
 
 namespace craneassist::server {
 
-namespace {
-
-std::vector<double> numbers(const std::string& text, std::size_t expected, const std::string& what) {
-  std::istringstream in(text);
-  std::vector<double> out;
-  std::string word;
-  while (in >> word) {
-    std::size_t used = 0;
-    double v = 0;
-    try {
-      v = std::stod(word, &used);
-    } catch (const std::exception&) {
-      used = 0;
-    }
-    if (used != word.size() || !std::isfinite(v)) throw std::invalid_argument(what + ": '" + word + "' is not a number");
-    out.push_back(v);
-  }
-  if (out.size() != expected) {
-    throw std::invalid_argument(what + ": expected " + std::to_string(expected) + " numbers, got " +
-                                std::to_string(out.size()));
-  }
-  return out;
-}
-
-perception::Scene loadScene(const std::string& path) {
-  const nlohmann::json j = config::readJsonFile(path, "scene");
-  try {
-    return perception::parseScene(j);
-  } catch (const perception::SceneError& e) {
-    throw std::invalid_argument(path + ": " + e.what());
-  }
-}
-
-}  // namespace
-
 int runPlanCommand(const PlanCommand& c) {
   if (!(c.time_budget > 0) || c.time_budget > 600) throw std::invalid_argument("--time-budget must be in (0, 600] s");
-  const std::vector<double> start = numbers(c.start, crane::kJoints, "--start");
-  const std::vector<double> goal = numbers(c.goal, 4, "--goal");
+  const std::vector<double> start = parseNumbers(c.start, crane::kJoints, "--start");
+  const std::vector<double> goal = parseNumbers(c.goal, 4, "--goal");
   const crane::CraneModel model = crane::loadCraneModel(c.crane_file);
   const perception::PerceptionConfig config = perception::loadPerceptionConfig(c.perception_file);
-  const perception::Scene scene = loadScene(c.scene_file);
+  const perception::Scene scene = loadSceneFile(c.scene_file);
   crane::JointVectorD q;
   for (int i = 0; i < crane::kJoints; ++i) q[i] = start[i];
   for (int i = 0; i < crane::kActuated; ++i) {

@@ -42,6 +42,16 @@ add_test(NAME cli.edf_bad_line_is_named
          COMMAND ${CLI} edf --occupied ${DATA}/edf_bad_points.txt --resolution 0.1)
 set_tests_properties(cli.edf_bad_line_is_named PROPERTIES PASS_REGULAR_EXPRESSION "edf_bad_points.txt:2")
 
+add_test(NAME cli.helpcoverage COMMAND ${CLI} coverage --help)
+set_tests_properties(cli.helpcoverage PROPERTIES PASS_REGULAR_EXPRESSION "--svg.*--json")
+
+# The single column-mounted Avia of the shipped crane.json sees a few per cent of the
+# reachable link volume from the start pose, and about half after one slew.
+add_test(NAME cli.coverage_json_after_a_slew_knows_more
+         COMMAND ${CLI} coverage --json --samples 3000 --svg ${CMAKE_CURRENT_BINARY_DIR}/coverage.svg)
+set_tests_properties(cli.coverage_json_after_a_slew_knows_more PROPERTIES
+  PASS_REGULAR_EXPRESSION "\"after_slew\":\{.*\"known_fraction\":0\.[3-9][0-9]*.*\"start\":\{.*\"known_fraction\":0\.[01][0-9]*")
+
 add_test(NAME cli.helpplan COMMAND ${CLI} plan --help)
 set_tests_properties(cli.helpplan PROPERTIES PASS_REGULAR_EXPRESSION "--goal")
 
