@@ -2,10 +2,13 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
+#include <limits>
 #include <map>
 
 #include <nlohmann/json.hpp>
 
+#include "control/crane/collision_spheres.hpp"
 #include "control/crane/json_reader.hpp"
 #include "perception/distance_field_snapshot.hpp"
 
@@ -27,6 +30,32 @@ const char* toString(NavigatorState s) {
   return "fault";
 }
 
+std::optional<UnobservedBlocker> unobservedBlocker(const crane::CraneModel& model,
+                                                   const perception::DistanceFieldSnapshot& field,
+                                                   const crane::JointVectorD& q) {
+  if (!field.tracksObservedSpace()) return std::nullopt;
+  const crane::SphereSet<double> spheres = crane::collisionSpheres(model, q);
+  int best_link = -1;
+  double best = std::numeric_limits<double>::infinity();
+  Eigen::Vector3d best_centre = Eigen::Vector3d::Zero();
+  for (int link = 0; link < crane::kLinks; ++link) {
+    for (int k = 0; k < spheres.count[link]; ++k) {
+      const double clearance = field.distance(spheres.center[link][k]) - spheres.radius[link][k];
+      if (clearance < best) {
+        best = clearance;
+        best_link = link;
+        best_centre = spheres.center[link][k];
+      }
+    }
+  }
+  if (best_link < 0 || !field.unobservedBinds(best_centre)) return std::nullopt;
+  // The nearest not-known-free point: down the field's gradient by the sphere's distance.
+  Eigen::Vector3d gradient;
+  const double d = field.distance(best_centre, gradient);
+  const Eigen::Vector3d where = gradient.norm() > 1e-6 ? Eigen::Vector3d(best_centre - gradient.normalized() * d) : best_centre;
+  return UnobservedBlocker{best_link, where};
+}
+
 StopReason stopReason(const std::string& code, const std::string& detail) {
   static const std::map<std::string, std::string> texts = {
       {"operator_stop", "Stopped by the operator."},
@@ -42,6 +71,7 @@ StopReason stopReason(const std::string& code, const std::string& detail) {
       {"emergency_stop", "Emergency stop."},
       {"service_shutdown", "The assist service is shutting down."},
       {"enable_released", "The enable button was released; hold it to go on."},
+      {"unobserved_space", "Only space that no sensor has seen leads on; the crane does not move into it."},
   };
   const auto it = texts.find(code);
   StopReason r{code, it != texts.end() ? it->second : "Stopped."};
@@ -151,6 +181,20 @@ ActuatedVectorD Navigator::fallbackCommand() {
   return u;
 }
 
+void Navigator::blockedStop(const std::string& detail, const StateVectorD& x, const CycleInput& in) {
+  // Held back by space no sensor has seen rather than by an obstacle: say so, and where.
+  if (in.field) {
+    if (const std::optional<UnobservedBlocker> b = unobservedBlocker(model_, *in.field, in.q)) {
+      char where[160];
+      std::snprintf(where, sizeof where, "The %s would enter unobserved space near (%.1f, %.1f, %.1f) m.",
+                    crane::kLinkNames[b->link], b->where.x(), b->where.y(), b->where.z());
+      beginStop("unobserved_space", detail.empty() ? where : std::string(where) + " " + detail, x);
+      return;
+    }
+  }
+  beginStop("blocked_by_obstacle", detail, x);
+}
+
 void Navigator::beginStop(const std::string& code, const std::string& detail, const StateVectorD& x) {
   reason_ = stopReason(code, detail);
   state_ = NavigatorState::kStopping;
@@ -247,7 +291,7 @@ CycleOutput Navigator::autoCycle(const CycleInput& in, const StateVectorD& x) {
       state_ = NavigatorState::kMoving;
       reason_.reset();
     } else if (replan_) {
-      beginStop("blocked_by_obstacle", "Re-planning from here found no path (" + a.error_message + ").", x);
+      blockedStop("Re-planning from here found no path (" + a.error_message + ").", x, in);
     } else {
       beginStop(a.error_code.empty() ? "no_collision_free_path" : a.error_code, a.error_message, x);
     }
@@ -355,8 +399,7 @@ CycleOutput Navigator::autoCycle(const CycleInput& in, const StateVectorD& x) {
           hold_ = brakingTarget(x);
           have_hold_ = true;
         } else {
-          beginStop("blocked_by_obstacle",
-                    replans_ > 0 ? "Re-planned " + std::to_string(replans_) + " times." : std::string(), x);
+          blockedStop(replans_ > 0 ? "Re-planned " + std::to_string(replans_) + " times." : std::string(), x, in);
         }
       }
     } else {

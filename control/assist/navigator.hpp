@@ -42,6 +42,18 @@ struct StopReason {
 // The operator's sentence for a code (DESIGN.md's list); `detail` is appended.
 StopReason stopReason(const std::string& code, const std::string& detail = "");
 
+// Where unobserved space, not an obstacle, holds the crane back at q: the link whose
+// sphere has the smallest effective clearance, when the field's not-known-free part binds
+// there, and the nearest such point. Nothing when the field does not track observed space
+// or an occupied cell binds.
+struct UnobservedBlocker {
+  int link = 0;            // crane::Link
+  Eigen::Vector3d where;   // world frame, m
+};
+std::optional<UnobservedBlocker> unobservedBlocker(const crane::CraneModel& model,
+                                                   const perception::DistanceFieldSnapshot& field,
+                                                   const crane::JointVectorD& q);
+
 struct NavigatorConfig {
   double map_stale_s = 1.0;            // field older than this: map_stale
   double blocked_progress_rate = 0.2;  // taudot_0 below this counts as no progress
@@ -148,6 +160,8 @@ class Navigator {
   crane::StateVectorD estimateState(const CycleInput& in) const;
   CycleOutput autoCycle(const CycleInput& in, const crane::StateVectorD& x);
   CycleOutput joystickCycle(const CycleInput& in, const crane::StateVectorD& x);
+  // blocked_by_obstacle, or unobserved_space naming the link and where when that binds.
+  void blockedStop(const std::string& detail, const crane::StateVectorD& x, const CycleInput& in);
   void beginStop(const std::string& code, const std::string& detail, const crane::StateVectorD& x);
   crane::ActuatedVectorD brakingTarget(const crane::StateVectorD& x) const;
   crane::ActuatedVectorD fallbackCommand();

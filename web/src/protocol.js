@@ -20,6 +20,7 @@ export const STOP_WORDS = {
   emergency_stop: 'Emergency stop',
   service_shutdown: 'The service is shutting down',
   enable_released: 'The enable button was released',
+  unobserved_space: 'Only unobserved space leads on: no sensor has seen it',
 };
 
 export const REFUSAL_WORDS = {

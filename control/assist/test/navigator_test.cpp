@@ -6,6 +6,10 @@
 
 #include "control/crane/test/test_model.hpp"
 #include "control/mpc/mpc_config.hpp"
+#include "control/crane/collision_spheres.hpp"
+#include "perception/distance_field.hpp"
+#include "perception/distance_field_snapshot.hpp"
+#include "perception/scene.hpp"
 #include "perception/scene_raster.hpp"
 
 namespace craneassist::assist {
@@ -190,6 +194,64 @@ TEST(Navigator, ABlockedMoveReplansThenStopsWithBlockedByObstacle) {
   EXPECT_EQ(st.state, NavigatorState::kStopped);
   ASSERT_TRUE(st.stop_reason);
   EXPECT_EQ(st.stop_reason->code, "blocked_by_obstacle");
+}
+
+// A field that knows observed space: `unobserved` never seen (not known free), `occupied`
+// seen occupied (in both fields, as the perception's rule makes it).
+std::shared_ptr<const perception::DistanceFieldSnapshot> observedField(const perception::Scene& unobserved,
+                                                                       const perception::Scene& occupied) {
+  perception::DistanceField occ(grid(), 3.0), nkf(grid(), 3.0);
+  for (const std::int64_t i : perception::rasterizeScene(unobserved, grid(), 0.0)) nkf.setOccupiedIndex(i, true);
+  for (const std::int64_t i : perception::rasterizeScene(occupied, grid(), 0.0)) {
+    occ.setOccupiedIndex(i, true);
+    nkf.setOccupiedIndex(i, true);
+  }
+  occ.update();
+  nkf.update();
+  return std::make_shared<const perception::DistanceFieldSnapshot>(occ, &nkf, 0.1, 1, 0.0);
+}
+
+TEST(Navigator, HeldBackByUnobservedSpaceItStopsWithUnobservedSpaceNamingTheLinkAndWhere) {
+  // The wall of the test above, but never observed: the crane stops in front of it as in
+  // front of an obstacle, and says that it is space no sensor has seen. The same wall seen
+  // occupied is blocked_by_obstacle.
+  JointVectorD mid = start();
+  mid[kSlew] = 0.6;
+  const Eigen::Vector3d p = tcpPosition(defaultCrane(), mid);
+  perception::Scene wall;
+  wall.ground_z = -5;
+  wall.boxes = {{Eigen::Vector3d(p.x(), p.y(), 2.0), Eigen::Vector3d(3.0, 0.4, 8.0), 0.6, 0.0}};
+  perception::Scene none;
+  none.ground_z = -5;
+  for (const bool seen : {false, true}) {
+    Loop loop;
+    loop.field = seen ? observedField(none, wall) : observedField(wall, none);
+    loop.nav.setGoal(poseAt(1.2));
+    NavigatorStatus st;
+    double min_clearance = 1e9;
+    for (int i = 0; i < 200; ++i) {
+      const CycleOutput out = loop.step();
+      st = out.status;
+      if (out.plan_request) loop.nav.planAnswer({out.plan_request->id, true, slewPlan(1.2, 4.0), "", ""});
+      const JointVectorD q_now = loop.x.head<kJoints>();
+      const crane::SphereSet<double> s = crane::collisionSpheres(defaultCrane(), q_now);
+      for (int link = 0; link < kLinks; ++link) {
+        for (int k = 0; k < s.count[link]; ++k) {
+          min_clearance = std::min(min_clearance, perception::distanceToScene(wall, s.center[link][k], 0.0).distance -
+                                                      s.radius[link][k]);
+        }
+      }
+    }
+    EXPECT_EQ(st.state, NavigatorState::kStopped) << (seen ? "seen" : "unobserved");
+    ASSERT_TRUE(st.stop_reason);
+    EXPECT_GT(min_clearance, 0.0) << "the crane touched the wall";
+    if (seen) {
+      EXPECT_EQ(st.stop_reason->code, "blocked_by_obstacle");
+    } else {
+      EXPECT_EQ(st.stop_reason->code, "unobserved_space") << st.stop_reason->text;
+      EXPECT_NE(st.stop_reason->text.find("would enter unobserved space near ("), std::string::npos) << st.stop_reason->text;
+    }
+  }
 }
 
 TEST(Navigator, APlanEndingInsideANewObstacleEndsBlockedOnceTheCraneStandsShortOfTheGoal) {
