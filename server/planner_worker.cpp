@@ -112,6 +112,7 @@ void PlannerWorker::loop() {
       out.answer.ok = r.ok;
       out.answer.error_code = r.ok ? "" : planning::toString(r.error);
       out.answer.error_message = r.message;
+      if (r.error == planning::PlanError::kNoCollisionFreePath) out.answer.goal_joints = r.goal;
       if (r.ok) {
         auto spline = std::make_shared<planning::CubicSpline>(r.reference);
         out.answer.reference = spline;

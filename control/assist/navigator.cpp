@@ -292,6 +292,13 @@ CycleOutput Navigator::autoCycle(const CycleInput& in, const StateVectorD& x) {
       reason_.reset();
     } else if (replan_) {
       blockedStop("Re-planning from here found no path (" + a.error_message + ").", x, in);
+    } else if (const auto b = a.error_code == "no_collision_free_path" && a.goal_joints && in.field
+                                  ? unobservedBlocker(model_, *in.field, *a.goal_joints)
+                                  : std::nullopt) {
+      char where[192];
+      std::snprintf(where, sizeof where, "At the goal the %s would stand in unobserved space near (%.1f, %.1f, %.1f) m.",
+                    crane::kLinkNames[b->link], b->where.x(), b->where.y(), b->where.z());
+      beginStop("unobserved_space", where, x);
     } else {
       beginStop(a.error_code.empty() ? "no_collision_free_path" : a.error_code, a.error_message, x);
     }

@@ -92,6 +92,9 @@ struct PlanAnswer {
   std::shared_ptr<const planning::CubicSpline> reference;
   std::string error_code;     // goal_unreachable | no_collision_free_path (when !ok)
   std::string error_message;
+  // The planner's target configuration when it had one (no_collision_free_path): where
+  // unobserved space holds the goal, the stop says unobserved_space instead.
+  std::optional<crane::JointVectorD> goal_joints;
 };
 
 struct CycleInput {

@@ -236,6 +236,7 @@ class NavigatedRun {
       }
       a.error_code = planning::toString(plan_.error);
       a.error_message = plan_.message;
+      if (plan_.error == planning::PlanError::kNoCollisionFreePath) a.goal_joints = plan_.goal;
       navigator_.planAnswer(a);
     }
     const mpc::MpcSolution& sol = last_.status.mpc;

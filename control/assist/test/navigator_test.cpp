@@ -105,7 +105,7 @@ TEST(Navigator, AGoalRequestsAPlanFromTheCurrentStateAndReachesItOnTheAnswer) {
   EXPECT_EQ(out.status.state, NavigatorState::kPlanning);
   EXPECT_FALSE(out.plan_request->replan);
   EXPECT_LT((out.plan_request->start - start()).norm(), 1e-12);
-  loop.nav.planAnswer({out.plan_request->id, true, slewPlan(0.6, 4.0), "", ""});
+  loop.nav.planAnswer({out.plan_request->id, true, slewPlan(0.6, 4.0), "", "", std::nullopt});
   NavigatorState last = out.status.state;
   for (int i = 0; i < 80 && last != NavigatorState::kReached; ++i) last = loop.step().status.state;
   EXPECT_EQ(last, NavigatorState::kReached);
@@ -119,7 +119,7 @@ TEST(Navigator, APlannerFailureStopsWithThePlannersCode) {
   Loop loop;
   loop.nav.setGoal(poseAt(0.6));
   const CycleOutput out = loop.step();
-  loop.nav.planAnswer({out.plan_request->id, false, nullptr, "goal_unreachable", "beyond reach"});
+  loop.nav.planAnswer({out.plan_request->id, false, nullptr, "goal_unreachable", "beyond reach", std::nullopt});
   NavigatorStatus st;
   for (int i = 0; i < 5; ++i) st = loop.step().status;
   EXPECT_EQ(st.state, NavigatorState::kStopped);
@@ -135,7 +135,7 @@ TEST(Navigator, AnAnswerToAnOlderRequestIsIgnored) {
   loop.nav.setGoal(poseAt(-0.6));
   const CycleOutput second = loop.step();
   ASSERT_TRUE(second.plan_request);
-  loop.nav.planAnswer({first.plan_request->id, true, slewPlan(0.6, 4.0), "", ""});
+  loop.nav.planAnswer({first.plan_request->id, true, slewPlan(0.6, 4.0), "", "", std::nullopt});
   EXPECT_EQ(loop.step().status.state, NavigatorState::kPlanning);
 }
 
@@ -143,7 +143,7 @@ TEST(Navigator, OperatorStopDeceleratesWithinTheLimitsAndEndsStopped) {
   Loop loop;
   loop.nav.setGoal(poseAt(1.2));
   const CycleOutput out = loop.step();
-  loop.nav.planAnswer({out.plan_request->id, true, slewPlan(1.2, 4.0), "", ""});
+  loop.nav.planAnswer({out.plan_request->id, true, slewPlan(1.2, 4.0), "", "", std::nullopt});
   for (int i = 0; i < 20; ++i) loop.step();  // at speed, half way
   ASSERT_GT(std::abs(loop.x[kJoints + kSlew]), 0.2);
   loop.nav.operatorStop();
@@ -167,7 +167,7 @@ TEST(Navigator, AStaleMapStopsTheMove) {
   Loop loop(shippedConfig());  // the field was built at t = 0 and never again
   loop.nav.setGoal(poseAt(1.2));
   const CycleOutput out = loop.step();
-  loop.nav.planAnswer({out.plan_request->id, true, slewPlan(1.2, 4.0), "", ""});
+  loop.nav.planAnswer({out.plan_request->id, true, slewPlan(1.2, 4.0), "", "", std::nullopt});
   NavigatorStatus st;
   for (int i = 0; i < 60; ++i) st = loop.step().status;
   ASSERT_TRUE(st.stop_reason);
@@ -187,7 +187,7 @@ TEST(Navigator, ABlockedMoveReplansThenStopsWithBlockedByObstacle) {
     const CycleOutput out = loop.step();
     st = out.status;
     // The "planner" insists on the same plan through the wall from wherever the crane is.
-    if (out.plan_request) loop.nav.planAnswer({out.plan_request->id, true, slewPlan(1.2, 4.0), "", ""});
+    if (out.plan_request) loop.nav.planAnswer({out.plan_request->id, true, slewPlan(1.2, 4.0), "", "", std::nullopt});
   }
   ASSERT_EQ(loop.requests.size(), 1u + navigatorConfig().replan_tries);
   EXPECT_TRUE(loop.requests.back().replan);
@@ -232,7 +232,7 @@ TEST(Navigator, HeldBackByUnobservedSpaceItStopsWithUnobservedSpaceNamingTheLink
     for (int i = 0; i < 200; ++i) {
       const CycleOutput out = loop.step();
       st = out.status;
-      if (out.plan_request) loop.nav.planAnswer({out.plan_request->id, true, slewPlan(1.2, 4.0), "", ""});
+      if (out.plan_request) loop.nav.planAnswer({out.plan_request->id, true, slewPlan(1.2, 4.0), "", "", std::nullopt});
       const JointVectorD q_now = loop.x.head<kJoints>();
       const crane::SphereSet<double> s = crane::collisionSpheres(defaultCrane(), q_now);
       for (int link = 0; link < kLinks; ++link) {
@@ -254,6 +254,35 @@ TEST(Navigator, HeldBackByUnobservedSpaceItStopsWithUnobservedSpaceNamingTheLink
   }
 }
 
+TEST(Navigator, APlannerFailureWithTheGoalInUnobservedSpaceStopsWithUnobservedSpace) {
+  // The planner found no path; its target configuration stands in space no sensor has
+  // seen: that is the reason the operator is told. With the goal in known space the
+  // planner's own code stays.
+  JointVectorD goal_q = start();
+  goal_q[kSlew] = 1.2;
+  const Eigen::Vector3d tip = tcpPosition(defaultCrane(), goal_q);
+  perception::Scene around_goal;
+  around_goal.ground_z = -5;
+  around_goal.boxes = {{tip, Eigen::Vector3d(1.0, 1.0, 1.0), 0.0, 0.0}};
+  perception::Scene none;
+  none.ground_z = -5;
+  for (const bool unobserved : {true, false}) {
+    Loop loop;
+    loop.field = unobserved ? observedField(around_goal, none) : observedField(none, none);
+    loop.nav.setGoal(poseAt(1.2));
+    const CycleOutput out = loop.step();
+    PlanAnswer a{out.plan_request->id, false, nullptr, "no_collision_free_path", "no path", goal_q};
+    loop.nav.planAnswer(a);
+    NavigatorStatus st;
+    for (int i = 0; i < 5; ++i) st = loop.step().status;
+    ASSERT_TRUE(st.stop_reason);
+    EXPECT_EQ(st.stop_reason->code, unobserved ? "unobserved_space" : "no_collision_free_path") << st.stop_reason->text;
+    if (unobserved) {
+      EXPECT_NE(st.stop_reason->text.find("At the goal the gripper"), std::string::npos) << st.stop_reason->text;
+    }
+  }
+}
+
 TEST(Navigator, APlanEndingInsideANewObstacleEndsBlockedOnceTheCraneStandsShortOfTheGoal) {
   // The goal itself is behind a wall (a truck parked on the drop point): the progress can
   // run to the plan's end (the tracking error stays bounded), so only "at the end, standing,
@@ -267,7 +296,7 @@ TEST(Navigator, APlanEndingInsideANewObstacleEndsBlockedOnceTheCraneStandsShortO
   for (int i = 0; i < 200; ++i) {
     const CycleOutput out = loop.step();
     st = out.status;
-    if (out.plan_request) loop.nav.planAnswer({out.plan_request->id, true, slewPlan(0.6, 3.0), "", ""});
+    if (out.plan_request) loop.nav.planAnswer({out.plan_request->id, true, slewPlan(0.6, 3.0), "", "", std::nullopt});
   }
   EXPECT_EQ(loop.requests.size(), 1u + navigatorConfig().replan_tries);
   EXPECT_EQ(st.state, NavigatorState::kStopped);
