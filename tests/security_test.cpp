@@ -373,8 +373,10 @@ TEST_F(Security, ThousandsOfConnectResetCyclesLeaveNoDescriptorOrMemoryBehind) {
       std::this_thread::sleep_for(std::chrono::milliseconds(100));
     }
   };
-  // Warm-up: allocations that stay (buffers, the map preview) happen before the baseline.
-  for (int i = 0; i < 200; ++i) {
+  // Warm-up: the service's own growth (the first scans' map, the simulation) and the
+  // allocations that stay (buffers) happen before the baseline.
+  std::this_thread::sleep_for(std::chrono::seconds(3));
+  for (int i = 0; i < 500; ++i) {
     RawWs ws(sourceAddress(12, i % 50), port());
     resetClose(ws.fd);
     ws.fd = -1;
@@ -383,7 +385,7 @@ TEST_F(Security, ThousandsOfConnectResetCyclesLeaveNoDescriptorOrMemoryBehind) {
   const std::size_t fds0 = openDescriptors();
   const double rss0 = rssMiB();
   const std::string hello = json({{"type", "hello"}, {"role", "viewer"}, {"token", config_.viewer_tokens.front()}}).dump();
-  for (int i = 0; i < 3000; ++i) {
+  for (int i = 0; i < 6000; ++i) {
     const std::string source = sourceAddress(13, i % 100);
     switch (i % 3) {
       case 0: {  // TCP only
@@ -408,11 +410,13 @@ TEST_F(Security, ThousandsOfConnectResetCyclesLeaveNoDescriptorOrMemoryBehind) {
   }
   settle();
   const server::NetworkStats n = service_->network();
-  std::cout << "[ info ] 3000 connect/reset cycles: descriptors " << fds0 << " -> " << openDescriptors() << ", VmRSS "
+  std::cout << "[ info ] 6000 connect/reset cycles: descriptors " << fds0 << " -> " << openDescriptors() << ", VmRSS "
             << rss0 << " -> " << rssMiB() << " MiB\n";
   EXPECT_EQ(n.http_connections + n.pending_hello + n.viewers + n.operators, 0u);
   EXPECT_LE(openDescriptors(), fds0 + 2);
-  EXPECT_LT(rssMiB() - rss0, 20.0);
+  // The bound is the noise of the service's own 12.8 MB snapshots in flight (two to three
+  // live at a time); a leak of 10 KB a connection would be 60 MB.
+  EXPECT_LT(rssMiB() - rss0, 40.0);
   EXPECT_EQ(operatorLogins(1, 0.0), 1);
 }
 
