@@ -87,20 +87,17 @@ struct Panel {
   std::vector<long> reachable, unknown;
 };
 
-Panel topView(const std::vector<std::uint8_t>& reach, const perception::OccupancyMap& map, const GridSpec& g) {
-  Panel p;
-  p.bin = 0.2;
-  p.x0 = g.min_corner.x();
-  p.y0 = g.min_corner.y();
-  p.nx = static_cast<int>(std::ceil(g.size.x() * g.resolution / p.bin));
-  p.ny = static_cast<int>(std::ceil(g.size.y() * g.resolution / p.bin));
+// Bins the reachable cells by `bin_of` (pixel x, y of a cell centre, clamped to the panel).
+template <class BinOf>
+Panel project(const std::vector<std::uint8_t>& reach, const perception::OccupancyMap& map, const GridSpec& g, Panel p,
+              const BinOf& bin_of) {
   p.reachable.assign(static_cast<std::size_t>(p.nx) * p.ny, 0);
   p.unknown.assign(p.reachable.size(), 0);
   for (std::int64_t i = 0; i < static_cast<std::int64_t>(reach.size()); ++i) {
     if (!reach[i]) continue;
-    const Eigen::Vector3d c = g.centerOf(g.cellAt(i));
-    const int bx = std::clamp(static_cast<int>((c.x() - p.x0) / p.bin), 0, p.nx - 1);
-    const int by = std::clamp(static_cast<int>((c.y() - p.y0) / p.bin), 0, p.ny - 1);
+    const Eigen::Vector2d u = bin_of(g.centerOf(g.cellAt(i)));
+    const int bx = std::clamp(static_cast<int>((u.x() - p.x0) / p.bin), 0, p.nx - 1);
+    const int by = std::clamp(static_cast<int>((u.y() - p.y0) / p.bin), 0, p.ny - 1);
     const std::size_t k = static_cast<std::size_t>(by) * p.nx + bx;
     ++p.reachable[k];
     p.unknown[k] += (map.isObserved(i) || !map.isNotKnownFree(i)) ? 0 : 1;
@@ -108,28 +105,25 @@ Panel topView(const std::vector<std::uint8_t>& reach, const perception::Occupanc
   return p;
 }
 
+Panel topView(const std::vector<std::uint8_t>& reach, const perception::OccupancyMap& map, const GridSpec& g) {
+  Panel p;
+  p.x0 = g.min_corner.x();
+  p.y0 = g.min_corner.y();
+  p.nx = static_cast<int>(std::ceil(g.size.x() * g.resolution / p.bin));
+  p.ny = static_cast<int>(std::ceil(g.size.y() * g.resolution / p.bin));
+  return project(reach, map, g, p, [](const Eigen::Vector3d& c) { return Eigen::Vector2d(c.x(), c.y()); });
+}
+
 // Side view: horizontal distance from the slewing axis against height, all slew angles.
 Panel sideView(const std::vector<std::uint8_t>& reach, const perception::OccupancyMap& map, const GridSpec& g) {
   Panel p;
-  p.bin = 0.2;
   const double r_max = std::hypot(std::max(std::abs(g.min_corner.x()), std::abs(g.min_corner.x() + g.size.x() * g.resolution)),
                                   std::max(std::abs(g.min_corner.y()), std::abs(g.min_corner.y() + g.size.y() * g.resolution)));
   p.x0 = 0;
   p.y0 = g.min_corner.z();
   p.nx = static_cast<int>(std::ceil(r_max / p.bin));
   p.ny = static_cast<int>(std::ceil(g.size.z() * g.resolution / p.bin));
-  p.reachable.assign(static_cast<std::size_t>(p.nx) * p.ny, 0);
-  p.unknown.assign(p.reachable.size(), 0);
-  for (std::int64_t i = 0; i < static_cast<std::int64_t>(reach.size()); ++i) {
-    if (!reach[i]) continue;
-    const Eigen::Vector3d c = g.centerOf(g.cellAt(i));
-    const int bx = std::clamp(static_cast<int>(c.head<2>().norm() / p.bin), 0, p.nx - 1);
-    const int by = std::clamp(static_cast<int>((c.z() - p.y0) / p.bin), 0, p.ny - 1);
-    const std::size_t k = static_cast<std::size_t>(by) * p.nx + bx;
-    ++p.reachable[k];
-    p.unknown[k] += (map.isObserved(i) || !map.isNotKnownFree(i)) ? 0 : 1;
-  }
-  return p;
+  return project(reach, map, g, p, [](const Eigen::Vector3d& c) { return Eigen::Vector2d(c.head<2>().norm(), c.z()); });
 }
 
 void drawPanel(std::FILE* f, const Panel& p, double ox, double oy, double px, const std::string& title,

@@ -196,6 +196,14 @@ TEST(Navigator, ABlockedMoveReplansThenStopsWithBlockedByObstacle) {
   EXPECT_EQ(st.stop_reason->code, "blocked_by_obstacle");
 }
 
+// A scene of boxes far above the ground of the navigator tests (ground_z -5).
+perception::Scene boxScene(const std::vector<perception::Box>& boxes = {}) {
+  perception::Scene s;
+  s.ground_z = -5;
+  s.boxes = boxes;
+  return s;
+}
+
 // A field that knows observed space: `unobserved` never seen (not known free), `occupied`
 // seen occupied (in both fields, as the perception's rule makes it).
 std::shared_ptr<const perception::DistanceFieldSnapshot> observedField(const perception::Scene& unobserved,
@@ -218,11 +226,8 @@ TEST(Navigator, HeldBackByUnobservedSpaceItStopsWithUnobservedSpaceNamingTheLink
   JointVectorD mid = start();
   mid[kSlew] = 0.6;
   const Eigen::Vector3d p = tcpPosition(defaultCrane(), mid);
-  perception::Scene wall;
-  wall.ground_z = -5;
-  wall.boxes = {{Eigen::Vector3d(p.x(), p.y(), 2.0), Eigen::Vector3d(3.0, 0.4, 8.0), 0.6, 0.0}};
-  perception::Scene none;
-  none.ground_z = -5;
+  const perception::Scene wall = boxScene({{Eigen::Vector3d(p.x(), p.y(), 2.0), Eigen::Vector3d(3.0, 0.4, 8.0), 0.6, 0.0}});
+  const perception::Scene none = boxScene();
   for (const bool seen : {false, true}) {
     Loop loop;
     loop.field = seen ? observedField(none, wall) : observedField(wall, none);
@@ -261,11 +266,8 @@ TEST(Navigator, APlannerFailureWithTheGoalInUnobservedSpaceStopsWithUnobservedSp
   JointVectorD goal_q = start();
   goal_q[kSlew] = 1.2;
   const Eigen::Vector3d tip = tcpPosition(defaultCrane(), goal_q);
-  perception::Scene around_goal;
-  around_goal.ground_z = -5;
-  around_goal.boxes = {{tip, Eigen::Vector3d(1.0, 1.0, 1.0), 0.0, 0.0}};
-  perception::Scene none;
-  none.ground_z = -5;
+  const perception::Scene around_goal = boxScene({{tip, Eigen::Vector3d(1.0, 1.0, 1.0), 0.0, 0.0}});
+  const perception::Scene none = boxScene();
   for (const bool unobserved : {true, false}) {
     Loop loop;
     loop.field = unobserved ? observedField(around_goal, none) : observedField(none, none);
