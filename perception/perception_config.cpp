@@ -84,6 +84,8 @@ PerceptionConfig parsePerceptionConfig(const nlohmann::json& j) {
     c.lidar_min_range = l.nonNegative("min_range");
     c.lidar_max_range = l.positive("max_range");
     if (!(c.lidar_min_range < c.lidar_max_range)) fail(l.pathOf("min_range"), "must be below max_range");
+    c.lidar_no_return_free_m = l.nonNegative("no_return_free_m");
+    if (c.lidar_no_return_free_m > c.lidar_max_range) fail(l.pathOf("no_return_free_m"), "must not exceed max_range");
     const double seed = l.nonNegative("seed");
     if (seed != std::floor(seed)) fail(l.pathOf("seed"), "must be a whole number");
     c.lidar_seed = static_cast<std::uint64_t>(seed);

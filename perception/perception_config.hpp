@@ -34,6 +34,10 @@ struct PerceptionConfig {
   double self_filter_inflation = 0.1;  // m added to every collision sphere's radius
   // Simulated LiDARs (every mount in crane.json; each model's point rate is its own).
   double lidar_frame_period = 0.1, lidar_range_noise = 0.01, lidar_min_range = 0.1, lidar_max_range = 200.0;
+  // m along a ray without return that counts as observed free (0: none). A no-return is an
+  // observation: the pulse found nothing to reflect from. 15 m is far inside what both
+  // models detect even on dark targets (Avia 190 m, Mid-360 40 m at 10 % reflectivity).
+  double lidar_no_return_free_m = 0;
   std::uint64_t lidar_seed = 1;
 };
 

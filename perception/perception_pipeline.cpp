@@ -33,6 +33,7 @@ LidarConfig lidarConfig(const PerceptionConfig& c, const crane::SensorMount& mou
   out.range_noise = c.lidar_range_noise;
   out.min_range = c.lidar_min_range;
   out.max_range = c.lidar_max_range;
+  out.no_return_free_range = c.lidar_no_return_free_m;
   out.seed = c.lidar_seed + index;
   return out;
 }

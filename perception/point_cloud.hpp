@@ -16,7 +16,10 @@ namespace craneassist::perception {
 struct PointCloud {
   std::vector<Eigen::Vector3f> points;               // world frame, m
   // Ends of rays that only clear space (world frame, m): the ray crossed free space up to
-  // here and its return lies beyond (on the crane itself: the self-filter's output).
+  // here and no obstacle lies before it. Two sources: a ray that returned from the crane
+  // itself (the self-filter cuts it where it entered the crane's inflated envelope), and a
+  // no-return (the pulse met nothing it could reflect from within the sensor's range; the
+  // sensor side puts the end at its no_return_free_range).
   std::vector<Eigen::Vector3f> free_ends;
   Eigen::Vector3d origin = Eigen::Vector3d::Zero();  // sensor position, world frame (rays start here)
   double stamp = 0;                                  // s, time of the scan

@@ -71,6 +71,12 @@ PointCloud SelfFilter::apply(const PointCloud& cloud, const crane::JointVectorD&
   }
   // Rays that ended on the crane: free up to where they entered the first inflated sphere.
   pcl::PointCloud<pcl::PointXYZ>::Ptr free_points(new pcl::PointCloud<pcl::PointXYZ>);
+  free_points->reserve(cloud.free_ends.size() + static_cast<std::size_t>(removed));
+  for (const Eigen::Vector3f& e : cloud.free_ends) {  // no-returns: kept as they came
+    const float range = (e - origin).norm();
+    const Eigen::Vector3f p = range > max_range_ ? Eigen::Vector3f(origin + (e - origin) * (static_cast<float>(max_range_) / range)) : e;
+    free_points->push_back(pcl::PointXYZ(p.x(), p.y(), p.z()));
+  }
   if (removed > 0) {
     const crane::SphereSet<double> s = crane::collisionSpheres(model_, q);
     std::vector<Eigen::Vector4f> spheres;  // centre, inflated radius
@@ -80,7 +86,6 @@ PointCloud SelfFilter::apply(const PointCloud& cloud, const crane::JointVectorD&
         spheres.emplace_back(c.x(), c.y(), c.z(), static_cast<float>(s.radius[link][k] + inflation_));
       }
     }
-    free_points->reserve(static_cast<std::size_t>(removed));
     for (std::size_t i = 0; i < cloud.points.size(); ++i) {
       if (kept[i]) continue;
       const Eigen::Vector3f d = cloud.points[i] - origin;

@@ -26,7 +26,7 @@ namespace craneassist::perception {
 struct SelfFilterStats {
   int input = 0;          // points in
   int removed_crane = 0;  // inside the inflated crane
-  int free_ends = 0;      // crane rays kept as free-space rays, after the voxel grid
+  int free_ends = 0;      // free-space rays (crane rays and no-returns), after the voxel grid
   int output = 0;         // points out, after the voxel grid
   double crane_ms = 0, voxel_ms = 0;
 };

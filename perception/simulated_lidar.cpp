@@ -115,6 +115,8 @@ void validate(const LidarConfig& c, const LidarMount& m) {
     invalid("LidarConfig.max_range", "must be a finite number > 0");
   if (!(c.min_range >= 0 && c.min_range < c.max_range))
     invalid("LidarConfig.min_range", "must be >= 0 and < max_range");
+  if (!(c.no_return_free_range >= 0 && c.no_return_free_range <= c.max_range))
+    invalid("LidarConfig.no_return_free_range", "must be >= 0 and <= max_range");
   if (!(c.range_noise >= 0) || !std::isfinite(c.range_noise))
     invalid("LidarConfig.range_noise", "must be a finite number >= 0");
   if (m.body < 0 || m.body >= crane::kBodies) invalid("LidarMount.body", "must be a crane::Body");
@@ -243,7 +245,11 @@ PointCloud SimulatedLidar::scan(const Scene& scene, const crane::JointVectorD& q
     const double crane_range = rayCrane(crane_geometry, origin, dir);
     const bool on_crane = crane_range <= scene_range;
     const double range = std::min(scene_range, crane_range);
-    if (!(range <= config_.max_range)) continue;  // nothing hit
+    if (!(range <= config_.max_range)) {  // nothing hit: a no-return
+      if (config_.no_return_free_range > 0)
+        cloud.free_ends.push_back((origin + config_.no_return_free_range * dir).cast<float>());
+      continue;
+    }
     const double measured = range + config_.range_noise * normalSample();
     if (measured < config_.min_range || measured > config_.max_range) continue;
     cloud.points.push_back((origin + measured * dir).cast<float>());

@@ -41,7 +41,10 @@
 // nearest hit at true range s gives the measured range s + N(0, range_noise^2); the
 // point is kept when that lies within [min_range, max_range]. A nearer solid blocks the
 // ray even when it is closer than min_range (the point is then dropped, as a real sensor
-// blinded by a near object reports nothing); rays that hit nothing are dropped.
+// blinded by a near object reports nothing). A ray that hits nothing within max_range is a
+// no-return: with no_return_free_range > 0 it becomes a free end that far along the ray
+// (the pulse went out and nothing reflected, see PointCloud::free_ends); with 0 it is
+// dropped.
 //
 // Reproducible: one std::mt19937_64 seeded with config.seed drives the noise through a
 // Box-Muller transform written here (not std::normal_distribution, whose output differs
@@ -86,6 +89,7 @@ struct LidarConfig {
   double elevation_max = 52.0 * std::numbers::pi / 180;   // Mid-360: rad
   double min_range = 0.1, max_range = 200.0;              // m
   double range_noise = 0.01;                              // sigma, m
+  double no_return_free_range = 0;                        // m; 0: no-returns are dropped
   std::uint64_t seed = 1;
 };
 

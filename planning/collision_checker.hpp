@@ -32,6 +32,18 @@ class SnapshotDistance final : public DistanceSource {
   std::shared_ptr<const perception::DistanceFieldSnapshot> snapshot_;
 };
 
+// The same snapshot's distance to occupied space alone, unobserved space counted free:
+// what a path would meet if everything not yet seen turned out to be empty.
+class OccupiedSnapshotDistance final : public DistanceSource {
+ public:
+  explicit OccupiedSnapshotDistance(std::shared_ptr<const perception::DistanceFieldSnapshot> snapshot)
+      : snapshot_(std::move(snapshot)) {}
+  double distance(const Eigen::Vector3d& p) const override { return snapshot_->occupiedDistance(p); }
+
+ private:
+  std::shared_ptr<const perception::DistanceFieldSnapshot> snapshot_;
+};
+
 // The scene's true geometry at time t (ground and the obstacles that exist then).
 class SceneDistance final : public DistanceSource {
  public:

@@ -363,4 +363,18 @@ PlanResult planToConfiguration(const crane::CraneModel& m, const DistanceSource&
   return r;
 }
 
+PlanResult planObserved(const crane::CraneModel& m, std::shared_ptr<const perception::DistanceFieldSnapshot> snapshot,
+                        const crane::JointVectorD& start, const crane::GripperPose& goal, const PlannerOptions& o) {
+  PlanResult seen = planToPose(m, SnapshotDistance(snapshot), start, goal, o);
+  if (seen.ok || seen.error != PlanError::kNoCollisionFreePath || !snapshot->tracksObservedSpace()) return seen;
+  PlanResult looking = planToPose(m, OccupiedSnapshotDistance(snapshot), start, goal, o);
+  looking.planning_time += seen.planning_time;
+  if (!looking.ok) {
+    seen.planning_time = looking.planning_time;
+    return seen;
+  }
+  looking.provisional = true;
+  return looking;
+}
+
 }  // namespace craneassist::planning

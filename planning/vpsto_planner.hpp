@@ -57,6 +57,9 @@ struct PlanResult {
   double planning_time = 0;        // s
   double min_clearance = 0;        // m, on the distance source, along the whole plan
   int iterations = 0, evaluations = 0;
+  // The path is clear of occupied space but passes through space no sensor has seen yet
+  // (planObserved): a way to follow only as far as known-free space reaches, looking.
+  bool provisional = false;
 };
 
 // Plans from `start` (the gripper's sway is ignored) to the gripper pose. The target is the
@@ -64,6 +67,16 @@ struct PlanResult {
 // member of the redundant family (other telescope extensions) is taken.
 PlanResult planToPose(const crane::CraneModel& model, const DistanceSource& distances, const crane::JointVectorD& start,
                       const crane::GripperPose& goal, const PlannerOptions& options = {});
+
+// Plans on the snapshot as the crane must move in it (planToPose on its effective
+// distance). Where no path is found there and the snapshot tracks observed space, plans
+// again with unobserved space counted free: a path found then is returned `provisional`,
+// a way that only unobserved space blocks. The MPC, which keeps out of unobserved space,
+// follows it up to the border while the sensors look; the navigator plans again from
+// there (DESIGN.md, "Observed space"). Without a not-known-free field: planToPose.
+PlanResult planObserved(const crane::CraneModel& model, std::shared_ptr<const perception::DistanceFieldSnapshot> snapshot,
+                        const crane::JointVectorD& start, const crane::GripperPose& goal,
+                        const PlannerOptions& options = {});
 
 // Plans to an actuated-joint target (the re-planning entry point uses the same target).
 // A start marginally outside a joint limit (measurement noise at an end stop) or closer

@@ -107,9 +107,9 @@ void PlannerWorker::loop() {
       out.answer.error_code = "map_stale";
       out.answer.error_message = "No distance field yet.";
     } else {
-      const planning::PlanResult r =
-          planning::planToPose(model_, planning::SnapshotDistance(field), request.start, request.goal, options_);
+      const planning::PlanResult r = planning::planObserved(model_, field, request.start, request.goal, options_);
       out.answer.ok = r.ok;
+      out.answer.provisional = r.provisional;
       out.answer.error_code = r.ok ? "" : planning::toString(r.error);
       out.answer.error_message = r.message;
       if (r.error == planning::PlanError::kNoCollisionFreePath) out.answer.goal_joints = r.goal;

@@ -105,6 +105,9 @@ NavigatorConfig parseNavigatorConfig(const nlohmann::json& j) {
   const double tries = r.nonNegative("replan_tries");
   if (tries != std::floor(tries) || tries > 20) config::fail(r.pathOf("replan_tries"), "must be a whole number in [0, 20]");
   c.replan_tries = static_cast<int>(tries);
+  const double looks = r.nonNegative("look_tries");
+  if (looks != std::floor(looks) || looks > 50) config::fail(r.pathOf("look_tries"), "must be a whole number in [0, 50]");
+  c.look_tries = static_cast<int>(looks);
   c.reached_tolerance = r.positive("reached_tolerance");
   c.joint_limit_tolerance = r.positive("joint_limit_tolerance");
   c.stopped_velocity = r.positive("stopped_velocity");
@@ -135,6 +138,8 @@ bool Navigator::setGoal(const GripperPose& goal) {
   want_plan_ = true;
   replan_ = false;
   replans_ = 0;
+  looks_ = 0;
+  provisional_ = false;
   reason_.reset();
   return true;
 }
@@ -302,6 +307,7 @@ CycleOutput Navigator::autoCycle(const CycleInput& in, const StateVectorD& x) {
     awaited_ = 0;
     if (a.ok && a.reference && !a.reference->empty()) {
       plan_ = a.reference;
+      provisional_ = a.provisional;
       tau_ = 0;
       blocked_for_ = 0;
       state_ = NavigatorState::kMoving;
@@ -414,7 +420,18 @@ CycleOutput Navigator::autoCycle(const CycleInput& in, const StateVectorD& x) {
       if (blocked_for_ >= config_.blocked_time_s - 1e-9) {
         blocked_for_ = 0;
         approach_window_ = false;
-        if (replans_ < config_.replan_tries) {
+        if (provisional_ && looks_ < config_.look_tries) {
+          // Held at the border of space not seen when the plan was made: the sensors have
+          // looked meanwhile, so plan again from here on what they saw.
+          ++looks_;
+          want_plan_ = true;
+          replan_ = true;
+          state_ = NavigatorState::kPlanning;
+          hold_ = brakingTarget(x);
+          have_hold_ = true;
+        } else if (provisional_) {
+          blockedStop("Looked again " + std::to_string(looks_) + " times.", x, in);
+        } else if (replans_ < config_.replan_tries) {
           ++replans_;
           want_plan_ = true;
           replan_ = true;
@@ -442,6 +459,8 @@ CycleOutput Navigator::autoCycle(const CycleInput& in, const StateVectorD& x) {
   st.state = state_;
   st.stop_reason = reason_;
   st.replans = replans_;
+  st.provisional = provisional_ && plan_ != nullptr;
+  st.looks = looks_;
   st.progress_rate = sol.usable ? sol.progress_rate : 0.0;
   if (plan_ && plan_->duration() > 0) {
     st.progress = std::clamp(tau_ / plan_->duration(), 0.0, 1.0);

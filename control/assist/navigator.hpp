@@ -66,6 +66,10 @@ struct NavigatorConfig {
   // to the goal within blocked_time_s, else the way counts as blocked.
   double blocked_approach = 0.03;
   int replan_tries = 2;                // global re-plans before blocked_by_obstacle
+  // A provisional plan (through space no sensor has seen yet) held at the border of that
+  // space: re-planned from there, after the sensors have looked, up to this many times
+  // before the stop says unobserved_space.
+  int look_tries = 4;
   double reached_tolerance = 0.1;      // m, grapple centre to the goal at the plan's end
   double joint_limit_tolerance = 0.05; // rad or m beyond a limit: joint_limit
   double stopped_velocity = 0.02;      // rad/s or m/s: at rest
@@ -99,6 +103,9 @@ struct PlanAnswer {
   // The planner's target configuration when it had one (no_collision_free_path): where
   // unobserved space holds the goal, the stop says unobserved_space instead.
   std::optional<crane::JointVectorD> goal_joints;
+  // The path passes through space no sensor has seen (planning::planObserved): followed
+  // as far as known-free space reaches, then planned again from there.
+  bool provisional = false;
 };
 
 struct CycleInput {
@@ -117,6 +124,8 @@ struct NavigatorStatus {
   double eta = 0;            // s to the plan's end at the nominal rate
   double progress_rate = 0;  // taudot_0
   int replans = 0;           // re-plans used for the current goal
+  bool provisional = false;  // the plan followed passes through space not yet seen
+  int looks = 0;             // re-plans from the border of unobserved space for this goal
   mpc::MpcSolution mpc;      // this cycle's solve (horizon, timing, predicted clearance)
   bool solved = true;        // false: no solve this cycle (manual mode while the operator drives)
   bool fallback = false;     // the command came from the fallback, not from this solve
@@ -203,6 +212,8 @@ class Navigator {
   bool approach_window_ = false;  // at the plan's end short of the goal: measuring the approach
   double approach_from_ = 0;      // the goal distance the current window started from
   int replans_ = 0;
+  bool provisional_ = false;  // the plan followed passes through unobserved space
+  int looks_ = 0;
   bool have_hold_ = false;
   crane::ActuatedVectorD hold_ = crane::ActuatedVectorD::Zero();
   crane::ActuatedVectorD goal_offset_ = crane::ActuatedVectorD::Zero();  // integral action at the plan's end

@@ -223,12 +223,13 @@ class NavigatedRun {
     if (last_.plan_request) {
       planning::PlannerOptions options;
       options.ground_z = ground_z_;
-      plan_ = planning::planToPose(m_, planning::SnapshotDistance(pipeline_.snapshot()), last_.plan_request->start,
-                                   last_.plan_request->goal, options);
+      plan_ = planning::planObserved(m_, pipeline_.snapshot(), last_.plan_request->start, last_.plan_request->goal,
+                                     options);
       ++plans_;
       assist::PlanAnswer a;
       a.id = last_.plan_request->id;
       a.ok = plan_.ok;
+      a.provisional = plan_.provisional;
       if (plan_.ok) {
         a.reference = std::make_shared<planning::CubicSpline>(plan_.reference);
         have_plan_ = true;

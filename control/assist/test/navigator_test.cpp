@@ -333,6 +333,70 @@ TEST(Navigator, APlannerFailureWithTheGoalInUnobservedSpaceStopsWithUnobservedSp
   }
 }
 
+// Rest-to-rest cubic in slew from the joints `from` to `slew` over `duration`.
+std::shared_ptr<const planning::CubicSpline> slewPlanFrom(const JointVectorD& from, double slew, double duration) {
+  planning::CubicSpline::Coefficients c = planning::CubicSpline::Coefficients::Zero();
+  c.col(0) = from.head<kActuated>();
+  const double d = slew - from[kSlew];
+  c(kSlew, 2) = 3.0 * d / (duration * duration);
+  c(kSlew, 3) = -2.0 * d / (duration * duration * duration);
+  return std::make_shared<planning::CubicSpline>(planning::CubicSpline::fromPieces({0.0, duration}, {c}));
+}
+
+TEST(Navigator, AProvisionalPlanHeldAtUnobservedSpaceIsPlannedAgainFromThereOnceTheSensorsHaveLooked) {
+  // The only way to the goal leads through a wall of space no sensor has seen; the planner
+  // answers with a provisional path through it. The crane follows it up to the border and
+  // is held there (never inside). Plans again from there: when the sensors have seen the
+  // space free meanwhile, the new plan is not provisional and the goal is reached; when the
+  // space stays unobserved, the look re-plans run out and the stop says unobserved_space.
+  const perception::Scene wall = wallHalfWay();
+  const perception::Scene none = boxScene();
+  const int looks = navigatorConfig().look_tries;
+  for (const bool seen_later : {true, false}) {
+    Loop loop;
+    loop.field = observedField(wall, none);
+    loop.nav.setGoal(poseAt(1.2));
+    NavigatorStatus st;
+    double min_clearance = 1e9;
+    int answered = 0, provisional_seen = 0;
+    bool wall_seen_free = false;
+    for (int i = 0; i < 400 && st.state != NavigatorState::kReached && st.state != NavigatorState::kStopped; ++i) {
+      const CycleOutput out = loop.step();
+      st = out.status;
+      provisional_seen += st.provisional ? 1 : 0;
+      if (out.plan_request) {
+        const bool first = answered++ == 0;
+        if (!first && seen_later) {  // the sensors looked: the wall was free space
+          loop.field = observedField(none, none);
+          wall_seen_free = true;
+        }
+        PlanAnswer a{out.plan_request->id, true, slewPlanFrom(out.plan_request->start, 1.2, 4.0), "", "", std::nullopt};
+        a.provisional = first || !seen_later;
+        loop.nav.planAnswer(a);
+      }
+      // Clear of the unobserved wall for as long as it was unobserved.
+      if (!wall_seen_free) min_clearance = std::min(min_clearance, trueClearance(wall, loop.x.head<kJoints>()));
+    }
+    EXPECT_GT(provisional_seen, 0) << "the status never said the plan was provisional";
+    if (seen_later) {
+      EXPECT_EQ(st.state, NavigatorState::kReached);
+      EXPECT_EQ(answered, 2) << "one look re-plan from the border";
+      EXPECT_EQ(st.looks, 1);
+      EXPECT_FALSE(st.provisional);
+      EXPECT_GT(min_clearance, 0.0) << "entered the unobserved wall before it was seen free";
+    } else {
+      EXPECT_EQ(st.state, NavigatorState::kStopped);
+      EXPECT_EQ(answered, 1 + looks);
+      EXPECT_EQ(st.looks, looks);
+      EXPECT_GT(min_clearance, 0.0) << "the crane entered unobserved space";
+      ASSERT_TRUE(st.stop_reason);
+      EXPECT_EQ(st.stop_reason->code, "unobserved_space") << st.stop_reason->text;
+      EXPECT_NE(st.stop_reason->text.find("Looked again " + std::to_string(looks) + " times."), std::string::npos)
+          << st.stop_reason->text;
+    }
+  }
+}
+
 TEST(Navigator, APlanEndingInsideANewObstacleEndsBlockedOnceTheCraneStandsShortOfTheGoal) {
   // The goal itself is behind a wall (a truck parked on the drop point): the progress can
   // run to the plan's end (the tracking error stays bounded), so only "at the end, standing,
