@@ -253,6 +253,7 @@ class NavigatedRun {
   }
 
   const assist::CycleOutput& last() const { return last_; }
+  std::shared_ptr<const perception::DistanceFieldSnapshot> field() const { return pipeline_.snapshot(); }
   const std::optional<GripperPose>& goal() const { return goal_; }
   bool havePlan() const { return have_plan_; }
   const JointVectorD& planGoal() const { return plan_goal_; }
@@ -410,6 +411,15 @@ ScenarioResult runScenario(const Scenario& s, const RunOptions& options) {
         sample.gate = nav_run->last().status.gate;
         if (nav_run->last().status.stop_reason) sample.stop_reason = nav_run->last().status.stop_reason->code;
         r.samples.push_back(sample);
+        // How near the crane came to space not known free in the map it was steered by.
+        if (const auto field = nav_run->field(); field && field->tracksObservedSpace()) {
+          const crane::SphereSet<double> spheres = crane::collisionSpheres(model, sample.q);
+          double least = r.min_unobserved_clearance.value_or(std::numeric_limits<double>::infinity());
+          for (int link = 0; link < kLinks; ++link)
+            for (int k = 0; k < spheres.count[link]; ++k)
+              least = std::min(least, field->notKnownFreeDistance(spheres.center[link][k]) - spheres.radius[link][k]);
+          r.min_unobserved_clearance = least;
+        }
       } else if (goal_run) {
         plant.commandVelocities(goal_run->tick(s.scene, plant.q(), plant.measure()));
       } else {
@@ -522,6 +532,7 @@ nlohmann::ordered_json toJson(const ScenarioResult& r) {
   j["final_ee_error"] = opt(r.final_ee_error);
   j["final_tip_error"] = opt(r.final_tip_error);
   j["min_clearance"] = {{"boom", r.min_clearance[0]}, {"arm", r.min_clearance[1]}, {"gripper", r.min_clearance[2]}};
+  j["min_unobserved_clearance"] = r.min_unobserved_clearance ? nlohmann::ordered_json(*r.min_unobserved_clearance) : nullptr;
   j["sway"] = {{"max_amplitude", r.sway_max_amplitude}, {"settling_time", opt(r.sway_settling_time)}};
   j["pump_flow"] = {{"max_ratio", r.pump_flow_max_ratio}};
   if (r.mpc) {

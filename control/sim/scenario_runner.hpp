@@ -60,6 +60,10 @@ struct ScenarioResult {
   std::optional<double> final_ee_error;  // m
   std::optional<double> final_tip_error; // m, the universal joint vs where it is with the gripper hanging at the goal
   double min_clearance[3] = {0, 0, 0};   // boom, arm, gripper, m (true geometry)
+  // m, the least distance of any collision sphere to space not known free in the map the
+  // navigator steered by, over every control period (policy not_known_free only; a sphere
+  // touching that space reads 0, one inside it less).
+  std::optional<double> min_unobserved_clearance;
   double sway_max_amplitude = 0;         // rad, largest deviation of a sway angle from rest
   std::optional<double> sway_settling_time;  // s after the last disturbance; empty if never settled
   double pump_flow_max_ratio = 0;        // actual flow / Q_max
