@@ -31,6 +31,7 @@ DistanceFieldSnapshot::DistanceFieldSnapshot(const DistanceField& field, const D
     }
     unobserved_ = std::make_unique_for_overwrite<float[]>(count);
     std::memcpy(unobserved_.get(), not_known_free->distances(), count * sizeof(float));
+    unobserved_max_ = not_known_free->maxDistance();
   }
   copy_ms_ =
       std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
@@ -121,7 +122,9 @@ double DistanceFieldSnapshot::notKnownFreeDistance(const Eigen::Vector3d& p) con
 bool DistanceFieldSnapshot::unobservedBinds(const Eigen::Vector3d& p) const {
   if (!unobserved_) return false;
   const Stencil s = stencil(p);
-  return sample<false>(unobserved_.get(), s, nullptr) + relief_ < sample<false>(distances_.get(), s, nullptr);
+  // Unobserved space farther than the field's cap measures nothing: it binds only nearer.
+  const double unobserved = sample<false>(unobserved_.get(), s, nullptr);
+  return unobserved < unobserved_max_ - 1e-6 && unobserved + relief_ < sample<false>(distances_.get(), s, nullptr);
 }
 
 double DistanceFieldSnapshot::distance(const Eigen::Vector3d& p) const {

@@ -107,6 +107,7 @@ class DistanceFieldSnapshot {
   std::unique_ptr<float[]> distances_;
   std::unique_ptr<float[]> unobserved_;  // not-known-free distances, null without the field
   double relief_ = 0;
+  double unobserved_max_ = 0;  // m, the not-known-free field's cap
 };
 
 }  // namespace craneassist::perception

@@ -68,10 +68,12 @@ PerceptionConfig parsePerceptionConfig(const nlohmann::json& j) {
     c.reach_margin = u.nonNegative("reach_margin");
     c.swept_free_s = u.nonNegative("swept_free_s");
     c.margin_relief = u.nonNegative("margin_relief");
+    c.unknown_max_distance = u.positive("max_distance");
   }
   {
     Reader e(root.at("edf"), root.pathOf("edf"));
     c.max_distance = e.positive("max_distance");
+    if (c.unknown_max_distance > c.max_distance) fail(root.pathOf("unknown") + ".max_distance", "must not exceed edf.max_distance");
   }
   {
     Reader s(root.at("self_filter"), root.pathOf("self_filter"));

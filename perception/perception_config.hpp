@@ -30,6 +30,11 @@ struct PerceptionConfig {
   double reach_margin = 0.5;    // m beyond the crane's reach for kOccupiedWithinReach and kNotKnownFree
   double swept_free_s = 60.0;   // kNotKnownFree: space the crane's spheres swept stays known free this long
   double margin_relief = 0.1;   // kNotKnownFree: m by which not-known-free space may be approached closer than occupied
+  // kNotKnownFree: m, the not-known-free field saturates here (at most max_distance). Its
+  // consumers act within a metre of it (the MPC's margin, the planner's clearance, the
+  // gate's slow-down band); a short cap keeps the field's update to the band where
+  // newly observed space changes a distance anyone reads.
+  double unknown_max_distance = 1.0;
   double max_distance = 3.0;    // m, the distance field saturates here
   double self_filter_inflation = 0.1;  // m added to every collision sphere's radius
   // Simulated LiDARs (every mount in crane.json; each model's point rate is its own).

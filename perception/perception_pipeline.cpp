@@ -72,13 +72,14 @@ PerceptionPipeline::PerceptionPipeline(const crane::CraneModel& model, const Per
     : config_(config),
       model_(model),
       grid_(GridSpec::around(config.map_min, config.map_max, config.resolution)),
-      filter_(model, config.self_filter_inflation, config.resolution, config.max_range),
+      filter_(model, config.self_filter_inflation, config.resolution, config.max_range,
+              config.unknown_policy == UnknownPolicy::kNotKnownFree),
       occupancy_(config, grid_, reachRegion(model, config.reach_margin)),
       field_(grid_, config.max_distance) {
   for (std::int64_t index : occupancy_.initialObstacles()) field_.setOccupiedIndex(index, true);
   field_.update();
   if (occupancy_.tracksKnownFree()) {
-    nkf_field_ = std::make_unique<DistanceField>(grid_, config.max_distance);
+    nkf_field_ = std::make_unique<DistanceField>(grid_, config.unknown_max_distance);
     for (std::int64_t index : occupancy_.initialNotKnownFree()) nkf_field_->setOccupiedIndex(index, true);
     nkf_field_->update();
   }

@@ -14,8 +14,10 @@
 
 namespace craneassist::perception {
 
-SelfFilter::SelfFilter(const crane::CraneModel& model, double inflation, double voxel_size, double max_range)
-    : model_(model), inflation_(inflation), voxel_size_(voxel_size), max_range_(max_range) {}
+SelfFilter::SelfFilter(const crane::CraneModel& model, double inflation, double voxel_size, double max_range,
+                       bool keep_no_returns)
+    : model_(model), inflation_(inflation), voxel_size_(voxel_size), max_range_(max_range),
+      keep_no_returns_(keep_no_returns) {}
 
 void SelfFilter::craneMask(const PointCloud& cloud, const crane::JointVectorD& q,
                            std::vector<std::uint8_t>& kept) const {
@@ -57,7 +59,7 @@ PointCloud SelfFilter::apply(const PointCloud& cloud, const crane::JointVectorD&
   pcl::PointCloud<pcl::PointXYZ>::Ptr kept_points(new pcl::PointCloud<pcl::PointXYZ>);
   kept_points->reserve(cloud.points.size());
   const Eigen::Vector3f origin = cloud.origin.cast<float>();
-  const float beyond = static_cast<float>(max_range_ * (1.0 + 1e-3) + 1e-3);
+  std::vector<Eigen::Vector3f> beyond_points;
   int removed = 0;
   for (std::size_t i = 0; i < cloud.points.size(); ++i) {
     if (!kept[i]) {
@@ -66,17 +68,25 @@ PointCloud SelfFilter::apply(const PointCloud& cloud, const crane::JointVectorD&
     }
     Eigen::Vector3f p = cloud.points[i];
     const float range = (p - origin).norm();
-    if (range > max_range_) p = origin + (p - origin) * (beyond / range);
+    if (range > max_range_) {  // only clears space up to the range: thinned as no-returns are
+      p = origin + (p - origin) * (static_cast<float>(max_range_) / range);
+      beyond_points.push_back(p);
+      continue;
+    }
     kept_points->push_back(pcl::PointXYZ(p.x(), p.y(), p.z()));
   }
   // Rays that ended on the crane: free up to where they entered the first inflated sphere.
-  pcl::PointCloud<pcl::PointXYZ>::Ptr free_points(new pcl::PointCloud<pcl::PointXYZ>);
-  free_points->reserve(cloud.free_ends.size() + static_cast<std::size_t>(removed));
-  for (const Eigen::Vector3f& e : cloud.free_ends) {  // no-returns: kept as they came
+  // No-returns (the input's free ends): far out, on a grid of kNoReturnLeafVoxels voxels.
+  pcl::PointCloud<pcl::PointXYZ>::Ptr no_returns(new pcl::PointCloud<pcl::PointXYZ>);
+  no_returns->reserve(cloud.free_ends.size() + beyond_points.size());
+  for (const Eigen::Vector3f& p : beyond_points) no_returns->push_back(pcl::PointXYZ(p.x(), p.y(), p.z()));
+  for (const Eigen::Vector3f& e : cloud.free_ends) {
+    if (!keep_no_returns_) break;
     const float range = (e - origin).norm();
     const Eigen::Vector3f p = range > max_range_ ? Eigen::Vector3f(origin + (e - origin) * (static_cast<float>(max_range_) / range)) : e;
-    free_points->push_back(pcl::PointXYZ(p.x(), p.y(), p.z()));
+    no_returns->push_back(pcl::PointXYZ(p.x(), p.y(), p.z()));
   }
+  pcl::PointCloud<pcl::PointXYZ>::Ptr free_points(new pcl::PointCloud<pcl::PointXYZ>);
   if (removed > 0) {
     const crane::SphereSet<double> s = crane::collisionSpheres(model_, q);
     std::vector<Eigen::Vector4f> spheres;  // centre, inflated radius
@@ -113,8 +123,7 @@ PointCloud SelfFilter::apply(const PointCloud& cloud, const crane::JointVectorD&
   }
   const double crane_ms = msSince(start);
   start = std::chrono::steady_clock::now();
-  const float leaf = static_cast<float>(voxel_size_);
-  const auto thin = [leaf](const pcl::PointCloud<pcl::PointXYZ>::Ptr& in, std::vector<Eigen::Vector3f>& to) {
+  const auto thin = [](const pcl::PointCloud<pcl::PointXYZ>::Ptr& in, std::vector<Eigen::Vector3f>& to, float leaf) {
     if (in->empty()) return;
     pcl::VoxelGrid<pcl::PointXYZ> grid;
     grid.setInputCloud(in);
@@ -124,8 +133,10 @@ PointCloud SelfFilter::apply(const PointCloud& cloud, const crane::JointVectorD&
     to.reserve(to.size() + down.size());
     for (const pcl::PointXYZ& p : down) to.emplace_back(p.x, p.y, p.z);
   };
-  thin(kept_points, out.points);
-  thin(free_points, out.free_ends);
+  const float leaf = static_cast<float>(voxel_size_);
+  thin(kept_points, out.points, leaf);
+  thin(free_points, out.free_ends, leaf);
+  thin(no_returns, out.free_ends, leaf * kNoReturnLeafVoxels);
   if (stats) {
     stats->input = static_cast<int>(cloud.points.size());
     stats->removed_crane = removed;

@@ -450,6 +450,8 @@ std::string statusJson(const Status& s) {
                    {"gate", s.gate ? ojson(finite(std::clamp(*s.gate, 0.0, 1.0), "status.gate")) : ojson(nullptr)},
                    {"gate_link", s.gate_link.empty() ? ojson(nullptr) : ojson(s.gate_link)},
                    {"gate_reason", s.gate_reason.empty() ? ojson(nullptr) : ojson(s.gate_reason)},
+                   {"plan_provisional", s.plan_provisional},
+                   {"looks", s.looks},
                    {"goal", s.goal ? poseJson(*s.goal, "status.goal") : ojson(nullptr)},
                    {"authority_holder", s.authority_holder},
                    {"loop_period_ms", finite(s.loop_period_ms, "status.loop_period_ms")},

@@ -186,6 +186,8 @@ struct Status {
   std::optional<double> gate;          // joystick modes while driving: [0, 1] let through
   std::string gate_link;               // boom | arm | gripper | "" (none known)
   std::string gate_reason;             // obstacle | unobserved | "" (with gate_link: what holds it back)
+  bool plan_provisional = false;       // auto: the plan passes through space not yet seen
+  int looks = 0;                       // auto: plans made again from the border of unobserved space
   std::optional<Pose> goal;
   std::string authority_holder;        // empty: nobody
   // The control loop's deadline monitor.

@@ -315,6 +315,8 @@ void ControlLoop::cycle(double scheduled) {
       st.gate_reason = out.status.gate_unobserved ? "unobserved" : "obstacle";
     }
   }
+  st.plan_provisional = out.status.provisional;
+  st.looks = out.status.looks;
   if (!out.status.solved) st.solver_status = "not_run";
   if (navigator_.goal()) st.goal = toPose(*navigator_.goal());
   if (in.field) {

@@ -45,26 +45,27 @@ set_tests_properties(cli.edf_bad_line_is_named PROPERTIES PASS_REGULAR_EXPRESSIO
 add_test(NAME cli.helpcoverage COMMAND ${CLI} coverage --help)
 set_tests_properties(cli.helpcoverage PROPERTIES PASS_REGULAR_EXPRESSION "--svg.*--json")
 
-# The fitted sensors of the shipped crane.json (two Avias on the column) know a tenth of the
-# reachable link volume from the start pose and about half after one slew, one Avia alone
-# a little less; with the Mid-360 on the boom that crane.json describes but does not fit,
-# half from the start pose and 70 % after one slew. The README's coverage table states
-# these figures.
+# The fitted sensors of the shipped crane.json (two Avias on the column, one pitched down
+# for the ground, one on the column top pitched up along the boom) know about a fifth of
+# the reachable link volume from the start pose and nearly all of it after one slew; one
+# Avia alone a tenth and about 70 %; with the Mid-360 on the boom that crane.json describes
+# but does not fit, 80 % from the start pose. The README's coverage table states these
+# figures.
 add_test(NAME cli.coverage_json_after_a_slew_knows_more
          COMMAND ${CLI} coverage --json --samples 3000 --slew-rate 1.5 --svg ${CMAKE_CURRENT_BINARY_DIR}/coverage.svg)
 set_tests_properties(cli.coverage_json_after_a_slew_knows_more PROPERTIES
-  PASS_REGULAR_EXPRESSION "\"after_slew\":\{[^}]*\"known_fraction\":0\.[4-6][0-9]*[^}]*\}.*\"sensors\":\\[\"column_avia_left \\(avia\\)\",\"column_avia_right \\(avia\\)\"\\],\"start\":\{[^}]*\"known_fraction\":0\.1")
+  PASS_REGULAR_EXPRESSION "\"after_slew\":\{[^}]*\"known_fraction\":0\.9[5-9][0-9]*[^}]*\}.*\"sensors\":\\[\"column_avia_left \\(avia\\)\",\"column_avia_top \\(avia\\)\"\\],\"start\":\{[^}]*\"known_fraction\":0\.[12]")
 add_test(NAME cli.coverage_with_the_boom_mid360_knows_most
-         COMMAND ${CLI} coverage --json --samples 3000 --slew-rate 1.5 --mounts column_avia_left,column_avia_right,boom_mid360)
+         COMMAND ${CLI} coverage --json --samples 3000 --slew-rate 1.5 --mounts column_avia_left,column_avia_top,boom_mid360)
 set_tests_properties(cli.coverage_with_the_boom_mid360_knows_most PROPERTIES
-  PASS_REGULAR_EXPRESSION "\"after_slew\":\{[^}]*\"known_fraction\":0\.[7-9][0-9]*[^}]*\}.*\"sensors\":\\[\"column_avia_left \\(avia\\)\",\"column_avia_right \\(avia\\)\",\"boom_mid360 \\(mid360\\)\"\\],\"start\":\{[^}]*\"known_fraction\":0\.[4-9]")
+  PASS_REGULAR_EXPRESSION "\"after_slew\":\{[^}]*\"known_fraction\":0\.9[5-9][0-9]*[^}]*\}.*\"sensors\":\\[\"column_avia_left \\(avia\\)\",\"column_avia_top \\(avia\\)\",\"boom_mid360 \\(mid360\\)\"\\],\"start\":\{[^}]*\"known_fraction\":0\.[6-9]")
 add_test(NAME cli.coverage_single_avia_knows_less
          COMMAND ${CLI} coverage --json --samples 3000 --slew-rate 1.5 --mounts column_avia_left)
 set_tests_properties(cli.coverage_single_avia_knows_less PROPERTIES
-  PASS_REGULAR_EXPRESSION "\"after_slew\":\{[^}]*\"known_fraction\":0\.[4-6][0-9]*[^}]*\}.*\"sensors\":\\[\"column_avia_left \\(avia\\)\"\\],\"start\":\{[^}]*\"known_fraction\":0\.0")
+  PASS_REGULAR_EXPRESSION "\"after_slew\":\{[^}]*\"known_fraction\":0\.[6-8][0-9]*[^}]*\}.*\"sensors\":\\[\"column_avia_left \\(avia\\)\"\\],\"start\":\{[^}]*\"known_fraction\":0\.[01]")
 add_test(NAME cli.coverage_unknown_mount_is_named COMMAND ${CLI} coverage --mounts column_avia_left,roof_lidar)
 set_tests_properties(cli.coverage_unknown_mount_is_named PROPERTIES
-  PASS_REGULAR_EXPRESSION "--mounts: \"roof_lidar\" is not one of the crane's mounts \\(column_avia_left, column_avia_right, boom_mid360\\)")
+  PASS_REGULAR_EXPRESSION "--mounts: \"roof_lidar\" is not one of the crane's mounts \\(column_avia_left, column_avia_top, boom_mid360\\)")
 
 add_test(NAME cli.helpplan COMMAND ${CLI} plan --help)
 set_tests_properties(cli.helpplan PROPERTIES PASS_REGULAR_EXPRESSION "--goal")
@@ -103,6 +104,12 @@ add_executable(joystick_scenarios_test joystick_scenarios_test.cpp)
 target_link_libraries(joystick_scenarios_test PRIVATE crane_sim GTest::gtest_main)
 target_compile_definitions(joystick_scenarios_test PRIVATE CRANEASSIST_SOURCE_DIR="${CRANEASSIST_ROOT}")
 gtest_discover_tests(joystick_scenarios_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE)
+
+# The observed-space scenarios, each checked against its row in deploy/scenarios/README.md.
+add_executable(observed_space_scenarios_test observed_space_scenarios_test.cpp)
+target_link_libraries(observed_space_scenarios_test PRIVATE crane_sim GTest::gtest_main)
+target_compile_definitions(observed_space_scenarios_test PRIVATE CRANEASSIST_SOURCE_DIR="${CRANEASSIST_ROOT}")
+gtest_discover_tests(observed_space_scenarios_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE)
 
 # The WebSocket API against the simulated crane, through real sockets (tests/api_test.cpp).
 # One at a time: each test runs the service's control loop in real time on the two cores.

@@ -4,11 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
-#include <filesystem>
-#include <fstream>
 #include <string>
-
-#include <unistd.h>
 
 #include <nlohmann/json.hpp>
 
@@ -104,22 +100,6 @@ INSTANTIATE_TEST_SUITE_P(Modes, FastSlewReleased,
                          ::testing::Values(OperatorMode::Manual, OperatorMode::Assist, OperatorMode::Tip),
                          [](const auto& info) { return std::string(toString(info.param)); });
 
-// The shipped configuration with another unknown-space policy: a directory of its own
-// holding the four configuration files, perception.json's policy replaced.
-std::string craneWithPolicy(const std::string& policy) {
-  namespace fs = std::filesystem;
-  const fs::path from = fs::path(kCrane).parent_path();
-  const fs::path dir = fs::temp_directory_path() / ("craneassist-policy-" + policy + "-" + std::to_string(::getpid()));
-  fs::create_directories(dir);
-  for (const char* f : {"crane.json", "mpc.json", "navigator.json"})
-    fs::copy_file(from / f, dir / f, fs::copy_options::overwrite_existing);
-  std::ifstream in(from / "perception.json");
-  nlohmann::json p = nlohmann::json::parse(in);
-  p["unknown"]["policy"] = policy;
-  std::ofstream(dir / "perception.json") << p.dump(2);
-  return (dir / "crane.json").string();
-}
-
 Scenario tipRadialOut() {
   Scenario s = base("tip_radial_out", 9.0);
   s.start.ee = std::array<double, 4>{3.8, 0.0, 2.5, 0.0};
@@ -131,10 +111,10 @@ Scenario tipRadialOut() {
 TEST(TipControl, MovesTheTipOnAStraightLineOverTwoMetres) {
   // Tip control's geometry, on a map that counts unobserved space free: from a cold map the
   // space radially behind the hanging gripper (its own shadow, seen from the column) is
-  // unobserved, and under the shipped not_known_free policy the MPC leaves the line to get
-  // past it (the test below).
+  // unobserved, and under not_known_free the MPC leaves the line to get past it (the test
+  // below).
   Scenario s = tipRadialOut();
-  s.crane_path = craneWithPolicy("free");
+  s.unknown_policy = perception::UnknownPolicy::kFree;
   const ScenarioResult r = run(s);
   ASSERT_FALSE(r.samples.empty());
   // The line: from the tip where the stick was pushed, horizontally away from the slew axis.
@@ -173,10 +153,12 @@ TEST(TipControl, MovesTheTipOnAStraightLineOverTwoMetres) {
 }
 
 TEST(TipControl, FromAColdMapTheGrippersOwnShadowIsNeverEntered) {
-  // The same push under the shipped policy: the gripper hides the space radially behind it
-  // from both column LiDARs, so no link may go there until some sensor has seen it. The
-  // crane moves, never touches, and never stands in space that was not known free.
-  const ScenarioResult r = run(tipRadialOut());
+  // The same push under not_known_free: the gripper hides the space radially behind it from
+  // both column LiDARs, so no link may go there until some sensor has seen it. The crane
+  // moves, never touches, and never stands in space that was not known free.
+  Scenario s = tipRadialOut();
+  s.unknown_policy = perception::UnknownPolicy::kNotKnownFree;
+  const ScenarioResult r = run(s);
   ASSERT_FALSE(r.samples.empty());
   EXPECT_GT(minClearance(r), 0.0);
   ASSERT_TRUE(r.min_unobserved_clearance);

@@ -4,17 +4,21 @@
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
+#include <optional>
+
 #include "control/sim/scenario_file.hpp"
 #include "control/sim/scenario_runner.hpp"
 
 namespace craneassist::sim {
 namespace {
 
-ScenarioResult run(const std::string& name) {
+ScenarioResult run(const std::string& name, std::optional<perception::UnknownPolicy> policy = std::nullopt) {
   const std::string file = std::string(CRANEASSIST_SOURCE_DIR) + "/deploy/scenarios/" + name + ".json";
   RunOptions options;
   options.scenario_file = file;
-  return runScenario(loadScenarioFile(file), options);
+  Scenario s = loadScenarioFile(file);
+  if (policy) s.unknown_policy = policy;
+  return runScenario(s, options);
 }
 
 double minClearance(const ScenarioResult& r) {
@@ -73,6 +77,17 @@ TEST(PaperScenarios, NarrowGapTouchesWithoutCollisionTermsAndIsReachedWithoutCon
   EXPECT_EQ(on.outcome, "reached") << toJson(on).dump();
   EXPECT_FALSE(on.collided);
   EXPECT_GT(minClearance(on), 0.0);
+}
+
+TEST(PaperScenarios, NarrowGapIsReachedWhenWhatNoSensorHasSeenIsNotFree) {
+  // The same under not_known_free: the slot lies 0.9 rad round from where the sensors look
+  // at the start; the crane slews towards it through known-free space only, the column's
+  // LiDARs looking ahead, and sets the gripper down in it.
+  const ScenarioResult r = run("narrow_gap", perception::UnknownPolicy::kNotKnownFree);
+  EXPECT_EQ(r.outcome, "reached") << toJson(r).dump();
+  EXPECT_GT(minClearance(r), 0.0);
+  ASSERT_TRUE(r.min_unobserved_clearance);
+  EXPECT_GT(*r.min_unobserved_clearance, -0.05) << toJson(r).dump();
 }
 
 TEST(PaperScenarios, GapUnderTheArmIsPassedWithoutContact) {

@@ -69,7 +69,7 @@ struct NavigatorConfig {
   // A provisional plan (through space no sensor has seen yet) held at the border of that
   // space: re-planned from there, after the sensors have looked, up to this many times
   // before the stop says unobserved_space.
-  int look_tries = 4;
+  int look_tries = 3;
   double reached_tolerance = 0.1;      // m, grapple centre to the goal at the plan's end
   double joint_limit_tolerance = 0.05; // rad or m beyond a limit: joint_limit
   double stopped_velocity = 0.02;      // rad/s or m/s: at rest

@@ -268,7 +268,7 @@ std::string withoutExceptionTag(const char* what) {
 Scenario parseScenario(const json& j) {
   expectObject(j, kRoot);
   refuseUnknownKeys(j, kRoot, {"name", "crane", "duration", "start", "goal", "scene",
-                               "disturbances", "controller", "operator"});
+                               "disturbances", "controller", "operator", "perception"});
   Scenario s;
   s.name = nonEmptyString(required(j, "name", kRoot), kRoot + ".name");
   s.crane_path = nonEmptyString(required(j, "crane", kRoot), kRoot + ".crane");
@@ -293,6 +293,18 @@ Scenario parseScenario(const json& j) {
     refuseUnknownKeys(*controller, p, {"mpc", "collision"});
     if (const json* mpc = find(*controller, "mpc")) s.mpc = boolean(*mpc, p + ".mpc");
     if (const json* c = find(*controller, "collision")) s.collision = boolean(*c, p + ".collision");
+  }
+  if (const json* perception = find(j, "perception")) {
+    const std::string p = kRoot + ".perception";
+    expectObject(*perception, p);
+    refuseUnknownKeys(*perception, p, {"unknown_policy"});
+    if (const json* u = find(*perception, "unknown_policy")) {
+      const std::string policy = nonEmptyString(*u, p + ".unknown_policy");
+      if (policy == "free") s.unknown_policy = perception::UnknownPolicy::kFree;
+      else if (policy == "occupied_within_reach") s.unknown_policy = perception::UnknownPolicy::kOccupiedWithinReach;
+      else if (policy == "not_known_free") s.unknown_policy = perception::UnknownPolicy::kNotKnownFree;
+      else fail(p + ".unknown_policy", "must be \"free\", \"occupied_within_reach\" or \"not_known_free\", got \"" + policy + "\"");
+    }
   }
   if (const json* op = find(j, "operator")) {
     s.operator_timeline =

@@ -6,6 +6,7 @@
 // times are refused with a ScenarioError that names the field path and the problem.
 #pragma once
 
+#include "perception/perception_config.hpp"
 #include "perception/scene.hpp"
 
 #include <Eigen/Core>
@@ -58,6 +59,9 @@ struct Scenario {
   std::vector<Disturbance> disturbances;  // in file order
   bool mpc = true;
   bool collision = true;
+  // "perception": {"unknown_policy": ...}: overrides perception.json's unknown.policy for
+  // this run (the observed-space scenarios run under not_known_free whatever is shipped).
+  std::optional<perception::UnknownPolicy> unknown_policy;
   // Entry times are non-decreasing and within [0, duration]. Empty exactly when the
   // file has no "operator" field (has_operator == false): auto mode towards goal_ee.
   std::vector<OperatorEntry> operator_timeline;

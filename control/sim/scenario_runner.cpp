@@ -364,15 +364,16 @@ ScenarioResult runScenario(const Scenario& s, const RunOptions& options) {
   double mpc_budget_ms = 0;
   {
     const fs::path config_dir = fs::path(resolveScenarioPath(s.crane_path, options.scenario_file)).parent_path();
+    perception::PerceptionConfig perception_config = perception::loadPerceptionConfig((config_dir / "perception.json").string());
+    if (s.unknown_policy) perception_config.unknown_policy = *s.unknown_policy;
     if (s.mpc) {
       assist::NavigatorConfig nav_config = assist::loadNavigatorConfig((config_dir / "navigator.json").string());
       nav_config.collision = s.collision;
       const mpc::MpcConfig mpc_config = mpc::loadMpcConfig((config_dir / "mpc.json").string());
       mpc_budget_ms = mpc_config.budget_ms;
-      nav_run.emplace(model, perception::loadPerceptionConfig((config_dir / "perception.json").string()), mpc_config,
-                      nav_config, s);
+      nav_run.emplace(model, perception_config, mpc_config, nav_config, s);
     } else if (s.goal_ee) {
-      goal_run.emplace(model, perception::loadPerceptionConfig((config_dir / "perception.json").string()), s);
+      goal_run.emplace(model, perception_config, s);
     }
   }
   double inside_since = -1;  // start of the current stretch with the gripper at the goal

@@ -462,10 +462,28 @@ TEST(ServerMessages, AGateHeldAtUnobservedSpaceSaysSo) {
   EXPECT_NE(validate(bad, "status"), "");
 }
 
+TEST(ServerMessages, AProvisionalPlanAndItsLooksAreInTheStatus) {
+  Status s = examples::movingStatus();
+  s.plan_provisional = true;
+  s.looks = 2;
+  const json j = json::parse(statusJson(s));
+  EXPECT_EQ(j.at("plan_provisional"), true);
+  EXPECT_EQ(j.at("looks"), 2);
+  EXPECT_EQ(validate(j, "status"), "");
+  json bad = j;
+  bad["looks"] = -1;
+  EXPECT_NE(validate(bad, "status"), "");
+  bad = j;
+  bad.erase("plan_provisional");
+  EXPECT_NE(validate(bad, "status"), "");
+}
+
 TEST(ServerMessages, StatusCarriesEveryMemberUnderItsOwnName) {
   const Status s = examples::movingStatus();
   const json j = json::parse(statusJson(s));
-  EXPECT_EQ(j.size(), 28u);  // "type" and the 27 members of Status
+  EXPECT_EQ(j.size(), 30u);  // "type" and the 29 members of Status
+  EXPECT_EQ(j.at("plan_provisional"), false);
+  EXPECT_EQ(j.at("looks"), 0);
   EXPECT_TRUE(j.at("gate").is_null()) << "auto mode: no gate";
   EXPECT_TRUE(j.at("gate_link").is_null());
   EXPECT_TRUE(j.at("gate_reason").is_null());

@@ -277,7 +277,10 @@ function renderJoystick(s) {
   words.forEach((w, i) => { $(`joyLabel${i}`).textContent = w; });
   const driving = s.mode !== 'auto' && s.state === 'moving';
   const held = driving && typeof s.gate === 'number' && s.gate < 0.95;
-  $('gate').textContent = !held ? ''
+  const looking = s.mode === 'auto' && (s.state === 'moving' || s.state === 'planning') && s.plan_provisional;
+  $('gate').textContent = looking
+    ? `Looking ahead: the way leads through space the sensors have not seen yet${s.looks ? ` (looked again ${s.looks}×)` : ''}`
+    : !held ? ''
     : s.gate_reason === 'unobserved'
       ? `Held at space the sensors have not seen: ${Math.round(100 * s.gate)} % of the stick${s.gate_link ? ` (${s.gate_link})` : ''}`
       : `Assist holds back: ${Math.round(100 * s.gate)} % of the stick${s.gate_link ? ` (${s.gate_link})` : ''}`;

@@ -67,11 +67,11 @@ function writeConfig(dir, port, perceptionFile) {
   return file;
 }
 
-async function startServer(dir, perceptionFile) {
+async function startServer(dir, perceptionFile, scene = SCENE) {
   const port = await freePort();
   const config = writeConfig(dir, port, perceptionFile);
   const out = fs.openSync(path.join(dir, `server-${port}.log`), 'w');
-  const proc = spawn(BIN, ['serve', '--config', config, '--sim', '--scene', SCENE, '--port', String(port)], { stdio: ['ignore', out, out] });
+  const proc = spawn(BIN, ['serve', '--config', config, '--sim', '--scene', scene, '--port', String(port)], { stdio: ['ignore', out, out] });
   const base = `http://127.0.0.1:${port}`;
   for (let i = 0; i < 100; i++) {
     if (proc.exitCode !== null) throw new Error(`server exited with ${proc.exitCode}: ${fs.readFileSync(path.join(dir, `server-${port}.log`), 'utf8').slice(-2000)}`);
@@ -416,14 +416,20 @@ async function main() {
     });
 
     await test('observed space: the distance map shows unobserved space; a goal in it stops with unobserved_space in words', async () => {
-      // A second service whose map knows what has been seen (policy not_known_free), after
-      // the first has gone: two services' real-time threads on two cores starve the browser.
+      // A second service whose map knows what has been seen (policy not_known_free), after the
+      // first has gone (two services' real-time threads on two cores starve the browser), in
+      // a yard with a wall 4.5 m high in the sensors' view.
+      // The space behind the wall is its shadow: no sensor on the column can see it.
       const pdir = fs.mkdtempSync(path.join(os.tmpdir(), 'craneassist-nkf-'));
+      const wallAngle = 0.45;
+      const scene = { ground_z: 0.0, boxes: [{ center: [4.5 * Math.cos(wallAngle), 4.5 * Math.sin(wallAngle), 2.25], size: [0.4, 3.0, 4.5], yaw: wallAngle }] };
+      const sceneFile = path.join(pdir, 'wall.json');
+      fs.writeFileSync(sceneFile, JSON.stringify(scene));
       const pc = JSON.parse(fs.readFileSync(path.join(REPO, 'deploy/config/perception.json'), 'utf8'));
       pc.unknown.policy = 'not_known_free';
       const pfile = path.join(pdir, 'perception.json');
       fs.writeFileSync(pfile, JSON.stringify(pc));
-      const server2 = await startServer(pdir, pfile);
+      const server2 = await startServer(pdir, pfile, sceneFile);
       const ctx = await browser.newContext({ viewport: { width: 1280, height: 800 }, hasTouch: true });
       const page = await ctx.newPage();
       page.on('pageerror', (e) => consoleErrors.push(`cab (observed space): ${e.message}`));
@@ -434,12 +440,11 @@ async function main() {
         await page.tap('#sliceToggle');
         await waitFor(page, () => craneassist.slice && craneassist.slice.shown && craneassist.slice.unobserved !== null, null, 8000, 'edf_slice with its unobserved plane');
         const low = await page.evaluate(() => craneassist.slice);
-        // Up to 6 m: above the highest surface the sensors see (open yard: the sky returns
-        // nothing) most of the reach is unobserved.
+        // Up to 6 m: there too, behind the crane and the wall, most of the reach is unobserved.
         for (let i = 0; i < 10; i++) await page.tap('#sliceUp');
         await waitFor(page, () => craneassist.slice && Math.abs(craneassist.slice.z - 6.0) < 0.11 && craneassist.slice.unobserved > 0, null, 8000, 'slice at 6 m');
         const high = await page.evaluate(() => craneassist.slice);
-        assert(high.unobserved > 2000 && high.unobserved > low.unobserved, `unobserved cells: ${low.unobserved} at ${low.z} m, ${high.unobserved} at ${high.z} m`);
+        assert(high.unobserved > 2000 && low.unobserved > 2000, `unobserved cells: ${low.unobserved} at ${low.z} m, ${high.unobserved} at ${high.z} m`);
         // The layer's colour is drawn: count its pixels in the view from above.
         await page.tap('#topView').catch(() => {});
         await sleep(500);
@@ -448,19 +453,15 @@ async function main() {
         for (let i = 0; i < px.length; i += 4) if (px[i + 1] > px[i] + 40 && px[i + 2] > px[i] + 40 && Math.abs(px[i + 1] - px[i + 2]) < 40) teal++;
         await page.screenshot({ path: path.join(SHOTS, 'cab_unobserved.png') });
         assert(teal > 200, `the unobserved layer is not drawn (${teal} teal pixels of 16000)`);
-        // A goal up in never-seen space (the boom raised into the sky, which returns nothing):
-        // the crane does not go, and the banner says why.
-        await tapGround(page, 5.0, 0.0);
-        const z0 = await page.evaluate(() => craneassist.goal.z);
-        const taps = Math.round((5.0 - z0) / 0.1);
-        for (let i = 0; i < taps; i++) await page.tap('#zUp');
+        // A goal in the wall's shadow: the crane does not go there, and the banner says why.
+        await tapGround(page, 6.5 * Math.cos(wallAngle), 6.5 * Math.sin(wallAngle));
         const nAcks = await page.evaluate(() => craneassist.acks.length);
         await page.tap('#sendGoal');
         await page.tap('#confirmGoal');
         await waitFor(page, (n) => craneassist.acks.slice(n).some((a) => a.command === 'goal'), nAcks, 5000, 'goal ack');
         const ack = await page.evaluate((n) => craneassist.acks.slice(n).find((a) => a.command === 'goal'), nAcks);
         assert(ack.ok, `goal refused: ${JSON.stringify(ack)}`);
-        await waitFor(page, () => craneassist.state === 'stopped' && craneassist.stopReason && craneassist.stopReason.code === 'unobserved_space', null, 20000, 'stopped with unobserved_space');
+        await waitFor(page, () => craneassist.state === 'stopped' && craneassist.stopReason && craneassist.stopReason.code === 'unobserved_space', null, 45000, 'stopped with unobserved_space');
         const s = await state(page);
         assert(s.stop.text && s.banner.includes(s.stop.text) && /no sensor has seen/i.test(s.banner), `banner "${s.banner}"`);
         await page.screenshot({ path: path.join(SHOTS, 'cab_unobserved_stop.png') });

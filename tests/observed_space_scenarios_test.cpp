@@ -1,0 +1,101 @@
+// The observed-space scenarios (issue 14, deploy/scenarios/observed_*.json), each run
+// through the whole pipeline and checked against the row that deploy/scenarios/README.md
+// states for it: the test reads the README's "Observed space" table, so a row that the
+// code no longer meets fails here, and a scenario file without a row fails too.
+//
+// Every row: the outcome and the stop code as written, no contact on the true geometry,
+// the closest approach within 0.12 m of the figure written, and no link ever inside space
+// that was not known free in the map the crane was steered by.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <filesystem>
+#include <fstream>
+#include <regex>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "control/sim/scenario_file.hpp"
+#include "control/sim/scenario_runner.hpp"
+
+namespace craneassist::sim {
+namespace {
+
+const std::string kDir = std::string(CRANEASSIST_SOURCE_DIR) + "/deploy/scenarios/";
+
+struct Row {
+  std::string file;      // without .json
+  std::string outcome;   // reached | stopped | timeout
+  std::string code;      // the stop code, "-" without one
+  double closest = 0;    // m, the least clearance to the true geometry
+};
+
+// The rows of the README's table under "## Observed space": | `file` | what | outcome |
+// stop code | closest (m) |. Cells in backticks; the closest as a plain number.
+std::vector<Row> readmeRows() {
+  std::ifstream in(kDir + "README.md");
+  std::string line;
+  bool inside = false;
+  std::vector<Row> rows;
+  const std::regex row(R"(^\|\s*`([a-z0-9_]+)`\s*\|[^|]*\|\s*`([a-z_]+)`\s*\|\s*`?([a-z_\-]+)`?\s*\|\s*([0-9.]+)\s*\|)");
+  while (std::getline(in, line)) {
+    if (line.rfind("## ", 0) == 0) inside = line.rfind("## Observed space", 0) == 0;
+    std::smatch m;
+    if (inside && std::regex_search(line, m, row)) rows.push_back({m[1], m[2], m[3], std::stod(m[4])});
+  }
+  return rows;
+}
+
+std::string nameOf(const testing::TestParamInfo<Row>& info) { return info.param.file; }
+
+class ObservedSpaceScenario : public testing::TestWithParam<Row> {};
+
+TEST_P(ObservedSpaceScenario, EndsAsItsReadmeRowSaysWithoutContactAndNeverInUnobservedSpace) {
+  const Row& row = GetParam();
+  const std::string file = kDir + row.file + ".json";
+  RunOptions options;
+  options.scenario_file = file;
+  const ScenarioResult r = runScenario(loadScenarioFile(file), options);
+  const std::string json = toJson(r).dump();
+  EXPECT_EQ(r.outcome, row.outcome) << json;
+  EXPECT_EQ(r.stop_reason ? r.stop_reason->code : std::string("-"), row.code) << json;
+  const double closest = std::min({r.min_clearance[0], r.min_clearance[1], r.min_clearance[2]});
+  EXPECT_GT(closest, 0.0) << "contact: " << json;
+  EXPECT_NEAR(closest, row.closest, 0.12) << json;
+  ASSERT_TRUE(r.min_unobserved_clearance) << "the map did not track observed space";
+  EXPECT_GT(*r.min_unobserved_clearance, -0.05) << "a link went into space not known free: " << json;
+  RecordProperty("closest_m", std::to_string(closest));
+  std::printf("%s: %s %s, closest %.3f m, to unobserved space %.3f m\n", row.file.c_str(), r.outcome.c_str(),
+              r.stop_reason ? r.stop_reason->code.c_str() : "-", closest, *r.min_unobserved_clearance);
+}
+
+INSTANTIATE_TEST_SUITE_P(Readme, ObservedSpaceScenario, testing::ValuesIn(readmeRows()), nameOf);
+
+TEST(ObservedSpaceScenarios, EveryShippedFileHasARowAndEveryKindIsThereInAutoAndAJoystickMode) {
+  std::vector<std::string> files;
+  for (const auto& e : std::filesystem::directory_iterator(kDir)) {
+    const std::string n = e.path().filename().string();
+    if (n.rfind("observed_", 0) == 0 && e.path().extension() == ".json") files.push_back(e.path().stem().string());
+  }
+  const std::vector<Row> rows = readmeRows();
+  for (const std::string& f : files) {
+    EXPECT_TRUE(std::any_of(rows.begin(), rows.end(), [&](const Row& r) { return r.file == f; })) << f << " has no README row";
+  }
+  for (const char* kind : {"trunk_at_crown_height", "trunk_behind_trunk", "thick_wall_far_side", "overhead_beam",
+                           "wall_along_radius"}) {
+    const std::string base = std::string("observed_") + kind;
+    int autos = 0, joysticks = 0;
+    for (const std::string& f : files) {
+      if (f == base) ++autos;
+      else if (f.rfind(base + "_", 0) == 0) ++joysticks;
+    }
+    EXPECT_EQ(autos, 1) << kind;
+    EXPECT_GE(joysticks, 1) << kind;
+  }
+}
+
+}  // namespace
+}  // namespace craneassist::sim
