@@ -11,6 +11,7 @@
 #include <algorithm>
 #include <filesystem>
 #include <fstream>
+#include <ostream>
 #include <regex>
 #include <sstream>
 #include <string>
@@ -50,6 +51,7 @@ std::vector<Row> readmeRows() {
 }
 
 std::string nameOf(const testing::TestParamInfo<Row>& info) { return info.param.file; }
+void PrintTo(const Row& r, std::ostream* os) { *os << r.file << ": " << r.outcome << " " << r.code << " " << r.closest << " m"; }
 
 class ObservedSpaceScenario : public testing::TestWithParam<Row> {};
 

@@ -162,7 +162,8 @@ Report benchEdf(const crane::CraneModel& model, const PerceptionConfig& config, 
   std::vector<std::uint8_t> not_known_free(grid.cellCount());
   for (std::int64_t i = 0; i < grid.cellCount(); ++i) not_known_free[i] = observed.occupancy().isNotKnownFree(i) ? 1 : 0;
   const std::vector<float> exact_nkf = exactDistanceTransform(grid.size, not_known_free);
-  const ErrorStats nkf_error = compare(exact_nkf, grid.cellCount(), cap, [&](std::int64_t i) {
+  const double nkf_cap = observed.notKnownFreeField()->maxDistance() / config.resolution;  // its own cap, voxels
+  const ErrorStats nkf_error = compare(exact_nkf, grid.cellCount(), nkf_cap, [&](std::int64_t i) {
     return observed.notKnownFreeField()->distance(i) / config.resolution;
   });
 

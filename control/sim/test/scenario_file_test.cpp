@@ -149,6 +149,21 @@ TEST(ScenarioFile, RefusesMissingOrMalformedRequiredFields) {
   expectError(json::array(), {"scenario: expected an object, got array"});
 }
 
+TEST(ScenarioFile, PerceptionMaySetTheUnknownPolicyAndNothingElse) {
+  EXPECT_FALSE(parseScenario(minimal()).unknown_policy) << "without the key: perception.json's policy";
+  json j = minimal();
+  j["perception"] = {{"unknown_policy", "not_known_free"}};
+  EXPECT_EQ(parseScenario(j).unknown_policy, perception::UnknownPolicy::kNotKnownFree);
+  j["perception"] = {{"unknown_policy", "free"}};
+  EXPECT_EQ(parseScenario(j).unknown_policy, perception::UnknownPolicy::kFree);
+  j["perception"] = {{"unknown_policy", "optimistic"}};
+  expectError(j, {"scenario.perception.unknown_policy", "\"optimistic\""});
+  j["perception"] = {{"resolution", 0.05}};
+  expectError(j, {"scenario.perception", "resolution"});
+  j["perception"] = "not_known_free";
+  expectError(j, {"scenario.perception: expected an object"});
+}
+
 TEST(ScenarioFile, StartNeedsExactlyOneOfJointsOrGripperPose) {
   json j = designExample();
   j["start"]["ee"] = {4, 0, 2, 0};
