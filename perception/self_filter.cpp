@@ -75,8 +75,8 @@ PointCloud SelfFilter::apply(const PointCloud& cloud, const crane::JointVectorD&
     }
     kept_points->push_back(pcl::PointXYZ(p.x(), p.y(), p.z()));
   }
-  // Rays that ended on the crane: free up to where they entered the first inflated sphere.
-  // No-returns (the input's free ends): far out, on a grid of kNoReturnLeafVoxels voxels.
+  // No-returns (the input's free ends) and rays beyond the range: far out, thinned on a grid
+  // of kNoReturnLeafVoxels voxels.
   pcl::PointCloud<pcl::PointXYZ>::Ptr no_returns(new pcl::PointCloud<pcl::PointXYZ>);
   no_returns->reserve(cloud.free_ends.size() + beyond_points.size());
   for (const Eigen::Vector3f& p : beyond_points) no_returns->push_back(pcl::PointXYZ(p.x(), p.y(), p.z()));
@@ -86,6 +86,7 @@ PointCloud SelfFilter::apply(const PointCloud& cloud, const crane::JointVectorD&
     const Eigen::Vector3f p = range > max_range_ ? Eigen::Vector3f(origin + (e - origin) * (static_cast<float>(max_range_) / range)) : e;
     no_returns->push_back(pcl::PointXYZ(p.x(), p.y(), p.z()));
   }
+  // Rays that ended on the crane: free up to where they entered the first inflated sphere.
   pcl::PointCloud<pcl::PointXYZ>::Ptr free_points(new pcl::PointCloud<pcl::PointXYZ>);
   if (removed > 0) {
     const crane::SphereSet<double> s = crane::collisionSpheres(model_, q);

@@ -30,28 +30,41 @@ const std::string kDir = std::string(CRANEASSIST_SOURCE_DIR) + "/deploy/scenario
 struct Row {
   std::string file;      // without .json
   std::string outcome;   // reached | stopped | timeout
-  std::string code;      // the stop code, "-" without one
+  std::vector<std::string> codes;  // the stop codes the row allows, "-" for none
   double closest = 0;    // m, the least clearance to the true geometry
 };
 
 // The rows of the README's table under "## Observed space": | `file` | what | outcome |
-// stop code | closest (m) |. Cells in backticks; the closest as a plain number.
+// stop code | closest (m) |. Cells in backticks; the stop code cell may name several codes
+// ("`a` or `b`": which one binds depends on the run), or "-" for none; the closest as a
+// plain number.
 std::vector<Row> readmeRows() {
   std::ifstream in(kDir + "README.md");
   std::string line;
   bool inside = false;
   std::vector<Row> rows;
-  const std::regex row(R"(^\|\s*`([a-z0-9_]+)`\s*\|[^|]*\|\s*`([a-z_]+)`\s*\|\s*`?([a-z_\-]+)`?\s*\|\s*([0-9.]+)\s*\|)");
+  const std::regex row(R"(^\|\s*`([a-z0-9_]+)`\s*\|[^|]*\|\s*`([a-z_]+)`\s*\|([^|]*)\|\s*([0-9.]+)\s*\|)");
+  const std::regex code("`([a-z_]+)`");
   while (std::getline(in, line)) {
     if (line.rfind("## ", 0) == 0) inside = line.rfind("## Observed space", 0) == 0;
     std::smatch m;
-    if (inside && std::regex_search(line, m, row)) rows.push_back({m[1], m[2], m[3], std::stod(m[4])});
+    if (!inside || !std::regex_search(line, m, row)) continue;
+    Row r{m[1], m[2], {}, std::stod(m[4])};
+    const std::string cell = m[3];
+    for (auto it = std::sregex_iterator(cell.begin(), cell.end(), code); it != std::sregex_iterator(); ++it)
+      r.codes.push_back((*it)[1]);
+    if (r.codes.empty()) r.codes.push_back("-");
+    rows.push_back(r);
   }
   return rows;
 }
 
 std::string nameOf(const testing::TestParamInfo<Row>& info) { return info.param.file; }
-void PrintTo(const Row& r, std::ostream* os) { *os << r.file << ": " << r.outcome << " " << r.code << " " << r.closest << " m"; }
+void PrintTo(const Row& r, std::ostream* os) {
+  *os << r.file << ": " << r.outcome;
+  for (const std::string& c : r.codes) *os << " " << c;
+  *os << " " << r.closest << " m";
+}
 
 class ObservedSpaceScenario : public testing::TestWithParam<Row> {};
 
@@ -63,7 +76,8 @@ TEST_P(ObservedSpaceScenario, EndsAsItsReadmeRowSaysWithoutContactAndNeverInUnob
   const ScenarioResult r = runScenario(loadScenarioFile(file), options);
   const std::string json = toJson(r).dump();
   EXPECT_EQ(r.outcome, row.outcome) << json;
-  EXPECT_EQ(r.stop_reason ? r.stop_reason->code : std::string("-"), row.code) << json;
+  const std::string code = r.stop_reason ? r.stop_reason->code : std::string("-");
+  EXPECT_NE(std::find(row.codes.begin(), row.codes.end(), code), row.codes.end()) << code << ": " << json;
   const double closest = std::min({r.min_clearance[0], r.min_clearance[1], r.min_clearance[2]});
   EXPECT_GT(closest, 0.0) << "contact: " << json;
   EXPECT_NEAR(closest, row.closest, 0.12) << json;

@@ -216,6 +216,14 @@ void Navigator::blockedStop(const std::string& detail, const StateVectorD& x, co
   beginStop("blocked_by_obstacle", detail, x);
 }
 
+void Navigator::planAgainFromHere(const StateVectorD& x) {
+  want_plan_ = true;
+  replan_ = true;
+  state_ = NavigatorState::kPlanning;
+  hold_ = brakingTarget(x);
+  have_hold_ = true;
+}
+
 void Navigator::beginStop(const std::string& code, const std::string& detail, const StateVectorD& x) {
   reason_ = stopReason(code, detail);
   state_ = NavigatorState::kStopping;
@@ -424,20 +432,12 @@ CycleOutput Navigator::autoCycle(const CycleInput& in, const StateVectorD& x) {
           // Held at the border of space not seen when the plan was made: the sensors have
           // looked meanwhile, so plan again from here on what they saw.
           ++looks_;
-          want_plan_ = true;
-          replan_ = true;
-          state_ = NavigatorState::kPlanning;
-          hold_ = brakingTarget(x);
-          have_hold_ = true;
+          planAgainFromHere(x);
         } else if (provisional_) {
           blockedStop("Looked again " + std::to_string(looks_) + " times.", x, in);
         } else if (replans_ < config_.replan_tries) {
           ++replans_;
-          want_plan_ = true;
-          replan_ = true;
-          state_ = NavigatorState::kPlanning;
-          hold_ = brakingTarget(x);
-          have_hold_ = true;
+          planAgainFromHere(x);
         } else {
           blockedStop(replans_ > 0 ? "Re-planned " + std::to_string(replans_) + " times." : std::string(), x, in);
         }

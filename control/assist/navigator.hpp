@@ -180,6 +180,8 @@ class Navigator {
   CycleOutput autoCycle(const CycleInput& in, const crane::StateVectorD& x);
   CycleOutput joystickCycle(const CycleInput& in, const crane::StateVectorD& x);
   // blocked_by_obstacle, or unobserved_space naming the link and where when that binds.
+  // A global re-plan from the current state (blocked, or held at unobserved space), holding meanwhile.
+  void planAgainFromHere(const crane::StateVectorD& x);
   void blockedStop(const std::string& detail, const crane::StateVectorD& x, const CycleInput& in);
   void beginStop(const std::string& code, const std::string& detail, const crane::StateVectorD& x);
   crane::ActuatedVectorD brakingTarget(const crane::StateVectorD& x) const;
