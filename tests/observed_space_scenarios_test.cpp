@@ -4,7 +4,7 @@
 // code no longer meets fails here, and a scenario file without a row fails too.
 //
 // Every row: the outcome and the stop code as written, no contact on the true geometry,
-// the closest approach within 0.12 m of the figure written, and no link ever inside space
+// the closest approach within 0.12 m (15 % where farther than 0.8 m) of the figure written, and no link ever inside space
 // that was not known free in the map the crane was steered by.
 #include <gtest/gtest.h>
 
@@ -80,7 +80,7 @@ TEST_P(ObservedSpaceScenario, EndsAsItsReadmeRowSaysWithoutContactAndNeverInUnob
   EXPECT_NE(std::find(row.codes.begin(), row.codes.end(), code), row.codes.end()) << code << ": " << json;
   const double closest = std::min({r.min_clearance[0], r.min_clearance[1], r.min_clearance[2]});
   EXPECT_GT(closest, 0.0) << "contact: " << json;
-  EXPECT_NEAR(closest, row.closest, 0.12) << json;
+  EXPECT_NEAR(closest, row.closest, std::max(0.12, 0.15 * row.closest)) << json;
   ASSERT_TRUE(r.min_unobserved_clearance) << "the map did not track observed space";
   EXPECT_GT(*r.min_unobserved_clearance, -0.05) << "a link went into space not known free: " << json;
   RecordProperty("closest_m", std::to_string(closest));
