@@ -6,12 +6,51 @@
 
 namespace craneassist::perception {
 
+std::shared_ptr<SnapshotBufferPool> SnapshotBufferPool::make(std::size_t floats) {
+  return std::shared_ptr<SnapshotBufferPool>(new SnapshotBufferPool(floats));
+}
+
+SnapshotBufferPool::~SnapshotBufferPool() {
+  for (float* p : free_) delete[] p;
+}
+
+SnapshotBufferPool::Buffer SnapshotBufferPool::acquire() {
+  float* p = nullptr;
+  {
+    std::lock_guard lock(mutex_);
+    if (!free_.empty()) {
+      p = free_.back();
+      free_.pop_back();
+    } else {
+      ++allocated_;
+      free_.reserve(allocated_);  // so that a release never grows the list
+    }
+  }
+  if (!p) p = new float[floats_];
+  return Buffer(p, Release{shared_from_this()});
+}
+
+std::size_t SnapshotBufferPool::arrays() const {
+  std::lock_guard lock(mutex_);
+  return allocated_;
+}
+
+void SnapshotBufferPool::Release::operator()(float* p) const {
+  if (!pool) {
+    delete[] p;
+    return;
+  }
+  std::lock_guard lock(pool->mutex_);
+  pool->free_.push_back(p);  // within the reserved capacity: no allocation here
+}
+
 DistanceFieldSnapshot::DistanceFieldSnapshot(const DistanceField& field, std::uint64_t version,
                                              double stamp)
     : DistanceFieldSnapshot(field, nullptr, 0.0, version, stamp) {}
 
 DistanceFieldSnapshot::DistanceFieldSnapshot(const DistanceField& field, const DistanceField* not_known_free,
-                                             double relief, std::uint64_t version, double stamp)
+                                             double relief, std::uint64_t version, double stamp,
+                                             const std::shared_ptr<SnapshotBufferPool>& pool)
     : grid_(field.grid()),
       max_distance_(field.maxDistance()),
       version_(version),
@@ -23,13 +62,17 @@ DistanceFieldSnapshot::DistanceFieldSnapshot(const DistanceField& field, const D
       relief_(relief) {
   const auto start = std::chrono::steady_clock::now();
   const size_t count = static_cast<size_t>(grid_.cellCount());
-  distances_ = std::make_unique_for_overwrite<float[]>(count);
+  if (pool && pool->floats() != count) throw std::invalid_argument("DistanceFieldSnapshot: the pool's arrays have another length");
+  const auto array = [&] {
+    return pool ? pool->acquire() : SnapshotBufferPool::Buffer(new float[count], SnapshotBufferPool::Release{});
+  };
+  distances_ = array();
   std::memcpy(distances_.get(), field.distances(), count * sizeof(float));
   if (not_known_free) {
     if (not_known_free->grid().cellCount() != grid_.cellCount()) {
       throw std::invalid_argument("DistanceFieldSnapshot: the two fields must share one grid");
     }
-    unobserved_ = std::make_unique_for_overwrite<float[]>(count);
+    unobserved_ = array();
     std::memcpy(unobserved_.get(), not_known_free->distances(), count * sizeof(float));
     unobserved_max_ = not_known_free->maxDistance();
   }

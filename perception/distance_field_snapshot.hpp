@@ -19,6 +19,8 @@
 #include <algorithm>
 #include <cstdint>
 #include <memory>
+#include <mutex>
+#include <vector>
 
 namespace craneassist::perception {
 
@@ -30,14 +32,46 @@ namespace craneassist::perception {
 // distance is eps to occupied space and eps - relief to unobserved space). Every consumer
 // (planner, MPC, joystick gate, status) sees it through distance(); occupiedDistance() and
 // notKnownFreeDistance() tell which one binds.
+// Recycled float arrays of one length for snapshots: perception publishes one snapshot
+// per scan (12.8 MB per field on the shipped grid), and without recycling each is a fresh
+// allocation, freed by whichever reader lets go last (the control thread, say), which
+// makes the resident memory jump by whole snapshots. A released array goes back onto the
+// free list under a short lock instead. The pool holds as many arrays as were ever alive
+// at once. A buffer keeps its pool alive.
+class SnapshotBufferPool : public std::enable_shared_from_this<SnapshotBufferPool> {
+ public:
+  struct Release {
+    std::shared_ptr<SnapshotBufferPool> pool;  // null: delete[]
+    void operator()(float* p) const;
+  };
+  using Buffer = std::unique_ptr<float[], Release>;
+
+  static std::shared_ptr<SnapshotBufferPool> make(std::size_t floats);
+  Buffer acquire();
+  std::size_t floats() const { return floats_; }
+  std::size_t arrays() const;  // allocated so far
+
+ private:
+  explicit SnapshotBufferPool(std::size_t floats) : floats_(floats) {}
+  std::size_t floats_;
+  mutable std::mutex mutex_;
+  std::vector<float*> free_;
+  std::size_t allocated_ = 0;
+
+ public:
+  ~SnapshotBufferPool();
+};
+
 class DistanceFieldSnapshot {
  public:
   // Copies the field's distances (one memcpy of floats); `version` and `stamp` (seconds,
   // the time of the data the field was built from) are carried along for the readers.
   DistanceFieldSnapshot(const DistanceField& field, std::uint64_t version, double stamp);
   // With the not-known-free field (null: none, as the constructor above).
+  // `pool` (may be null) supplies the arrays; it must hold arrays of the grid's cell count.
   DistanceFieldSnapshot(const DistanceField& occupied, const DistanceField* not_known_free, double relief,
-                        std::uint64_t version, double stamp);
+                        std::uint64_t version, double stamp,
+                        const std::shared_ptr<SnapshotBufferPool>& pool = nullptr);
 
   std::uint64_t version() const { return version_; }
   double stamp() const { return stamp_; }
@@ -104,8 +138,8 @@ class DistanceFieldSnapshot {
   double inv_resolution_;
   Eigen::Vector3d first_centre_;  // world position of cell (0,0,0)'s centre
   int64_t stride_y_, stride_z_;
-  std::unique_ptr<float[]> distances_;
-  std::unique_ptr<float[]> unobserved_;  // not-known-free distances, null without the field
+  SnapshotBufferPool::Buffer distances_;
+  SnapshotBufferPool::Buffer unobserved_;  // not-known-free distances, null without the field
   double relief_ = 0;
   double unobserved_max_ = 0;  // m, the not-known-free field's cap
 };

@@ -17,6 +17,7 @@ OccupancyMap::OccupancyMap(const PerceptionConfig& config, const GridSpec& grid,
     : tree_(std::make_unique<Tree>(config.resolution)), config_(config), grid_(grid), reach_(reach),
       obstacle_(static_cast<std::size_t>(grid.cellCount()), 0),
       clamped_(static_cast<std::size_t>(grid.cellCount()), 0),
+      seen_(static_cast<std::size_t>(grid.cellCount()), 0),
       free_stamp_(static_cast<std::size_t>(grid.cellCount()), 0),
       hit_stamp_(static_cast<std::size_t>(grid.cellCount()), 0) {
   octomap::OcTree& t = tree_->octree;
@@ -25,23 +26,31 @@ OccupancyMap::OccupancyMap(const PerceptionConfig& config, const GridSpec& grid,
   t.setClampingThresMin(config.clamp_min);
   t.setClampingThresMax(config.clamp_max);
   t.enableChangeDetection(true);
+  // A cell without a node after k misses holds k * log-odds(miss), clamped below; it
+  // reaches the clamp after this many.
+  miss_log_odds_ = static_cast<float>(std::log(config.prob_miss / (1.0 - config.prob_miss)));
+  for (float lo = 0; lo > t.getClampingThresMinLog() && misses_to_clamp_ < kHasNode - 1; ++misses_to_clamp_)
+    lo = std::max(lo + miss_log_odds_, t.getClampingThresMinLog());
+  const auto n = static_cast<std::size_t>(grid.cellCount());
+  if (config.unknown_policy != UnknownPolicy::kFree) {
+    in_reach_.assign(n, 0);
+    for (std::int64_t i = 0; i < grid.cellCount(); ++i) in_reach_[i] = inReachGeometric(i) ? 1 : 0;
+  }
   if (config.unknown_policy == UnknownPolicy::kOccupiedWithinReach) {
-    for (std::int64_t i = 0; i < grid.cellCount(); ++i) obstacle_[i] = inReach(i) ? 1 : 0;
+    for (std::int64_t i = 0; i < grid.cellCount(); ++i) obstacle_[i] = in_reach_[i];
   }
   if (config.unknown_policy == UnknownPolicy::kNotKnownFree) {
-    const auto n = static_cast<std::size_t>(grid.cellCount());
-    observed_.assign(n, 0);
-    not_known_free_.assign(n, 0);
+    not_known_free_ = in_reach_;
     swept_until_.assign(n, -std::numeric_limits<float>::infinity());
-    for (std::int64_t i = 0; i < grid.cellCount(); ++i) not_known_free_[i] = inReach(i) ? 1 : 0;
     nkf_changes_.reserve(1 << 16);
   }
   changes_.reserve(1 << 16);
+  newly_seen_.reserve(1 << 16);
 }
 
 OccupancyMap::~OccupancyMap() = default;
 
-bool OccupancyMap::inReach(std::int64_t index) const {
+bool OccupancyMap::inReachGeometric(std::int64_t index) const {
   const Eigen::Vector3d c = grid_.centerOf(grid_.cellAt(index));
   const double radius = c.head<2>().norm();
   if (radius <= reach_.column_radius && c.z() <= reach_.column_top_z) return false;  // the crane's own column
@@ -65,7 +74,7 @@ std::size_t OccupancyMap::sweptCount() const {
 // The one rule: not known free = occupied, or in reach and neither observed nor swept.
 void OccupancyMap::reevaluate(std::int64_t index) {
   const bool swept = swept_until_[index] > now_;
-  const bool nkf = obstacle_[index] != 0 || (inReach(index) && observed_[index] == 0 && !swept);
+  const bool nkf = obstacle_[index] != 0 || (in_reach_[index] != 0 && seen_[index] == 0 && !swept);
   if (nkf != (not_known_free_[index] != 0)) {
     not_known_free_[index] = nkf ? 1 : 0;
     nkf_changes_.push_back({index, nkf});
@@ -183,11 +192,27 @@ void OccupancyMap::traceFree(const Eigen::Vector3d& from, const Eigen::Vector3d&
 }
 
 void OccupancyMap::update(std::int64_t index, bool hit) {
+  std::uint8_t& seen = seen_[index];
+  if (!(seen & kHasNode)) {
+    if (!hit) {  // crossed only: counted here, no node
+      if (seen == 0) newly_seen_.push_back(index);
+      if (seen < misses_to_clamp_) ++seen;
+      return;
+    }
+    // The first hit: the node starts from the misses so far, as if it had held them.
+    if (seen == 0) newly_seen_.push_back(index);
+  }
   if (clamped_[index] == (hit ? 2 : 1)) return;  // saturated: the update would change nothing
   octomap::OcTree& t = tree_->octree;
   const Eigen::Vector3d c = grid_.centerOf(grid_.cellAt(index));
   const octomap::OcTreeKey key = t.coordToKey(c.x(), c.y(), c.z());
-  const octomap::OcTreeNode* node = t.updateNode(key, hit, /*lazy_eval=*/false);
+  float delta = hit ? t.getProbHitLog() : t.getProbMissLog();
+  if (!(seen & kHasNode)) {
+    const float held = std::max(seen * miss_log_odds_, t.getClampingThresMinLog());
+    delta += held;
+    seen = kHasNode;
+  }
+  const octomap::OcTreeNode* node = t.updateNode(key, delta, /*lazy_eval=*/false);
   const float log_odds = node->getLogOdds();
   clamped_[index] = log_odds <= t.getClampingThresMinLog() ? 1 : log_odds >= t.getClampingThresMaxLog() ? 2 : 0;
 }
@@ -208,6 +233,7 @@ const std::vector<OccupancyChange>& OccupancyMap::insert(std::span<const PointCl
   }
   free_cells_.clear();
   hit_cells_.clear();
+  newly_seen_.clear();
   if (++scan_ == 0) {  // the stamps wrapped (after 2^32 scans): start them afresh
     std::fill(free_stamp_.begin(), free_stamp_.end(), 0);
     std::fill(hit_stamp_.begin(), hit_stamp_.end(), 0);
@@ -250,24 +276,30 @@ const std::vector<OccupancyChange>& OccupancyMap::insert(std::span<const PointCl
   }
   for (std::int64_t index : hit_cells_) update(index, true);
 
+  // Cells observed for the first time: under kOccupiedWithinReach they stop being
+  // obstacles (those hit are corrected by the change detection below).
   const bool unknown_is_obstacle = config_.unknown_policy == UnknownPolicy::kOccupiedWithinReach;
+  for (std::int64_t index : newly_seen_) {
+    if (seen_[index] & kHasNode) continue;  // hit: the change detection has it
+    if (unknown_is_obstacle && obstacle_[index]) {
+      obstacle_[index] = 0;
+      changes_.push_back({index, false});
+    }
+    if (tracksKnownFree()) reevaluate(index);
+  }
+  // Cells with a node whose occupancy changed, or that got their node in this scan.
   for (auto it = t.changedKeysBegin(); it != t.changedKeysEnd(); ++it) {
     const octomap::point3d c = t.keyToCoord(it->first);
     const Eigen::Vector3i cell = grid_.cellOf(Eigen::Vector3d(c.x(), c.y(), c.z()));
     if (!grid_.contains(cell)) continue;
     const std::int64_t index = grid_.index(cell);
     const octomap::OcTreeNode* node = t.search(it->first);
-    bool obstacle;
-    if (node) obstacle = t.isNodeOccupied(node);
-    else obstacle = unknown_is_obstacle && inReach(index);
+    const bool obstacle = node ? t.isNodeOccupied(node) : unknown_is_obstacle && in_reach_[index] && !seen_[index];
     if (obstacle != (obstacle_[index] != 0)) {
       obstacle_[index] = obstacle ? 1 : 0;
       changes_.push_back({index, obstacle});
     }
-    if (tracksKnownFree()) {
-      observed_[index] = node ? 1 : 0;
-      reevaluate(index);
-    }
+    if (tracksKnownFree()) reevaluate(index);
   }
   t.resetChangeDetection();
   return changes_;
@@ -275,7 +307,10 @@ const std::vector<OccupancyChange>& OccupancyMap::insert(std::span<const PointCl
 
 CellState OccupancyMap::state(const Eigen::Vector3d& p) const {
   const octomap::OcTreeNode* node = tree_->octree.search(p.x(), p.y(), p.z());
-  if (!node) return CellState::kUnknown;
+  if (!node) {
+    const Eigen::Vector3i cell = grid_.cellOf(p);
+    return grid_.contains(cell) && seen_[grid_.index(cell)] ? CellState::kFree : CellState::kUnknown;
+  }
   return tree_->octree.isNodeOccupied(node) ? CellState::kOccupied : CellState::kFree;
 }
 
@@ -288,7 +323,8 @@ std::size_t OccupancyMap::obstacleCount() const {
 std::size_t OccupancyMap::leafCount() const { return tree_->octree.getNumLeafNodes(); }
 
 double OccupancyMap::memoryMegabytes() const {
-  return (static_cast<double>(tree_->octree.memoryUsage()) + static_cast<double>(obstacle_.size())) / (1 << 20);
+  return (static_cast<double>(tree_->octree.memoryUsage()) + static_cast<double>(obstacle_.size() + seen_.size())) /
+         (1 << 20);
 }
 
 }  // namespace craneassist::perception

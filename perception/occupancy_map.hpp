@@ -96,7 +96,7 @@ class OccupancyMap {
   bool isNotKnownFree(std::int64_t index) const { return !not_known_free_.empty() && not_known_free_[index] != 0; }
   bool tracksKnownFree() const { return !not_known_free_.empty(); }
   // Under kNotKnownFree: a sensor has observed the cell (OctoMap holds a node for it).
-  bool isObserved(std::int64_t index) const { return !observed_.empty() && observed_[index] != 0; }
+  bool isObserved(std::int64_t index) const { return seen_[index] != 0; }
   // Cells swept by the crane and still known free at the last insert.
   std::size_t sweptCount() const;
 
@@ -109,7 +109,7 @@ class OccupancyMap {
   const GridSpec& grid() const { return grid_; }
 
  private:
-  bool inReach(std::int64_t index) const;
+  bool inReachGeometric(std::int64_t index) const;
   void reevaluate(std::int64_t index);
   void sweep(const std::vector<SweptSphere>& crane);
   void expireSweeps();
@@ -126,10 +126,17 @@ class OccupancyMap {
   std::vector<std::uint32_t> free_stamp_;    // scan number in which the cell was last crossed
   std::vector<std::uint32_t> hit_stamp_;     // scan number in which the cell was last hit
   std::uint32_t scan_ = 0;
+  // Per cell: 0 never observed; 1..misses_to_clamp_ crossed that many times (log-odds
+  // held here, no OctoMap node); kHasNode once hit (OctoMap holds its log-odds from then).
+  static constexpr std::uint8_t kHasNode = 0x80;
+  std::vector<std::uint8_t> seen_;
+  std::uint8_t misses_to_clamp_ = 0;
+  float miss_log_odds_ = 0;
+  std::vector<std::int64_t> newly_seen_;  // cells first observed in this scan
+  std::vector<std::uint8_t> in_reach_;    // the reach region (policies other than kFree)
   std::vector<std::int64_t> free_cells_, hit_cells_;
   std::vector<OccupancyChange> changes_;
   // kNotKnownFree only (empty otherwise).
-  std::vector<std::uint8_t> observed_;         // 1: OctoMap has a node for the cell
   std::vector<std::uint8_t> not_known_free_;
   std::vector<float> swept_until_;             // known free by sweeping until this time
   std::vector<std::pair<float, std::int64_t>> expiry_heap_;  // (time, cell), a min-heap: one entry per swept cell

@@ -75,7 +75,8 @@ PerceptionPipeline::PerceptionPipeline(const crane::CraneModel& model, const Per
       filter_(model, config.self_filter_inflation, config.resolution, config.max_range,
               config.unknown_policy == UnknownPolicy::kNotKnownFree),
       occupancy_(config, grid_, reachRegion(model, config.reach_margin)),
-      field_(grid_, config.max_distance) {
+      field_(grid_, config.max_distance),
+      buffers_(SnapshotBufferPool::make(static_cast<std::size_t>(grid_.cellCount()))) {
   for (std::int64_t index : occupancy_.initialObstacles()) field_.setOccupiedIndex(index, true);
   field_.update();
   if (occupancy_.tracksKnownFree()) {
@@ -146,7 +147,7 @@ PerceptionStepStats PerceptionPipeline::process(std::span<const PointCloud> scan
 void PerceptionPipeline::publish(double stamp, PerceptionStepStats* stats) {
   const auto t = std::chrono::steady_clock::now();
   auto snapshot =
-      std::make_shared<const DistanceFieldSnapshot>(field_, nkf_field_.get(), config_.margin_relief, ++version_, stamp);
+      std::make_shared<const DistanceFieldSnapshot>(field_, nkf_field_.get(), config_.margin_relief, ++version_, stamp, buffers_);
   published_.store(std::move(snapshot));
   if (stats) stats->snapshot_ms = msSince(t);
 }

@@ -70,6 +70,8 @@ class PerceptionPipeline {
   const DistanceField* notKnownFreeField() const { return nkf_field_.get(); }
   const SelfFilter& selfFilter() const { return filter_; }
   const PerceptionConfig& config() const { return config_; }
+  // Arrays the published snapshots have drawn from their pool so far (they are reused).
+  std::size_t snapshotArrays() const { return buffers_->arrays(); }
 
  private:
   void publish(double stamp, PerceptionStepStats* stats);
@@ -82,6 +84,7 @@ class PerceptionPipeline {
   DistanceField field_;
   std::unique_ptr<DistanceField> nkf_field_;
   std::vector<SweptSphere> swept_;
+  std::shared_ptr<SnapshotBufferPool> buffers_;
   std::uint64_t version_ = 0;
   std::atomic<std::shared_ptr<const DistanceFieldSnapshot>> published_;
 };

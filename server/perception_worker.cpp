@@ -43,8 +43,11 @@ void PerceptionWorker::loop() {
     // reading is at most a few ms from the scan.
     const JointFeedback fb = backend_.joints();
     const auto start = std::chrono::steady_clock::now();
-    pipeline_.process(*scans, fb.q);
+    const perception::PerceptionStepStats step = pipeline_.process(*scans, fb.q);
     const double ms = perception::msSince(start);
+    if (ms > 300) {
+      log::write(log::kWarning, "perception", "slow step: %.0f ms (insert %.0f, fields %.0f of it the not-known-free %.0f, %d changes, %d nkf)", ms, step.insert_ms, step.edf_ms, step.known_free_ms, step.changes, step.nkf_changes);
+    }
     if (map_radius_.load() > 0 && stamp - last_map_ >= map_period_ - 1e-6) {
       last_map_ = stamp;
       buildMap(stamp);

@@ -35,6 +35,7 @@
 #include "perception/point_cloud_io.hpp"
 #include "perception/scene.hpp"
 #include "perception/simulated_lidar.hpp"
+#include "server/perception_worker.hpp"
 #include "server/server_config.hpp"
 #include "server/service.hpp"
 #include "server/sim_backend.hpp"
@@ -657,7 +658,11 @@ TEST_F(Api, BoxAddedAcrossThePathIsNeverHitAndTheGoalIsReachedOrTheCraneStopsBlo
   box.size = Eigen::Vector3d(size[0], size[1], size[2]);
   box.yaw = angle;
   ASSERT_NO_FATAL_FAILURE(waitForMap(*op));
-  const double clearance_before = op->allOf("status").back().at("clearance")[2].get<double>();
+  // The middle of the wall's end that faces the column, 1.5 m up: the column's sensors
+  // look straight at it. Before the wall, the nearest occupied cell there is the ground.
+  const Eigen::Vector3d near_face(4.3 * std::cos(angle), 4.3 * std::sin(angle), 1.5);
+  const double occupied_before = service_->perception().field()->occupiedDistance(near_face);
+  EXPECT_GT(occupied_before, 1.0) << "something is mapped where the wall will stand";
   ASSERT_TRUE(op->send(msg::sceneAddBox("wall", center, size, angle)));
   const std::optional<json> added = op->ack("wall", 3.0);
   ASSERT_TRUE(added.has_value());
@@ -668,11 +673,9 @@ TEST_F(Api, BoxAddedAcrossThePathIsNeverHitAndTheGoalIsReachedOrTheCraneStopsBlo
   const StatusRun mapped = readStatusesUntil(
       *op, [&](const json& s) { return s.at("map_version").get<std::uint64_t>() >= version + 10; }, 5.0);
   ASSERT_TRUE(mapped.matched) << "the map did not update";
-  // The wall is in the map: the gripper's clearance on it drops from the ground's (grapple
-  // 2 m up, lowest sphere 0.22 m: about 1.8 m) to the wall's (about 1.0-1.2 m: 1.37 m from
-  // the wall's face, minus the grapple spheres).
-  const double clearance_after = mapped.seen.back().at("clearance")[2].get<double>();
-  EXPECT_LT(clearance_after, clearance_before - 0.3) << "the wall does not seem to be in the map";
+  // The wall is in the map: its face is within a cell of an occupied one.
+  const double occupied_after = service_->perception().field()->occupiedDistance(near_face);
+  EXPECT_LT(occupied_after, 0.15) << "the wall does not seem to be in the map";
   TrueClearanceMonitor monitor(*service_->sim(), box);
 
   ASSERT_TRUE(op->send(msg::goal("g1", kGoalX, kGoalY, kGoalZ, 0)));

@@ -212,6 +212,9 @@ TEST(PerceptionPipeline, SnapshotsAreVersionedAndStayUnchangedWhileTheNextScanIs
   EXPECT_EQ(pipeline.snapshot()->version(), version + 3);
   EXPECT_NEAR(pipeline.snapshot()->stamp(), t - 0.1, 1e-9);
   EXPECT_LT(pipeline.snapshot()->distance(probe), before);
+  // Snapshots reuse their arrays: the first, the held one and the latest at most (one
+  // array each under policy free), not one per scan.
+  EXPECT_LE(pipeline.snapshotArrays(), 3u);
 }
 
 }  // namespace
@@ -264,6 +267,34 @@ TEST(ObservedSpace, WhatNoRayCrossedIsNotKnownFreeAndTheShadowBehindAHitStaysSo)
   int freed = 0;
   for (const OccupancyChange& ch : map.lastNotKnownFreeChanges()) freed += ch.obstacle ? 0 : 1;
   EXPECT_GE(freed, 18);  // the ray's cells from the origin to just before the hit
+}
+
+TEST(ObservedSpace, CellsOnlyCrossedHoldNoOctoMapNodeYetTheirMissesCountAsOctoMapWouldCountThem) {
+  using namespace observed;
+  const PerceptionConfig c = smallConfig();
+  const GridSpec g = smallGrid(c);
+  OccupancyMap map(c, g, ReachRegion{100.0, 100.0});
+  const Eigen::Vector3d origin(0.05, 0.05, 1.05), far(3.05, 0.05, 1.05), middle(2.05, 0.05, 1.05);
+  for (int k = 0; k < 3; ++k) map.insert(cloudFrom(origin, {far}, 0.1 * k));
+  EXPECT_EQ(map.state(middle), CellState::kFree);
+  EXPECT_TRUE(map.isObserved(indexOf(g, middle)));
+  EXPECT_EQ(map.leafCount(), 1u) << "only the hit cell has a node";
+  // Three misses put the cell at the lower clamp (log-odds -1.99 with prob_miss 0.3,
+  // clamp_min 0.12); a hit (+0.85) leaves it free, as in OctoMap, so does a second, and
+  // the third occupies it (-1.99 + 3 x 0.85 = 0.55).
+  map.insert(cloudFrom(origin, {middle}, 0.3));
+  EXPECT_EQ(map.state(middle), CellState::kFree);
+  EXPECT_FALSE(map.isObstacle(indexOf(g, middle)));
+  map.insert(cloudFrom(origin, {middle}, 0.4));
+  EXPECT_EQ(map.state(middle), CellState::kFree);
+  map.insert(cloudFrom(origin, {middle}, 0.5));
+  EXPECT_EQ(map.state(middle), CellState::kOccupied);
+  EXPECT_TRUE(map.isObstacle(indexOf(g, middle)));
+  EXPECT_TRUE(map.isNotKnownFree(indexOf(g, middle)));
+  // A cell hit without any miss before is occupied at once.
+  const Eigen::Vector3d aside(1.05, 1.05, 1.05);
+  map.insert(cloudFrom(origin, {aside}, 0.7));
+  EXPECT_EQ(map.state(aside), CellState::kOccupied);
 }
 
 TEST(ObservedSpace, SpaceTheCraneSweptIsKnownFreeForSweptFreeSecondsAndAnObstacleSeenThereWinsAtOnce) {

@@ -69,11 +69,15 @@ ErrorStats compare(const std::vector<float>& exact, std::int64_t count, double c
 
 }  // namespace
 
-Report benchEdf(const crane::CraneModel& model, const PerceptionConfig& config, int scans) {
+Report benchEdf(const crane::CraneModel& model, const PerceptionConfig& shipped, int scans) {
+  // The occupied field alone (policy free), against which dynamicEDT3D is fed the same
+  // changes.
+  PerceptionConfig config = shipped;
+  config.unknown_policy = UnknownPolicy::kFree;
   PerceptionPipeline pipeline(model, config);
   // The same scans through a pipeline that knows what has been seen (DESIGN.md "Observed
   // space"): the not-known-free field beside the occupied one, the crane's sweeps.
-  PerceptionConfig observed_config = config;
+  PerceptionConfig observed_config = shipped;
   observed_config.unknown_policy = UnknownPolicy::kNotKnownFree;
   const auto build_start = std::chrono::steady_clock::now();
   PerceptionPipeline observed(model, observed_config);
@@ -93,7 +97,8 @@ Report benchEdf(const crane::CraneModel& model, const PerceptionConfig& config, 
   reference.update(true);
 
   std::vector<double> lidar_ms, filter_ms, insert_ms, edf_ms, ref_ms, snapshot_ms, step_ms, changes;
-  std::vector<double> observed_step_ms, observed_known_free_ms, observed_changes;
+  std::vector<double> observed_step_ms, observed_known_free_ms, observed_changes, observed_filter_ms,
+      observed_insert_ms, observed_snapshot_ms;
   long crane_points = 0, crane_survived = 0, obstacle_points_lost = 0;
   const int warmup = static_cast<int>(std::ceil(1.0 / config.lidar_frame_period));  // the first second maps
   std::vector<std::uint8_t> kept;
@@ -128,9 +133,10 @@ Report benchEdf(const crane::CraneModel& model, const PerceptionConfig& config, 
     }
     reference.update(true);
     const double reference_ms = msSince(start);
-    if ((k + 1) % 10 == 0 || k == 0) {
-      std::fprintf(stderr, "  scan %3d/%d: %5zu changes, field %6.2f ms, dynamicEDT3D %7.2f ms\n", k + 1, scans,
-                   changed.size(), s.edf_ms, reference_ms);
+    if ((k + 1) % 10 == 0 || k < 5) {
+      std::fprintf(stderr,
+                   "  scan %3d/%d: %5zu changes, field %6.2f ms, dynamicEDT3D %7.2f ms; observed: %6d changes, step %7.2f ms\n",
+                   k + 1, scans, changed.size(), s.edf_ms, reference_ms, so.nkf_changes, so.total_ms);
     }
     if (k < warmup) continue;
     lidar_ms.push_back(scan_ms);
@@ -144,6 +150,9 @@ Report benchEdf(const crane::CraneModel& model, const PerceptionConfig& config, 
     observed_step_ms.push_back(so.total_ms);
     observed_known_free_ms.push_back(so.known_free_ms);
     observed_changes.push_back(so.nkf_changes);
+    observed_filter_ms.push_back(so.filter.crane_ms + so.filter.voxel_ms);
+    observed_insert_ms.push_back(so.insert_ms);
+    observed_snapshot_ms.push_back(so.snapshot_ms);
   }
 
   // Accuracy against the exact transform of the final obstacle set.
@@ -196,7 +205,7 @@ Report benchEdf(const crane::CraneModel& model, const PerceptionConfig& config, 
   r.add("dynamicedt3d_update_ms_p95", percentile(ref_ms, 0.95), "... 95th percentile");
   r.add("edf_speedup_vs_dynamicedt3d", percentile(ref_ms, 0.5) / std::max(percentile(edf_ms, 0.5), 1e-9),
         "median update time ratio (target >= 5)");
-  r.add("perception_step_ms_p50", percentile(step_ms, 0.5), "self-filter + OctoMap + field + snapshot, median");
+  r.add("perception_step_ms_p50", percentile(step_ms, 0.5), "self-filter + OctoMap + field + snapshot, policy free (occupied only), median");
   r.add("perception_step_ms_p95", percentile(step_ms, 0.95), "... 95th percentile");
   r.add("self_filter_ms_p50", percentile(filter_ms, 0.5), "crane removal + voxel grid (PCL), median");
   r.add("octomap_insert_ms_p50", percentile(insert_ms, 0.5), "OctoMap insert + change extraction, median");
@@ -211,7 +220,11 @@ Report benchEdf(const crane::CraneModel& model, const PerceptionConfig& config, 
   r.add("observed_perception_step_ms_p95", percentile(observed_step_ms, 0.95), "... 95th percentile");
   r.add("observed_step_vs_dynamicedt3d", percentile(observed_step_ms, 0.5) / std::max(percentile(ref_ms, 0.5), 1e-9),
         "that median over dynamicEDT3D's median update in this run (target <= 0.45 with the shipped sensor set)");
+  r.add("observed_self_filter_ms_p50", percentile(observed_filter_ms, 0.5), "of it, the self-filter (no-returns kept)");
+  r.add("observed_octomap_insert_ms_p50", percentile(observed_insert_ms, 0.5),
+        "of it, OctoMap insert, sweeps and change extraction");
   r.add("observed_known_free_ms_p50", percentile(observed_known_free_ms, 0.5), "of it, the not-known-free field's update");
+  r.add("observed_snapshot_ms_p50", percentile(observed_snapshot_ms, 0.5), "of it, publishing the snapshot (both fields)");
   r.add("observed_changes_per_scan_p50", percentile(observed_changes, 0.5), "cells whose not-known-free state changed");
   r.add("observed_field_build_ms", observed_build_ms, "building both fields at start (the reach region unknown)");
   r.add("not_known_free_rmse_voxels", nkf_error.rmse, "the not-known-free field against the exact transform, RMS");
