@@ -74,6 +74,12 @@ DistanceFieldSnapshot::DistanceFieldSnapshot(const DistanceField& field, const D
     }
     unobserved_ = array();
     std::memcpy(unobserved_.get(), not_known_free->distances(), count * sizeof(float));
+    effective_ = array();
+    const float relief_f = static_cast<float>(relief);
+    const float* occupied = distances_.get();
+    const float* unobserved = unobserved_.get();
+    float* effective = effective_.get();
+    for (size_t i = 0; i < count; ++i) effective[i] = std::min(occupied[i], unobserved[i] + relief_f);
     unobserved_max_ = not_known_free->maxDistance();
   }
   copy_ms_ =
@@ -140,18 +146,11 @@ double DistanceFieldSnapshot::sample(const float* field, const Stencil& s, Eigen
   return value;
 }
 
-// The effective distance: the smaller of the two interpolants (continuous; its gradient is
-// the binding one's).
+// The effective distance: the interpolant of the per-cell minimum (continuous, one field's
+// cost).
 template <bool kWithGradient>
 double DistanceFieldSnapshot::interpolate(const Eigen::Vector3d& p, Eigen::Vector3d* gradient) const {
-  const Stencil s = stencil(p);
-  const double occupied = sample<kWithGradient>(distances_.get(), s, gradient);
-  if (!unobserved_) return occupied;
-  Eigen::Vector3d g_unobserved;
-  const double unobserved = sample<kWithGradient>(unobserved_.get(), s, &g_unobserved) + relief_;
-  if (unobserved >= occupied) return occupied;
-  if constexpr (kWithGradient) *gradient = g_unobserved;
-  return unobserved;
+  return sample<kWithGradient>(effective_ ? effective_.get() : distances_.get(), stencil(p), gradient);
 }
 
 double DistanceFieldSnapshot::occupiedDistance(const Eigen::Vector3d& p) const {

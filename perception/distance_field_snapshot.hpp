@@ -27,11 +27,14 @@ namespace craneassist::perception {
 // Observed space (policy not_known_free, DESIGN.md "Observed space"): a snapshot may carry
 // a second field, the distance to space that is not known free (occupied, or never
 // observed within reach and not swept by the crane). distance() is then the effective
-// distance, min(occupied, not_known_free + relief): unobserved space is an obstacle that
-// may be approached `relief` closer than occupied space (so a margin eps to the effective
-// distance is eps to occupied space and eps - relief to unobserved space). Every consumer
-// (planner, MPC, joystick gate, status) sees it through distance(); occupiedDistance() and
-// notKnownFreeDistance() tell which one binds.
+// distance, min(occupied, not_known_free + relief) per cell: unobserved space is an
+// obstacle that may be approached `relief` closer than occupied space (so a margin eps to
+// the effective distance is eps to occupied space and eps - relief to unobserved space).
+// The per-cell minimum is computed once per snapshot and interpolated like one field: a
+// query costs what a single field's does, and between cell centres the value is at most
+// the smaller of the two fields' interpolants (trilinear weights are non-negative), never
+// more. Every consumer (planner, MPC, joystick gate, status) sees it through distance();
+// occupiedDistance() and notKnownFreeDistance() tell which one binds.
 // Recycled float arrays of one length for snapshots: perception publishes one snapshot
 // per scan (12.8 MB per field on the shipped grid), and without recycling each is a fresh
 // allocation, freed by whichever reader lets go last (the control thread, say), which
@@ -79,9 +82,7 @@ class DistanceFieldSnapshot {
   double maxDistance() const { return max_distance_; }
 
   // The cell's effective distance, metres.
-  float cellDistance(int64_t index) const {
-    return unobserved_ ? std::min(distances_[index], unobserved_[index] + static_cast<float>(relief_)) : distances_[index];
-  }
+  float cellDistance(int64_t index) const { return effective_ ? effective_[index] : distances_[index]; }
   // Whether the snapshot knows what has been seen (a not-known-free field).
   bool tracksObservedSpace() const { return unobserved_ != nullptr; }
   // The cell is not known free (without the field: occupied).
@@ -140,6 +141,7 @@ class DistanceFieldSnapshot {
   int64_t stride_y_, stride_z_;
   SnapshotBufferPool::Buffer distances_;
   SnapshotBufferPool::Buffer unobserved_;  // not-known-free distances, null without the field
+  SnapshotBufferPool::Buffer effective_;   // min(occupied, not known free + relief) per cell, likewise
   double relief_ = 0;
   double unobserved_max_ = 0;  // m, the not-known-free field's cap
 };

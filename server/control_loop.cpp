@@ -345,7 +345,6 @@ void ControlLoop::cycle(double scheduled) {
     snap->horizon.min_clearance[l] = std::isfinite(sol.min_clearance[l]) ? sol.min_clearance[l] : (in.field ? in.field->maxDistance() : 0.0);
   }
   snap->reference = reference_;
-  snap->field = in.field;
   snap->feedback_fresh = !stale;
   snap->at_rest = fb.stamp >= 0 && fb.qd.head<kActuated>().cwiseAbs().maxCoeff() < nav_config_.stopped_velocity;
 

@@ -59,7 +59,6 @@ struct ControlSnapshot {
   protocol::Horizon horizon;
   std::shared_ptr<const protocol::Reference> reference;  // the plan being followed (null before the first)
   std::vector<protocol::Event> events;                   // raised in this cycle
-  std::shared_ptr<const perception::DistanceFieldSnapshot> field;
   bool at_rest = false;            // actuated joints below the navigator's stopped velocity
   bool feedback_fresh = false;     // joint feedback younger than joint_feedback_s
 };

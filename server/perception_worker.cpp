@@ -9,6 +9,9 @@
 #include "server/realtime.hpp"
 
 namespace craneassist::server {
+namespace {
+constexpr double kSlowStepFrames = 3;  // a step longer than this many frame periods is logged
+}  // namespace
 
 PerceptionWorker::PerceptionWorker(Backend& backend, const perception::PerceptionConfig& config, double map_preview_hz,
                                    std::size_t map_voxels_max)
@@ -45,8 +48,12 @@ void PerceptionWorker::loop() {
     const auto start = std::chrono::steady_clock::now();
     const perception::PerceptionStepStats step = pipeline_.process(*scans, fb.q);
     const double ms = perception::msSince(start);
-    if (ms > 300) {
-      log::write(log::kWarning, "perception", "slow step: %.0f ms (insert %.0f, fields %.0f of it the not-known-free %.0f, %d changes, %d nkf)", ms, step.insert_ms, step.edf_ms, step.known_free_ms, step.changes, step.nkf_changes);
+    // Frames are skipped while a step runs; one that takes several frame periods ages the
+    // map towards map_stale, so it is worth a line.
+    if (ms > kSlowStepFrames * 1000.0 * pipeline_.config().lidar_frame_period) {
+      log::write(log::kWarning, "perception",
+                 "slow step: %.0f ms (insert %.0f, fields %.0f, of which not-known-free %.0f; %d and %d cells changed)", ms,
+                 step.insert_ms, step.edf_ms, step.known_free_ms, step.changes, step.nkf_changes);
     }
     if (map_radius_.load() > 0 && stamp - last_map_ >= map_period_ - 1e-6) {
       last_map_ = stamp;

@@ -80,9 +80,10 @@ TEST(PaperScenarios, NarrowGapTouchesWithoutCollisionTermsAndIsReachedWithoutCon
 }
 
 TEST(PaperScenarios, NarrowGapIsReachedWhenWhatNoSensorHasSeenIsNotFree) {
-  // The same under not_known_free: the slot lies 0.9 rad round from where the sensors look
-  // at the start; the crane slews towards it through known-free space only, the column's
-  // LiDARs looking ahead, and sets the gripper down in it.
+  // Under not_known_free (shipped, named here so that the test keeps saying it): the slot
+  // lies 0.9 rad round from where the sensors look at the start; the crane slews towards
+  // it through known-free space only, the column's LiDARs looking ahead, and sets the
+  // gripper down in it.
   const ScenarioResult r = run("narrow_gap", perception::UnknownPolicy::kNotKnownFree);
   EXPECT_EQ(r.outcome, "reached") << toJson(r).dump();
   EXPECT_GT(minClearance(r), 0.0);
@@ -103,10 +104,9 @@ TEST(PaperScenarios, SwayNearObstacleTouchesWithoutCollisionTermsAndNotWithThem)
   EXPECT_FALSE(on.collided);
   EXPECT_GT(minClearance(on), 0.0);
   ASSERT_TRUE(on.sway_settling_time.has_value());
-  // Measured 2.9 s, once 3.8 s (the MPC's budget ends some solves early), with the column-top
-  // Avia in the boom's plane, which sees less of the panel beside the gripper than the
-  // second side Avia did (2.3 s). The paper's 3 s is not met every run: README row.
-  EXPECT_LE(*on.sway_settling_time, 4.0);
+  // Measured 3.2 s with the column-top Avia in the boom's plane, which sees less of the
+  // panel beside the gripper than the second side Avia did (2.3 s): README row.
+  EXPECT_LE(*on.sway_settling_time, 3.5);
 }
 
 TEST(PaperScenarios, CloseObstacleStopTouchesWithoutCollisionTermsAndStopsClearWithThem) {

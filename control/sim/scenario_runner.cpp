@@ -35,6 +35,12 @@ constexpr double kSettledBand = 0.02;     // rad, DESIGN.md's "at rest" band
 constexpr double kMappingTime = 1.0;      // s of mapping before the first global plan (DESIGN.md)
 constexpr double kReachedTolerance = 0.1; // m, grapple centre to the goal
 constexpr double kTrackingGain = 1.0;     // 1/s, position feedback on top of the reference velocity
+// Simulated time runs faster than the wall clock, and the wall clock differs between
+// machines: unless RunOptions::wall_clock_budgets, the MPC and the planner are bounded by
+// their iteration limits here, not by wall-clock budgets (solve times are still reported
+// against the service's budget).
+constexpr double kUncutMpcBudgetMs = 1e9;
+constexpr double kUncutPlannerBudgetS = 60.0;
 
 void refuseUnsupported(const Scenario& s) {
   if (s.has_operator && !s.mpc) {
@@ -148,9 +154,11 @@ std::array<double, kLinks> clearances(const CraneModel& m, const perception::Sce
 // nominal valve map).
 class BlindGoalRun {
  public:
-  BlindGoalRun(const CraneModel& m, const perception::PerceptionConfig& config, const Scenario& s)
+  BlindGoalRun(const CraneModel& m, const perception::PerceptionConfig& config, const Scenario& s,
+               double planner_budget_s)
       : m_(m), pipeline_(m, config), lidars_(perception::simulatedLidars(m, config)),
-        goal_{(*s.goal_ee)[0], (*s.goal_ee)[1], (*s.goal_ee)[2], (*s.goal_ee)[3]}, ground_z_(s.scene.ground_z) {}
+        goal_{(*s.goal_ee)[0], (*s.goal_ee)[1], (*s.goal_ee)[2], (*s.goal_ee)[3]}, ground_z_(s.scene.ground_z),
+        planner_budget_s_(planner_budget_s) {}
 
   // One control period: a scan, then the command for the next period.
   ActuatedVectorD tick(const perception::Scene& scene, const JointVectorD& q_true, const JointMeasurement& y) {
@@ -170,6 +178,7 @@ class BlindGoalRun {
     planned_ = true;
     planning::PlannerOptions options;
     options.ground_z = ground_z_;
+    options.time_budget = planner_budget_s_;
     plan_ = planning::planToPose(m_, planning::SnapshotDistance(pipeline_.snapshot()), y.q, goal_, options);
     plan_start_ = y.time;
   }
@@ -179,6 +188,7 @@ class BlindGoalRun {
   std::vector<perception::SimulatedLidar> lidars_;
   GripperPose goal_;
   double ground_z_;
+  double planner_budget_s_;
   bool planned_ = false;
   planning::PlanResult plan_;
   double plan_start_ = 0;
@@ -193,9 +203,10 @@ class BlindGoalRun {
 class NavigatedRun {
  public:
   NavigatedRun(const CraneModel& m, const perception::PerceptionConfig& config, const mpc::MpcConfig& mpc_config,
-               const assist::NavigatorConfig& nav_config, const Scenario& s)
+               const assist::NavigatorConfig& nav_config, const Scenario& s, double planner_budget_s)
       : m_(m), pipeline_(m, config), lidars_(perception::simulatedLidars(m, config)),
-        navigator_(m, mpc_config, nav_config), ground_z_(s.scene.ground_z), scenario_(s) {
+        navigator_(m, mpc_config, nav_config), ground_z_(s.scene.ground_z), planner_budget_s_(planner_budget_s),
+        scenario_(s) {
     if (s.goal_ee) goal_ = GripperPose{(*s.goal_ee)[0], (*s.goal_ee)[1], (*s.goal_ee)[2], (*s.goal_ee)[3]};
     // With an operator timeline the operator holds the enable button (or not) for auto.
     navigator_.setEnableRequired(s.has_operator);
@@ -223,6 +234,7 @@ class NavigatedRun {
     if (last_.plan_request) {
       planning::PlannerOptions options;
       options.ground_z = ground_z_;
+      options.time_budget = planner_budget_s_;
       plan_ = planning::planObserved(m_, pipeline_.snapshot(), last_.plan_request->start, last_.plan_request->goal,
                                      options);
       ++plans_;
@@ -271,6 +283,7 @@ class NavigatedRun {
   std::vector<perception::SimulatedLidar> lidars_;
   assist::Navigator navigator_;
   double ground_z_;
+  double planner_budget_s_;
   const Scenario& scenario_;
   std::optional<GripperPose> goal_;
   bool goal_given_ = false;
@@ -362,6 +375,7 @@ ScenarioResult runScenario(const Scenario& s, const RunOptions& options) {
   std::optional<BlindGoalRun> goal_run;
   std::optional<NavigatedRun> nav_run;
   double mpc_budget_ms = 0;
+  const double planner_budget_s = options.wall_clock_budgets ? planning::PlannerOptions{}.time_budget : kUncutPlannerBudgetS;
   {
     const fs::path config_dir = fs::path(resolveScenarioPath(s.crane_path, options.scenario_file)).parent_path();
     perception::PerceptionConfig perception_config = perception::loadPerceptionConfig((config_dir / "perception.json").string());
@@ -369,11 +383,15 @@ ScenarioResult runScenario(const Scenario& s, const RunOptions& options) {
     if (s.mpc) {
       assist::NavigatorConfig nav_config = assist::loadNavigatorConfig((config_dir / "navigator.json").string());
       nav_config.collision = s.collision;
-      const mpc::MpcConfig mpc_config = mpc::loadMpcConfig((config_dir / "mpc.json").string());
+      mpc::MpcConfig mpc_config = mpc::loadMpcConfig((config_dir / "mpc.json").string());
       mpc_budget_ms = mpc_config.budget_ms;
-      nav_run.emplace(model, perception_config, mpc_config, nav_config, s);
+      // Every solve runs to its iteration cap, never cut by the wall clock, so that a
+      // scenario ends the same way on any machine and under any load; budget_overruns
+      // counts the solves that took longer than the service's budget.
+      if (!options.wall_clock_budgets) mpc_config.budget_ms = kUncutMpcBudgetMs;
+      nav_run.emplace(model, perception_config, mpc_config, nav_config, s, planner_budget_s);
     } else if (s.goal_ee) {
-      goal_run.emplace(model, perception_config, s);
+      goal_run.emplace(model, perception_config, s, planner_budget_s);
     }
   }
   double inside_since = -1;  // start of the current stretch with the gripper at the goal

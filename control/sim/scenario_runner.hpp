@@ -78,6 +78,10 @@ struct RunOptions {
   std::string trace_csv;      // empty: no trace
   std::string plot_svg;       // empty: no plot (sway angles and per-link clearance over time)
   double trace_period = 0.01; // s between trace rows
+  // false: the MPC and the planner run to their iteration limits, so that a scenario ends
+  // the same way on any machine and under any load (what the tests check). true: they
+  // are cut by the service's wall-clock budgets, as on the crane (what `bench mpc` times).
+  bool wall_clock_budgets = false;
 };
 
 // Resolves a path from a scenario file: as given if absolute or present relative to the

@@ -352,6 +352,13 @@ TEST(ObservedSpace, TheEffectiveDistanceIsTheSmallerOfOccupiedAndNotKnownFreePlu
   EXPECT_FALSE(s.unobservedBinds(q));
   s.distance(q, grad);
   EXPECT_NEAR(grad.x(), -1.0, 1e-4);
+  // Between cell centres the effective distance never exceeds either field's interpolant
+  // (the per-cell minimum, interpolated), and at centres it equals their minimum.
+  for (double x = 0.05; x < 3.95; x += 0.013) {
+    const Eigen::Vector3d r(x, 0.08, 1.03);
+    EXPECT_LE(s.distance(r), std::min(s.occupiedDistance(r), s.notKnownFreeDistance(r) + c.margin_relief) + 1e-6) << x;
+  }
+  EXPECT_NEAR(s.distance(Eigen::Vector3d(2.05, 0.05, 1.05)), std::min(1.5, 1.5 + c.margin_relief), 1e-5);
   // Without the second field nothing changes.
   const DistanceFieldSnapshot plain(occupied, 1, 0.0);
   EXPECT_FALSE(plain.tracksObservedSpace());

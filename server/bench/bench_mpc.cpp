@@ -104,19 +104,30 @@ Report benchMpc(const CraneModel& model, const std::string& config_dir, const st
     if (e.path().extension() == ".json") files.push_back(e.path().string());
   }
   std::sort(files.begin(), files.end());
-  std::vector<double> all, all_cpu;
+  std::vector<double> all, all_cpu, off;
   std::vector<long> all_preemptions;
-  int overruns = 0, budget_stops = 0, failures = 0, scenarios = 0;
+  int overruns = 0, budget_stops = 0, failures = 0, scenarios = 0, scenarios_off = 0, joystick = 0;
+  int overruns_off = 0;
+  std::string contacts;  // collision-on scenarios that touched, timed as on the crane
   double iterations = 0;
   for (const std::string& file : files) {
     const sim::Scenario s = sim::loadScenarioFile(file);
-    if (!s.mpc || s.has_operator) continue;
-    std::fprintf(stderr, "craneassist bench: mpc: %s ...\n", s.name.c_str());
+    if (!s.mpc) continue;
+    std::fprintf(stderr, "craneassist bench: mpc: %s%s ...\n", s.name.c_str(), s.collision ? "" : " (collision terms off)");
     sim::RunOptions options;
     options.scenario_file = file;
+    options.wall_clock_budgets = true;  // timed as on the crane
     const sim::ScenarioResult r = sim::runScenario(s, options);
     if (!r.mpc) continue;
+    if (!s.collision) {  // reported apart: a smaller problem
+      ++scenarios_off;
+      off.insert(off.end(), r.mpc->solve_ms.begin(), r.mpc->solve_ms.end());
+      overruns_off += r.mpc->budget_overruns;
+      continue;
+    }
     ++scenarios;
+    joystick += s.has_operator ? 1 : 0;
+    if (r.collided) contacts += (contacts.empty() ? "" : ", ") + s.name;
     all.insert(all.end(), r.mpc->solve_ms.begin(), r.mpc->solve_ms.end());
     all_cpu.insert(all_cpu.end(), r.mpc->cpu_ms.begin(), r.mpc->cpu_ms.end());
     all_preemptions.insert(all_preemptions.end(), r.mpc->preemptions.begin(), r.mpc->preemptions.end());
@@ -125,13 +136,22 @@ Report benchMpc(const CraneModel& model, const std::string& config_dir, const st
     failures += r.mpc->failures;
     iterations += r.mpc->iterations_mean * r.mpc->cycles;
   }
-  report.add("mpc_solve_ms_p50", perception::percentile(all, 0.5), "every cycle of the shipped MPC scenarios");
-  report.add("mpc_solve_ms_p99", perception::percentile(all, 0.99), "");
-  report.add("mpc_solve_ms_max", perception::percentile(all, 1.0), "overshoot of the budget included");
+  const std::string on_what = "every cycle of the " + std::to_string(scenarios) + " shipped MPC scenarios with collision terms (" +
+                              std::to_string(joystick) + " of them joystick)";
+  report.add("mpc_solve_ms_p50", perception::percentile(all, 0.5), on_what + ", target <= 20");
+  report.add("mpc_solve_ms_p99", perception::percentile(all, 0.99), "target <= 50");
+  report.add("mpc_solve_ms_max", perception::percentile(all, 1.0), "overshoot of the budget included, target <= 70");
   report.add("mpc_cycles", static_cast<double>(all.size()), "over " + std::to_string(scenarios) + " scenarios");
   report.add("mpc_budget_overruns", overruns, "solves that ended past the budget");
   report.add("mpc_budget_stops", budget_stops, "solves the budget stopped early (iterate used)");
   report.add("mpc_failures", failures, "cycles without a usable iterate");
+  report.add("mpc_scenarios_with_contact", static_cast<double>(contacts.empty() ? 0 : 1 + std::count(contacts.begin(), contacts.end(), ',')),
+             contacts.empty() ? "with the budgets cut as on the crane: none" : "with the budgets cut as on the crane: " + contacts);
+  report.add("mpc_collision_off_solve_ms_p50", perception::percentile(off, 0.5),
+             "the " + std::to_string(scenarios_off) + " scenarios without collision terms");
+  report.add("mpc_collision_off_solve_ms_p99", perception::percentile(off, 0.99), "");
+  report.add("mpc_collision_off_solve_ms_max", perception::percentile(off, 1.0), "");
+  report.add("mpc_collision_off_budget_overruns", overruns_off, "");
   // Where the overshoots come from: the solving thread's own CPU time in those solves
   // against their wall time (the rest is time the thread waited to run).
   const mpc::MpcConfig mpc_config = mpc::loadMpcConfig((fs::path(config_dir) / "mpc.json").string());

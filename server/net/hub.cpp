@@ -713,9 +713,13 @@ void Hub::deliverTo(WsSession& s, Fanout& f) {
     s.sent_map = f.map_text;
     s.sendSlot(kSlotMap, f.map_text, false);
   }
-  if (auto st = streams.find("edf_slice"); st != streams.end() && snap.field && due(st->second, f.now, f.tolerance)) {
-    st->second.last_sent = f.now;
-    s.sendSlot(kSlotEdf, edfSlice(*snap.field, st->second.z), true);
+  // The latest map, fetched here and let go at once: a snapshot of the fields is tens of
+  // MB, and fanouts and queued control snapshots must not keep old ones alive.
+  if (auto st = streams.find("edf_slice"); st != streams.end() && due(st->second, f.now, f.tolerance)) {
+    if (const auto field = ctx_.perception.field()) {
+      st->second.last_sent = f.now;
+      s.sendSlot(kSlotEdf, edfSlice(*field, st->second.z), true);
+    }
   }
 }
 

@@ -438,7 +438,12 @@ TEST(CraneBackendCan, AClosedPeerIsASocketFailureRetriedAtTheTickNotSpunOn) {
   bus.closePeer();  // reads now return 0 bytes at once, forever
   ASSERT_TRUE(waitFor([&] { return bus.backend().health().find("socket: ") != std::string::npos; }, 1.0))
       << bus.backend().health();
-  EXPECT_NE(bus.backend().health().find("short CAN read: 0 bytes"), std::string::npos) << bus.backend().health();
+  // Whichever the backend met first names it: the read of 0 bytes or the write into the
+  // closed pipe (a valve command may go out before the next read).
+  const std::string health = bus.backend().health();
+  EXPECT_TRUE(health.find("short CAN read: 0 bytes") != std::string::npos ||
+              health.find("Broken pipe") != std::string::npos)
+      << health;
   // A loop that waited for readability again at once would burn a core on this socket.
   const std::clock_t cpu0 = std::clock();
   const double wall0 = serviceTime();
