@@ -62,7 +62,8 @@ DistanceFieldSnapshot::DistanceFieldSnapshot(const DistanceField& field, const D
       relief_(relief) {
   const auto start = std::chrono::steady_clock::now();
   const size_t count = static_cast<size_t>(grid_.cellCount());
-  if (pool && pool->floats() != count) throw std::invalid_argument("DistanceFieldSnapshot: the pool's arrays have another length");
+  if (pool && pool->floats() != count)
+    throw std::invalid_argument("DistanceFieldSnapshot: the pool's arrays have another length");
   const auto array = [&] {
     return pool ? pool->acquire() : SnapshotBufferPool::Buffer(new float[count], SnapshotBufferPool::Release{});
   };

@@ -50,6 +50,9 @@ class SnapshotBufferPool : public std::enable_shared_from_this<SnapshotBufferPoo
   using Buffer = std::unique_ptr<float[], Release>;
 
   static std::shared_ptr<SnapshotBufferPool> make(std::size_t floats);
+  ~SnapshotBufferPool();
+  SnapshotBufferPool(const SnapshotBufferPool&) = delete;
+  SnapshotBufferPool& operator=(const SnapshotBufferPool&) = delete;
   Buffer acquire();
   std::size_t floats() const { return floats_; }
   std::size_t arrays() const;  // allocated so far
@@ -60,9 +63,6 @@ class SnapshotBufferPool : public std::enable_shared_from_this<SnapshotBufferPoo
   mutable std::mutex mutex_;
   std::vector<float*> free_;
   std::size_t allocated_ = 0;
-
- public:
-  ~SnapshotBufferPool();
 };
 
 class DistanceFieldSnapshot {

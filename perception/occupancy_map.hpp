@@ -13,8 +13,10 @@
 //  - endpoints within the range and the box are hits; a cell both hit and crossed in one
 //    scan counts as hit (as in OcTree::insertPointCloud);
 //  - OcTree::updateNode is skipped where it cannot change anything: a miss on a cell whose
-//    log-odds sits at the lower clamp, a hit on one at the upper clamp. The tree ends up
-//    exactly as if every update had been applied.
+//    log-odds sits at the lower clamp, a hit on one at the upper clamp;
+//  - only cells ever hit get a node: a cell only crossed keeps its miss count (its
+//    log-odds) in a byte of its own, and its first hit creates the node from those misses
+//    plus the hit. Every cell's occupancy is what applying every update would give.
 //
 // The obstacle state of a grid cell, as the distance field sees it:
 //   occupied in OctoMap, or never observed and inside the reach region when the unknown
@@ -24,8 +26,8 @@
 //
 // Under kNotKnownFree a second state per cell, "not known free", feeds a second field:
 //   occupied, or inside the reach region (less the crane's own column) and neither
-//   observed (OctoMap has no node: no ray ever crossed or ended in it, which keeps the
-//   shadow behind every surface) nor swept by the crane. Swept: the cell's centre lay inside one of the crane's collision spheres at
+//   observed (no ray ever crossed or ended in it, which keeps the shadow behind every
+//   surface) nor swept by the crane. Swept: the cell's centre lay inside one of the crane's collision spheres at
 //   measured joints (the self-filter blinds the sensors there, and the crane itself proves
 //   the space empty); it stays known free for swept_free_s after the last sweep, unless a
 //   sensor sees it occupied (occupied always wins, at once). `not_known_free_` mirrors the
@@ -95,7 +97,7 @@ class OccupancyMap {
   const std::vector<OccupancyChange>& lastNotKnownFreeChanges() const { return nkf_changes_; }
   bool isNotKnownFree(std::int64_t index) const { return !not_known_free_.empty() && not_known_free_[index] != 0; }
   bool tracksKnownFree() const { return !not_known_free_.empty(); }
-  // Under kNotKnownFree: a sensor has observed the cell (OctoMap holds a node for it).
+  // A ray has crossed or ended in the cell (any policy).
   bool isObserved(std::int64_t index) const { return seen_[index] != 0; }
   // Cells swept by the crane and still known free at the last insert.
   std::size_t sweptCount() const;
