@@ -108,7 +108,8 @@ Report benchMpc(const CraneModel& model, const std::string& config_dir, const st
   std::vector<long> all_preemptions;
   int overruns = 0, budget_stops = 0, failures = 0, scenarios = 0, scenarios_off = 0, joystick = 0;
   int overruns_off = 0;
-  std::string contacts;  // collision-on scenarios that touched, timed as on the crane
+  int contacts = 0;                // collision-on scenarios that touched, timed as on the crane
+  std::string contact_names;
   double iterations = 0;
   for (const std::string& file : files) {
     const sim::Scenario s = sim::loadScenarioFile(file);
@@ -127,7 +128,7 @@ Report benchMpc(const CraneModel& model, const std::string& config_dir, const st
     }
     ++scenarios;
     joystick += s.has_operator ? 1 : 0;
-    if (r.collided) contacts += (contacts.empty() ? "" : ", ") + s.name;
+    if (r.collided) contact_names += (contacts++ ? ", " : "") + s.name;
     all.insert(all.end(), r.mpc->solve_ms.begin(), r.mpc->solve_ms.end());
     all_cpu.insert(all_cpu.end(), r.mpc->cpu_ms.begin(), r.mpc->cpu_ms.end());
     all_preemptions.insert(all_preemptions.end(), r.mpc->preemptions.begin(), r.mpc->preemptions.end());
@@ -145,8 +146,8 @@ Report benchMpc(const CraneModel& model, const std::string& config_dir, const st
   report.add("mpc_budget_overruns", overruns, "solves that ended past the budget");
   report.add("mpc_budget_stops", budget_stops, "solves the budget stopped early (iterate used)");
   report.add("mpc_failures", failures, "cycles without a usable iterate");
-  report.add("mpc_scenarios_with_contact", static_cast<double>(contacts.empty() ? 0 : 1 + std::count(contacts.begin(), contacts.end(), ',')),
-             contacts.empty() ? "with the budgets cut as on the crane: none" : "with the budgets cut as on the crane: " + contacts);
+  report.add("mpc_scenarios_with_contact", contacts,
+             "with the budgets cut as on the crane: " + (contacts ? contact_names : std::string("none")));
   report.add("mpc_collision_off_solve_ms_p50", perception::percentile(off, 0.5),
              "the " + std::to_string(scenarios_off) + " scenarios without collision terms");
   report.add("mpc_collision_off_solve_ms_p99", perception::percentile(off, 0.99), "");
