@@ -438,11 +438,13 @@ TEST(CraneBackendCan, AClosedPeerIsASocketFailureRetriedAtTheTickNotSpunOn) {
   bus.closePeer();  // reads now return 0 bytes at once, forever
   ASSERT_TRUE(waitFor([&] { return bus.backend().health().find("socket: ") != std::string::npos; }, 1.0))
       << bus.backend().health();
-  // Whichever the backend met first names it: the read of 0 bytes or the write into the
-  // closed pipe (a valve command may go out before the next read).
+  // Whichever the backend met first names it: the read of 0 bytes, the write into the
+  // closed pipe (a valve command may go out before the next read), or the reset the
+  // kernel reports when the peer closed with our frames still unread in its buffer.
   const std::string health = bus.backend().health();
   EXPECT_TRUE(health.find("short CAN read: 0 bytes") != std::string::npos ||
-              health.find("Broken pipe") != std::string::npos)
+              health.find("Broken pipe") != std::string::npos ||
+              health.find("Connection reset by peer") != std::string::npos)
       << health;
   // A loop that waited for readability again at once would burn a core on this socket.
   const std::clock_t cpu0 = std::clock();
