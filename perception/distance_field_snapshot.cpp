@@ -1,5 +1,6 @@
 #include "perception/distance_field_snapshot.hpp"
 
+#include <algorithm>
 #include <chrono>
 #include <cstring>
 #include <stdexcept>
@@ -48,7 +49,7 @@ DistanceFieldSnapshot::DistanceFieldSnapshot(const DistanceField& field, std::ui
                                              double stamp)
     : DistanceFieldSnapshot(field, nullptr, 0.0, version, stamp) {}
 
-DistanceFieldSnapshot::DistanceFieldSnapshot(const DistanceField& field, const DistanceField* not_known_free,
+DistanceFieldSnapshot::DistanceFieldSnapshot(const DistanceField& field, const DistanceField* unobserved_field,
                                              double relief, std::uint64_t version, double stamp,
                                              const std::shared_ptr<SnapshotBufferPool>& pool)
     : grid_(field.grid()),
@@ -68,20 +69,28 @@ DistanceFieldSnapshot::DistanceFieldSnapshot(const DistanceField& field, const D
     return pool ? pool->acquire() : SnapshotBufferPool::Buffer(new float[count], SnapshotBufferPool::Release{});
   };
   distances_ = array();
-  std::memcpy(distances_.get(), field.distances(), count * sizeof(float));
-  if (not_known_free) {
-    if (not_known_free->grid().cellCount() != grid_.cellCount()) {
+  if (!unobserved_field) {
+    std::memcpy(distances_.get(), field.distances(), count * sizeof(float));
+  } else {
+    if (unobserved_field->grid().cellCount() != grid_.cellCount()) {
       throw std::invalid_argument("DistanceFieldSnapshot: the two fields must share one grid");
     }
     unobserved_ = array();
-    std::memcpy(unobserved_.get(), not_known_free->distances(), count * sizeof(float));
     effective_ = array();
+    // One pass over both sources: the copies and their per-cell minimum.
     const float relief_f = static_cast<float>(relief);
-    const float* occupied = distances_.get();
-    const float* unobserved = unobserved_.get();
-    float* effective = effective_.get();
-    for (size_t i = 0; i < count; ++i) effective[i] = std::min(occupied[i], unobserved[i] + relief_f);
-    unobserved_max_ = not_known_free->maxDistance();
+    const float* __restrict occupied_in = field.distances();
+    const float* __restrict unobserved_in = unobserved_field->distances();
+    float* __restrict occupied = distances_.get();
+    float* __restrict unobserved = unobserved_.get();
+    float* __restrict effective = effective_.get();
+    for (size_t i = 0; i < count; ++i) {
+      const float o = occupied_in[i], u = unobserved_in[i];
+      occupied[i] = o;
+      unobserved[i] = u;
+      effective[i] = std::min(o, u + relief_f);
+    }
+    unobserved_max_ = unobserved_field->maxDistance();
   }
   copy_ms_ =
       std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
@@ -159,7 +168,9 @@ double DistanceFieldSnapshot::occupiedDistance(const Eigen::Vector3d& p) const {
 }
 
 double DistanceFieldSnapshot::notKnownFreeDistance(const Eigen::Vector3d& p) const {
-  return sample<false>(unobserved_ ? unobserved_.get() : distances_.get(), stencil(p), nullptr);
+  const Stencil s = stencil(p);
+  const double occupied = sample<false>(distances_.get(), s, nullptr);
+  return unobserved_ ? std::min(occupied, sample<false>(unobserved_.get(), s, nullptr)) : occupied;
 }
 
 bool DistanceFieldSnapshot::unobservedBinds(const Eigen::Vector3d& p) const {

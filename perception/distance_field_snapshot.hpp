@@ -25,9 +25,10 @@
 namespace craneassist::perception {
 
 // Observed space (policy not_known_free, DESIGN.md "Observed space"): a snapshot may carry
-// a second field, the distance to space that is not known free (occupied, or never
-// observed within reach and not swept by the crane). distance() is then the effective
-// distance, min(occupied, not_known_free + relief) per cell: unobserved space is an
+// a second field, the distance to unobserved space (never observed within reach and not
+// swept by the crane); not known free is occupied or unobserved, and the distance to it
+// the smaller of the two. distance() is then the effective distance,
+// min(occupied, unobserved + relief) per cell: unobserved space is an
 // obstacle that may be approached `relief` closer than occupied space (so a margin eps to
 // the effective distance is eps to occupied space and eps - relief to unobserved space).
 // The per-cell minimum is computed once per snapshot and interpolated like one field: a
@@ -70,9 +71,9 @@ class DistanceFieldSnapshot {
   // Copies the field's distances (one memcpy of floats); `version` and `stamp` (seconds,
   // the time of the data the field was built from) are carried along for the readers.
   DistanceFieldSnapshot(const DistanceField& field, std::uint64_t version, double stamp);
-  // With the not-known-free field (null: none, as the constructor above).
+  // With the unobserved field (null: none, as the constructor above).
   // `pool` (may be null) supplies the arrays; it must hold arrays of the grid's cell count.
-  DistanceFieldSnapshot(const DistanceField& occupied, const DistanceField* not_known_free, double relief,
+  DistanceFieldSnapshot(const DistanceField& occupied, const DistanceField* unobserved, double relief,
                         std::uint64_t version, double stamp,
                         const std::shared_ptr<SnapshotBufferPool>& pool = nullptr);
 
@@ -83,16 +84,14 @@ class DistanceFieldSnapshot {
 
   // The cell's effective distance, metres.
   float cellDistance(int64_t index) const { return effective_ ? effective_[index] : distances_[index]; }
-  // Whether the snapshot knows what has been seen (a not-known-free field).
+  // Whether the snapshot knows what has been seen (an unobserved field).
   bool tracksObservedSpace() const { return unobserved_ != nullptr; }
   // The cell is not known free (without the field: occupied).
   bool cellNotKnownFree(int64_t index) const {
-    return unobserved_ ? unobserved_[index] <= 0.0f : distances_[index] <= 0.0f;
+    return distances_[index] <= 0.0f || cellUnobserved(index);
   }
   // The cell is unobserved: not known free, yet not occupied (false without the field).
-  bool cellUnobserved(int64_t index) const {
-    return unobserved_ && unobserved_[index] <= 0.0f && distances_[index] > 0.0f;
-  }
+  bool cellUnobserved(int64_t index) const { return unobserved_ && unobserved_[index] <= 0.0f; }
   double relief() const { return relief_; }
 
   // Trilinear interpolation of the cell-centre distances at p (world frame, metres).
@@ -103,9 +102,10 @@ class DistanceFieldSnapshot {
   double distance(const Eigen::Vector3d& p) const;
   double distance(const Eigen::Vector3d& p, Eigen::Vector3d& gradient) const;
 
-  // The two fields apart (both equal to distance() without a not-known-free field).
+  // The two fields apart (both equal to distance() without an unobserved field).
   double occupiedDistance(const Eigen::Vector3d& p) const;
-  double notKnownFreeDistance(const Eigen::Vector3d& p) const;  // without the relief
+  // min(occupied, unobserved), each interpolated; without the relief.
+  double notKnownFreeDistance(const Eigen::Vector3d& p) const;
   // Whether unobserved space, not an occupied cell, is what the effective distance at p
   // measures (false without the field).
   bool unobservedBinds(const Eigen::Vector3d& p) const;
@@ -140,10 +140,10 @@ class DistanceFieldSnapshot {
   Eigen::Vector3d first_centre_;  // world position of cell (0,0,0)'s centre
   int64_t stride_y_, stride_z_;
   SnapshotBufferPool::Buffer distances_;
-  SnapshotBufferPool::Buffer unobserved_;  // not-known-free distances, null without the field
-  SnapshotBufferPool::Buffer effective_;   // min(occupied, not known free + relief) per cell, likewise
+  SnapshotBufferPool::Buffer unobserved_;  // distances to unobserved space, null without the field
+  SnapshotBufferPool::Buffer effective_;   // min(occupied, unobserved + relief) per cell, likewise
   double relief_ = 0;
-  double unobserved_max_ = 0;  // m, the not-known-free field's cap
+  double unobserved_max_ = 0;  // m, the unobserved field's cap
 };
 
 }  // namespace craneassist::perception

@@ -15,11 +15,7 @@ struct OccupancyMap::Tree {
 
 OccupancyMap::OccupancyMap(const PerceptionConfig& config, const GridSpec& grid, const ReachRegion& reach)
     : tree_(std::make_unique<Tree>(config.resolution)), config_(config), grid_(grid), reach_(reach),
-      obstacle_(static_cast<std::size_t>(grid.cellCount()), 0),
-      clamped_(static_cast<std::size_t>(grid.cellCount()), 0),
-      seen_(static_cast<std::size_t>(grid.cellCount()), 0),
-      free_stamp_(static_cast<std::size_t>(grid.cellCount()), 0),
-      hit_stamp_(static_cast<std::size_t>(grid.cellCount()), 0) {
+      cells_(static_cast<std::size_t>(grid.cellCount())) {
   octomap::OcTree& t = tree_->octree;
   t.setProbHit(config.prob_hit);
   t.setProbMiss(config.prob_miss);
@@ -37,15 +33,17 @@ OccupancyMap::OccupancyMap(const PerceptionConfig& config, const GridSpec& grid,
     for (std::int64_t i = 0; i < grid.cellCount(); ++i) in_reach_[i] = inReachGeometric(i) ? 1 : 0;
   }
   if (config.unknown_policy == UnknownPolicy::kOccupiedWithinReach) {
-    for (std::int64_t i = 0; i < grid.cellCount(); ++i) obstacle_[i] = in_reach_[i];
+    for (std::int64_t i = 0; i < grid.cellCount(); ++i) cells_[i].obstacle = in_reach_[i];
   }
   if (config.unknown_policy == UnknownPolicy::kNotKnownFree) {
-    not_known_free_ = in_reach_;
+    tracks_known_free_ = true;
+    for (std::int64_t i = 0; i < grid.cellCount(); ++i) cells_[i].unobserved = in_reach_[i];
     swept_until_.assign(n, -std::numeric_limits<float>::infinity());
-    nkf_changes_.reserve(1 << 16);
+    unobserved_changes_.reserve(1 << 16);
   }
   changes_.reserve(1 << 16);
   newly_seen_.reserve(1 << 16);
+  ray_cells_.reserve(static_cast<std::size_t>(grid.size.sum()) + 3);  // a walk crosses at most this many cells
 }
 
 OccupancyMap::~OccupancyMap() = default;
@@ -57,10 +55,10 @@ bool OccupancyMap::inReachGeometric(std::int64_t index) const {
   return radius <= reach_.radius && c.z() <= reach_.z_max;
 }
 
-std::vector<std::int64_t> OccupancyMap::initialNotKnownFree() const {
+std::vector<std::int64_t> OccupancyMap::initialUnobserved() const {
   std::vector<std::int64_t> out;
-  for (std::int64_t i = 0; i < static_cast<std::int64_t>(not_known_free_.size()); ++i) {
-    if (not_known_free_[i]) out.push_back(i);
+  for (std::int64_t i = 0; i < static_cast<std::int64_t>(cells_.size()); ++i) {
+    if (cells_[i].unobserved) out.push_back(i);
   }
   return out;
 }
@@ -71,13 +69,15 @@ std::size_t OccupancyMap::sweptCount() const {
   return n;
 }
 
-// The one rule: not known free = occupied, or in reach and neither observed nor swept.
+// The one rule: unobserved = in reach and neither observed nor swept. (Not known free is
+// that or occupied; occupancy never enters here, so a surface flickering between hit and
+// miss changes nothing in the unobserved field.)
 void OccupancyMap::reevaluate(std::int64_t index) {
   const bool swept = swept_until_[index] > now_;
-  const bool nkf = obstacle_[index] != 0 || (in_reach_[index] != 0 && seen_[index] == 0 && !swept);
-  if (nkf != (not_known_free_[index] != 0)) {
-    not_known_free_[index] = nkf ? 1 : 0;
-    nkf_changes_.push_back({index, nkf});
+  const bool unobserved = in_reach_[index] != 0 && cells_[index].seen == 0 && !swept;
+  if (unobserved != (cells_[index].unobserved != 0)) {
+    cells_[index].unobserved = unobserved ? 1 : 0;
+    unobserved_changes_.push_back({index, unobserved});
   }
 }
 
@@ -126,7 +126,7 @@ void OccupancyMap::sweep(const std::vector<SweptSphere>& crane) {
 std::vector<std::int64_t> OccupancyMap::initialObstacles() const {
   std::vector<std::int64_t> out;
   for (std::int64_t i = 0; i < grid_.cellCount(); ++i) {
-    if (obstacle_[i]) out.push_back(i);
+    if (cells_[i].obstacle) out.push_back(i);
   }
   return out;
 }
@@ -151,48 +151,77 @@ void OccupancyMap::traceFree(const Eigen::Vector3d& from, const Eigen::Vector3d&
   const bool clipped_start = t0 > 0;
   const double eps = 1e-9;
   const Eigen::Vector3d start = from + d * (t0 + eps);
-  // Amanatides-Woo walk over the grid cells from `start` along d up to t1.
-  Eigen::Vector3i cell = grid_.cellOf(start);
-  const double res = grid_.resolution;
-  Eigen::Vector3i step;
-  Eigen::Vector3d t_max, t_delta;
+  const Eigen::Vector3d end = from + d * (t1 - eps);
   const double length = d.norm() * (t1 - t0);
-  if (length <= 0) return;
-  const Eigen::Vector3d dir = d.normalized();
+  if (!(length > 0)) return;
+  // Amanatides-Woo walk over the grid cells from `start` to `end`. Each axis takes exactly
+  // as many steps as the two end cells lie apart on it (an axis whose steps are used up
+  // drops out), so the walk never leaves the grid whatever the rounding, and the loop runs
+  // a known number of times. The axis of each step is chosen without branches: which one
+  // comes next is data, and a mispredicted branch per cell used to cost more than the rest
+  // of the step.
+  const Eigen::Vector3i top = grid_.size - Eigen::Vector3i::Ones();
+  const Eigen::Vector3i first = grid_.cellOf(start).cwiseMax(0).cwiseMin(top);
+  const Eigen::Vector3i last = grid_.cellOf(end).cwiseMax(0).cwiseMin(top);
+  const Eigen::Vector3d dir = d / d.norm();
+  const double res = grid_.resolution;
+  constexpr double kNever = std::numeric_limits<double>::infinity();
+  const std::int64_t stride[3] = {1, grid_.size.x(), std::int64_t{grid_.size.x()} * grid_.size.y()};
+  double t_next[3], t_delta[3];
+  std::int64_t index_step[3];
+  int remaining[3];
   for (int a = 0; a < 3; ++a) {
-    if (dir[a] > 0) {
-      step[a] = 1;
-      t_max[a] = (lo[a] + (cell[a] + 1) * res - start[a]) / dir[a];
-      t_delta[a] = res / dir[a];
-    } else if (dir[a] < 0) {
-      step[a] = -1;
-      t_max[a] = (lo[a] + cell[a] * res - start[a]) / dir[a];
-      t_delta[a] = -res / dir[a];
-    } else {
-      step[a] = 0;
-      t_max[a] = t_delta[a] = std::numeric_limits<double>::infinity();
+    remaining[a] = std::abs(last[a] - first[a]);
+    const int step = last[a] >= first[a] ? 1 : -1;
+    index_step[a] = step * stride[a];
+    if (remaining[a] == 0 || dir[a] == 0) {
+      remaining[a] = 0;
+      t_next[a] = t_delta[a] = kNever;
+      continue;
     }
+    const double boundary = lo[a] + (first[a] + (step > 0 ? 1 : 0)) * res;
+    t_next[a] = std::max(0.0, (boundary - start[a]) / dir[a]);
+    t_delta[a] = res / std::abs(dir[a]);
   }
-  bool first = !clipped_start && skip_first;
-  double t = 0;
-  while (t <= length && grid_.contains(cell)) {
-    const std::int64_t index = grid_.index(cell);
-    if (!first && free_stamp_[index] != scan_) {  // each cell once per scan
-      free_stamp_[index] = scan_;
-      free_cells_.push_back(index);
-    }
-    first = false;
-    int a = 0;
-    if (t_max[1] < t_max[a]) a = 1;
-    if (t_max[2] < t_max[a]) a = 2;
-    t = t_max[a];
-    t_max[a] += t_delta[a];
-    cell[a] += step[a];
+  const int steps = remaining[0] + remaining[1] + remaining[2];
+  // The walk first lists the ray's cells, prefetching each record as its index is known,
+  // then visits them: the records of a long ray lie far apart in memory, and this way
+  // their cache misses overlap instead of following one another.
+  ray_cells_.resize(static_cast<std::size_t>(steps) + 1);
+  std::int64_t* out = ray_cells_.data();
+  const CellRecord* records = cells_.data();
+  std::int64_t index = grid_.index(first);
+  double tx = t_next[0], ty = t_next[1], tz = t_next[2];
+  int nx = remaining[0], ny = remaining[1], nz = remaining[2];
+  out[0] = index;
+  __builtin_prefetch(records + index, 1);
+  for (int k = 1; k <= steps; ++k) {
+    const bool x = tx <= ty && tx <= tz;
+    const bool y = !x && ty <= tz;
+    const bool z = !x && !y;
+    index += (x ? index_step[0] : 0) + (y ? index_step[1] : 0) + (z ? index_step[2] : 0);
+    nx -= x;
+    ny -= y;
+    nz -= z;
+    tx = nx == 0 ? kNever : tx + (x ? t_delta[0] : 0.0);
+    ty = ny == 0 ? kNever : ty + (y ? t_delta[1] : 0.0);
+    tz = nz == 0 ? kNever : tz + (z ? t_delta[2] : 0.0);
+    out[k] = index;
+    __builtin_prefetch(records + index, 1);
+  }
+  const bool skip = !clipped_start && skip_first;  // the endpoint's own cell
+  for (int k = skip ? 1 : 0; k <= steps; ++k) {
+    const std::int64_t i = out[k];
+    CellRecord& record = cells_[i];
+    if (record.free_stamp == scan_) continue;  // each cell once per scan
+    record.free_stamp = scan_;
+    if (record.hit_stamp != scan_) update(i, false);  // a cell hit in this scan counts as hit
   }
 }
 
 void OccupancyMap::update(std::int64_t index, bool hit) {
-  std::uint8_t& seen = seen_[index];
+  CellRecord& cell = cells_[index];
+  std::uint8_t& seen = cell.seen;
   if (!(seen & kHasNode)) {
     if (!hit) {  // crossed only: counted here, no node
       if (seen == 0) newly_seen_.push_back(index);
@@ -202,7 +231,7 @@ void OccupancyMap::update(std::int64_t index, bool hit) {
     // The first hit: the node starts from the misses so far, as if it had held them.
     if (seen == 0) newly_seen_.push_back(index);
   }
-  if (clamped_[index] == (hit ? 2 : 1)) return;  // saturated: the update would change nothing
+  if (cell.clamped == (hit ? 2 : 1)) return;  // saturated: the update would change nothing
   octomap::OcTree& t = tree_->octree;
   const Eigen::Vector3d c = grid_.centerOf(grid_.cellAt(index));
   const octomap::OcTreeKey key = t.coordToKey(c.x(), c.y(), c.z());
@@ -214,7 +243,7 @@ void OccupancyMap::update(std::int64_t index, bool hit) {
   }
   const octomap::OcTreeNode* node = t.updateNode(key, delta, /*lazy_eval=*/false);
   const float log_odds = node->getLogOdds();
-  clamped_[index] = log_odds <= t.getClampingThresMinLog() ? 1 : log_odds >= t.getClampingThresMaxLog() ? 2 : 0;
+  cell.clamped = log_odds <= t.getClampingThresMinLog() ? 1 : log_odds >= t.getClampingThresMaxLog() ? 2 : 0;
 }
 
 const std::vector<OccupancyChange>& OccupancyMap::insert(const PointCloud& cloud, const std::vector<SweptSphere>& crane,
@@ -225,18 +254,16 @@ const std::vector<OccupancyChange>& OccupancyMap::insert(const PointCloud& cloud
 const std::vector<OccupancyChange>& OccupancyMap::insert(std::span<const PointCloud> clouds,
                                                          const std::vector<SweptSphere>& crane, double now) {
   changes_.clear();
-  nkf_changes_.clear();
+  unobserved_changes_.clear();
   if (tracksKnownFree()) {
     now_ = std::max(now_, now);
     expireSweeps();
     sweep(crane);
   }
-  free_cells_.clear();
   hit_cells_.clear();
   newly_seen_.clear();
-  if (++scan_ == 0) {  // the stamps wrapped (after 2^32 scans): start them afresh
-    std::fill(free_stamp_.begin(), free_stamp_.end(), 0);
-    std::fill(hit_stamp_.begin(), hit_stamp_.end(), 0);
+  if (++scan_ == 0) {  // the stamps wrapped (after 2^16 scans, 109 min at 10 Hz): start them afresh
+    for (CellRecord& c : cells_) c.free_stamp = c.hit_stamp = 0;
     scan_ = 1;
   }
   // Hits first, so that their cells are not freed by rays crossing them.
@@ -248,8 +275,8 @@ const std::vector<OccupancyChange>& OccupancyMap::insert(std::span<const PointCl
       const Eigen::Vector3i cell = grid_.cellOf(p);
       if (!grid_.contains(cell)) continue;
       const std::int64_t index = grid_.index(cell);
-      if (hit_stamp_[index] != scan_) {
-        hit_stamp_[index] = scan_;
+      if (cells_[index].hit_stamp != scan_) {
+        cells_[index].hit_stamp = scan_;
         hit_cells_.push_back(index);
       }
     }
@@ -271,21 +298,18 @@ const std::vector<OccupancyChange>& OccupancyMap::insert(std::span<const PointCl
     }
   }
   octomap::OcTree& t = tree_->octree;
-  for (std::int64_t index : free_cells_) {
-    if (hit_stamp_[index] != scan_) update(index, false);
-  }
   for (std::int64_t index : hit_cells_) update(index, true);
 
   // Cells observed for the first time: under kOccupiedWithinReach they stop being
   // obstacles (those hit are corrected by the change detection below).
   const bool unknown_is_obstacle = config_.unknown_policy == UnknownPolicy::kOccupiedWithinReach;
   for (std::int64_t index : newly_seen_) {
-    if (seen_[index] & kHasNode) continue;  // hit: the change detection has it
-    if (unknown_is_obstacle && obstacle_[index]) {
-      obstacle_[index] = 0;
+    if (tracksKnownFree()) reevaluate(index);
+    if (cells_[index].seen & kHasNode) continue;  // hit: the change detection has it
+    if (unknown_is_obstacle && cells_[index].obstacle) {
+      cells_[index].obstacle = 0;
       changes_.push_back({index, false});
     }
-    if (tracksKnownFree()) reevaluate(index);
   }
   // Cells with a node whose occupancy changed, or that got their node in this scan.
   for (auto it = t.changedKeysBegin(); it != t.changedKeysEnd(); ++it) {
@@ -294,12 +318,11 @@ const std::vector<OccupancyChange>& OccupancyMap::insert(std::span<const PointCl
     if (!grid_.contains(cell)) continue;
     const std::int64_t index = grid_.index(cell);
     const octomap::OcTreeNode* node = t.search(it->first);
-    const bool obstacle = node ? t.isNodeOccupied(node) : unknown_is_obstacle && in_reach_[index] && !seen_[index];
-    if (obstacle != (obstacle_[index] != 0)) {
-      obstacle_[index] = obstacle ? 1 : 0;
+    const bool obstacle = node ? t.isNodeOccupied(node) : unknown_is_obstacle && in_reach_[index] && !cells_[index].seen;
+    if (obstacle != (cells_[index].obstacle != 0)) {
+      cells_[index].obstacle = obstacle ? 1 : 0;
       changes_.push_back({index, obstacle});
     }
-    if (tracksKnownFree()) reevaluate(index);
   }
   t.resetChangeDetection();
   return changes_;
@@ -309,21 +332,21 @@ CellState OccupancyMap::state(const Eigen::Vector3d& p) const {
   const octomap::OcTreeNode* node = tree_->octree.search(p.x(), p.y(), p.z());
   if (!node) {
     const Eigen::Vector3i cell = grid_.cellOf(p);
-    return grid_.contains(cell) && seen_[grid_.index(cell)] ? CellState::kFree : CellState::kUnknown;
+    return grid_.contains(cell) && cells_[grid_.index(cell)].seen ? CellState::kFree : CellState::kUnknown;
   }
   return tree_->octree.isNodeOccupied(node) ? CellState::kOccupied : CellState::kFree;
 }
 
 std::size_t OccupancyMap::obstacleCount() const {
   std::size_t n = 0;
-  for (std::uint8_t o : obstacle_) n += o;
+  for (const CellRecord& c : cells_) n += c.obstacle;
   return n;
 }
 
 std::size_t OccupancyMap::leafCount() const { return tree_->octree.getNumLeafNodes(); }
 
 double OccupancyMap::memoryMegabytes() const {
-  return (static_cast<double>(tree_->octree.memoryUsage()) + static_cast<double>(obstacle_.size() + seen_.size())) /
+  return (static_cast<double>(tree_->octree.memoryUsage()) + static_cast<double>(cells_.size() * sizeof(CellRecord))) /
          (1 << 20);
 }
 

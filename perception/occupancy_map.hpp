@@ -24,14 +24,17 @@
 //   unknown cells are not obstacles. `obstacle_` mirrors that state per cell, so only true
 //   changes are emitted.
 //
-// Under kNotKnownFree a second state per cell, "not known free", feeds a second field:
-//   occupied, or inside the reach region (less the crane's own column) and neither
-//   observed (no ray ever crossed or ended in it, which keeps the shadow behind every
-//   surface) nor swept by the crane. Swept: the cell's centre lay inside one of the crane's collision spheres at
+// Under kNotKnownFree a second state per cell, "unobserved", feeds a second field:
+//   inside the reach region (less the crane's own column) and neither observed (no ray
+//   ever crossed or ended in it, which keeps the shadow behind every surface) nor swept by
+//   the crane. Swept: the cell's centre lay inside one of the crane's collision spheres at
 //   measured joints (the self-filter blinds the sensors there, and the crane itself proves
-//   the space empty); it stays known free for swept_free_s after the last sweep, unless a
-//   sensor sees it occupied (occupied always wins, at once). `not_known_free_` mirrors the
-//   state, so only true changes are emitted.
+//   the space empty); it stays known free for swept_free_s after the last sweep. Not known
+//   free = occupied or unobserved; the two fields' per-cell minimum is the distance to it
+//   (exact: the transform of a union is the minimum of the transforms), so occupancy
+//   changes never touch the second field, and a cell a sensor sees occupied is not known
+//   free at once whether swept or not. `unobserved_` mirrors the state, so only true
+//   changes are emitted.
 #pragma once
 
 #include <cstdint>
@@ -83,7 +86,7 @@ class OccupancyMap {
   // The returned reference stays valid until the next call. Under kNotKnownFree, first
   // the sweeps older than swept_free_s at `now` (seconds, the scan's clock) expire, then
   // `crane` (the collision spheres at the measured joints) is swept; the cells whose
-  // not-known-free state changed are in lastNotKnownFreeChanges().
+  // unobserved state changed are in lastUnobservedChanges().
   // Several sensors' clouds of one instant go in one call: every cloud's hits first, then
   // each cloud's rays from its own origin, so that a cell one sensor sees occupied is not
   // cleared by another's ray through it in the same step.
@@ -92,19 +95,21 @@ class OccupancyMap {
   const std::vector<OccupancyChange>& insert(const PointCloud& cloud, const std::vector<SweptSphere>& crane = {},
                                              double now = 0);
 
-  // Under kNotKnownFree: the not-known-free cells before any scan (the reach region).
-  std::vector<std::int64_t> initialNotKnownFree() const;
-  const std::vector<OccupancyChange>& lastNotKnownFreeChanges() const { return nkf_changes_; }
-  bool isNotKnownFree(std::int64_t index) const { return !not_known_free_.empty() && not_known_free_[index] != 0; }
-  bool tracksKnownFree() const { return !not_known_free_.empty(); }
+  // Under kNotKnownFree: the unobserved cells before any scan (the reach region).
+  std::vector<std::int64_t> initialUnobserved() const;
+  const std::vector<OccupancyChange>& lastUnobservedChanges() const { return unobserved_changes_; }
+  bool isUnobserved(std::int64_t index) const { return cells_[index].unobserved != 0; }
+  // Occupied or unobserved (false for every cell unless kNotKnownFree).
+  bool isNotKnownFree(std::int64_t index) const { return isUnobserved(index) || (tracks_known_free_ && cells_[index].obstacle); }
+  bool tracksKnownFree() const { return tracks_known_free_; }
   // A ray has crossed or ended in the cell (any policy).
-  bool isObserved(std::int64_t index) const { return seen_[index] != 0; }
+  bool isObserved(std::int64_t index) const { return cells_[index].seen != 0; }
   // Cells swept by the crane and still known free at the last insert.
   std::size_t sweptCount() const;
 
   const std::vector<OccupancyChange>& lastChanges() const { return changes_; }
   CellState state(const Eigen::Vector3d& point) const;
-  bool isObstacle(std::int64_t index) const { return obstacle_[index] != 0; }
+  bool isObstacle(std::int64_t index) const { return cells_[index].obstacle != 0; }
   std::size_t obstacleCount() const;
   std::size_t leafCount() const;
   double memoryMegabytes() const;
@@ -123,26 +128,33 @@ class OccupancyMap {
   PerceptionConfig config_;
   GridSpec grid_;
   ReachRegion reach_;
-  std::vector<std::uint8_t> obstacle_;
-  std::vector<std::uint8_t> clamped_;        // 1: log-odds at the lower clamp, 2: at the upper
-  std::vector<std::uint32_t> free_stamp_;    // scan number in which the cell was last crossed
-  std::vector<std::uint32_t> hit_stamp_;     // scan number in which the cell was last hit
-  std::uint32_t scan_ = 0;
-  // Per cell: 0 never observed; 1..misses_to_clamp_ crossed that many times (log-odds
-  // held here, no OctoMap node); kHasNode once hit (OctoMap holds its log-odds from then).
-  static constexpr std::uint8_t kHasNode = 0x80;
-  std::vector<std::uint8_t> seen_;
+  // Everything a ray's visit to a cell reads or writes, in one 8-byte record (one cache
+  // line per visit instead of one per array).
+  struct CellRecord {
+    std::uint16_t free_stamp = 0;  // scan number in which the cell was last crossed
+    std::uint16_t hit_stamp = 0;   // scan number in which the cell was last hit
+    // 0 never observed; 1..misses_to_clamp_ crossed that many times (log-odds held here,
+    // no OctoMap node); kHasNode once hit (OctoMap holds its log-odds from then).
+    std::uint8_t seen = 0;
+    std::uint8_t clamped = 0;     // 1: log-odds at the lower clamp, 2: at the upper
+    std::uint8_t obstacle = 0;    // the obstacle state the distance field was given
+    std::uint8_t unobserved = 0;  // kNotKnownFree: the state the unobserved field was given
+  };
+  std::vector<CellRecord> cells_;
+  std::uint16_t scan_ = 0;
+  static constexpr std::uint8_t kHasNode = 0x80;  // CellRecord::seen
   std::uint8_t misses_to_clamp_ = 0;
   float miss_log_odds_ = 0;
   std::vector<std::int64_t> newly_seen_;  // cells first observed in this scan
   std::vector<std::uint8_t> in_reach_;    // the reach region (policies other than kFree)
-  std::vector<std::int64_t> free_cells_, hit_cells_;
+  std::vector<std::int64_t> hit_cells_;
+  std::vector<std::int64_t> ray_cells_;  // the cells of the ray being walked
   std::vector<OccupancyChange> changes_;
-  // kNotKnownFree only (empty otherwise).
-  std::vector<std::uint8_t> not_known_free_;
+  // kNotKnownFree only (false, empty otherwise).
+  bool tracks_known_free_ = false;
   std::vector<float> swept_until_;             // known free by sweeping until this time
   std::vector<std::pair<float, std::int64_t>> expiry_heap_;  // (time, cell), a min-heap: one entry per swept cell
-  std::vector<OccupancyChange> nkf_changes_;
+  std::vector<OccupancyChange> unobserved_changes_;
   double now_ = 0;
 };
 

@@ -80,9 +80,9 @@ PerceptionPipeline::PerceptionPipeline(const crane::CraneModel& model, const Per
   for (std::int64_t index : occupancy_.initialObstacles()) field_.setOccupiedIndex(index, true);
   field_.update();
   if (occupancy_.tracksKnownFree()) {
-    nkf_field_ = std::make_unique<DistanceField>(grid_, config.unknown_max_distance);
-    for (std::int64_t index : occupancy_.initialNotKnownFree()) nkf_field_->setOccupiedIndex(index, true);
-    nkf_field_->update();
+    unobserved_field_ = std::make_unique<DistanceField>(grid_, config.unknown_max_distance);
+    for (std::int64_t index : occupancy_.initialUnobserved()) unobserved_field_->setOccupiedIndex(index, true);
+    unobserved_field_->update();
   }
   publish(0.0, nullptr);
 }
@@ -113,7 +113,7 @@ PerceptionStepStats PerceptionPipeline::process(std::span<const PointCloud> scan
 
   auto t = std::chrono::steady_clock::now();
   swept_.clear();
-  if (nkf_field_) {
+  if (unobserved_field_) {
     const crane::SphereSet<double> spheres = crane::collisionSpheres(model_, q_measured);
     for (int link = 0; link < crane::kLinks; ++link) {
       // Padded by the self-filter's inflation: no sensor can see into that band (its points
@@ -129,13 +129,13 @@ PerceptionStepStats PerceptionPipeline::process(std::span<const PointCloud> scan
   t = std::chrono::steady_clock::now();
   for (const OccupancyChange& c : changes) field_.setOccupiedIndex(c.index, c.obstacle);
   stats.edf = field_.update();
-  if (nkf_field_) {
+  if (unobserved_field_) {
     const auto tk = std::chrono::steady_clock::now();
-    const std::vector<OccupancyChange>& nkf = occupancy_.lastNotKnownFreeChanges();
-    stats.nkf_changes = static_cast<int>(nkf.size());
-    for (const OccupancyChange& c : nkf) nkf_field_->setOccupiedIndex(c.index, c.obstacle);
-    nkf_field_->update();
-    stats.known_free_ms = msSince(tk);
+    const std::vector<OccupancyChange>& unobserved = occupancy_.lastUnobservedChanges();
+    stats.unobserved_changes = static_cast<int>(unobserved.size());
+    for (const OccupancyChange& c : unobserved) unobserved_field_->setOccupiedIndex(c.index, c.obstacle);
+    unobserved_field_->update();
+    stats.unobserved_ms = msSince(tk);
   }
   stats.edf_ms = msSince(t);
 
@@ -147,7 +147,7 @@ PerceptionStepStats PerceptionPipeline::process(std::span<const PointCloud> scan
 void PerceptionPipeline::publish(double stamp, PerceptionStepStats* stats) {
   const auto t = std::chrono::steady_clock::now();
   auto snapshot =
-      std::make_shared<const DistanceFieldSnapshot>(field_, nkf_field_.get(), config_.margin_relief, ++version_, stamp, buffers_);
+      std::make_shared<const DistanceFieldSnapshot>(field_, unobserved_field_.get(), config_.margin_relief, ++version_, stamp, buffers_);
   published_.store(std::move(snapshot));
   if (stats) stats->snapshot_ms = msSince(t);
 }

@@ -28,8 +28,8 @@ struct PerceptionStepStats {
   int sensors = 0;
   double insert_ms = 0;     // OctoMap insert + change extraction
   double edf_ms = 0;        // distance field update (both fields under not_known_free)
-  double known_free_ms = 0; // of that, the not-known-free field's update
-  int nkf_changes = 0;      // cells whose not-known-free state changed
+  double unobserved_ms = 0;     // of that, the unobserved field's update
+  int unobserved_changes = 0;   // cells whose unobserved state changed
   double snapshot_ms = 0;   // copy into the published snapshot
   double total_ms = 0;
   int changes = 0;          // cells whose obstacle state changed
@@ -66,8 +66,9 @@ class PerceptionPipeline {
   const OccupancyMap& occupancy() const { return occupancy_; }
   const std::vector<OccupancyChange>& lastChanges() const { return occupancy_.lastChanges(); }
   const DistanceField& field() const { return field_; }
-  // The not-known-free field (policy not_known_free), else null.
-  const DistanceField* notKnownFreeField() const { return nkf_field_.get(); }
+  // The distance to unobserved space (policy not_known_free), else null; the distance to
+  // what is not known free is its per-cell minimum with field().
+  const DistanceField* unobservedField() const { return unobserved_field_.get(); }
   const SelfFilter& selfFilter() const { return filter_; }
   const PerceptionConfig& config() const { return config_; }
   // Arrays the published snapshots have drawn from their pool so far (they are reused).
@@ -82,7 +83,7 @@ class PerceptionPipeline {
   SelfFilter filter_;
   OccupancyMap occupancy_;
   DistanceField field_;
-  std::unique_ptr<DistanceField> nkf_field_;
+  std::unique_ptr<DistanceField> unobserved_field_;
   std::vector<SweptSphere> swept_;
   std::shared_ptr<SnapshotBufferPool> buffers_;
   std::uint64_t version_ = 0;

@@ -52,8 +52,8 @@ void PerceptionWorker::loop() {
     // map towards map_stale, so it is worth a line.
     if (ms > kSlowStepFrames * 1000.0 * pipeline_.config().lidar_frame_period) {
       log::write(log::kWarning, "perception",
-                 "slow step: %.0f ms (insert %.0f, fields %.0f, of which not-known-free %.0f; %d and %d cells changed)", ms,
-                 step.insert_ms, step.edf_ms, step.known_free_ms, step.changes, step.nkf_changes);
+                 "slow step: %.0f ms (insert %.0f, fields %.0f, of which unobserved %.0f; %d and %d cells changed)", ms,
+                 step.insert_ms, step.edf_ms, step.unobserved_ms, step.changes, step.unobserved_changes);
     }
     if (map_radius_.load() > 0 && stamp - last_map_ >= map_period_ - 1e-6) {
       last_map_ = stamp;

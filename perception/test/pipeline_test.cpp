@@ -265,8 +265,58 @@ TEST(ObservedSpace, WhatNoRayCrossedIsNotKnownFreeAndTheShadowBehindAHitStaysSo)
   EXPECT_TRUE(map.isNotKnownFree(indexOf(g, aside))) << "no ray went there";
   // Every change reported once, with its new state.
   int freed = 0;
-  for (const OccupancyChange& ch : map.lastNotKnownFreeChanges()) freed += ch.obstacle ? 0 : 1;
+  for (const OccupancyChange& ch : map.lastUnobservedChanges()) freed += ch.obstacle ? 0 : 1;
   EXPECT_GE(freed, 18);  // the ray's cells from the origin to just before the hit
+}
+
+// The parameters [t_in, t_out] of the segment a + t (b - a), t in [0, 1], inside the box
+// [lo, hi]; empty when t_in > t_out.
+std::pair<double, double> segmentInBox(const Eigen::Vector3d& a, const Eigen::Vector3d& b, const Eigen::Vector3d& lo,
+                                       const Eigen::Vector3d& hi) {
+  double t_in = 0, t_out = 1;
+  for (int k = 0; k < 3; ++k) {
+    const double d = b[k] - a[k];
+    if (std::abs(d) < 1e-15) {
+      if (a[k] < lo[k] || a[k] > hi[k]) return {1, 0};
+      continue;
+    }
+    double t0 = (lo[k] - a[k]) / d, t1 = (hi[k] - a[k]) / d;
+    if (t0 > t1) std::swap(t0, t1);
+    t_in = std::max(t_in, t0);
+    t_out = std::min(t_out, t1);
+  }
+  return {t_in, t_out};
+}
+
+TEST(ObservedSpace, ARayObservesExactlyTheCellsItsSegmentPassesThrough) {
+  using namespace observed;
+  const PerceptionConfig c = smallConfig();
+  const GridSpec g = smallGrid(c);
+  std::mt19937 rng(20261217);
+  std::uniform_real_distribution<double> ux(0.01, 3.99), uy(-1.99, 1.99), uz(0.01, 1.99);
+  int checked = 0, ambiguous = 0;
+  for (int ray = 0; ray < 60; ++ray) {
+    OccupancyMap map(c, g, ReachRegion{100.0, 100.0});
+    const Eigen::Vector3d origin(ux(rng), uy(rng), uz(rng)), end(ux(rng), uy(rng), uz(rng));
+    map.insert(cloudFrom(origin, {end}, 0.0));
+    for (std::int64_t i = 0; i < g.cellCount(); ++i) {
+      const Eigen::Vector3d centre = g.centerOf(g.cellAt(i));
+      const Eigen::Vector3d half = Eigen::Vector3d::Constant(0.5 * g.resolution);
+      // Cells the segment only grazes (within 1e-6 m of an edge or a face) may go either way.
+      const auto [in_shrunk, out_shrunk] = segmentInBox(origin, end, centre - half * (1 - 1e-5), centre + half * (1 - 1e-5));
+      const auto [in_grown, out_grown] = segmentInBox(origin, end, centre - half * (1 + 1e-5), centre + half * (1 + 1e-5));
+      const bool surely = in_shrunk < out_shrunk, maybe = in_grown <= out_grown;
+      if (surely != maybe) {
+        ++ambiguous;
+        continue;
+      }
+      ++checked;
+      ASSERT_EQ(map.isObserved(i), surely) << "ray " << ray << " from " << origin.transpose() << " to " << end.transpose()
+                                           << ", cell " << g.cellAt(i).transpose();
+    }
+  }
+  EXPECT_GT(checked, 60 * 30000);
+  EXPECT_LT(ambiguous, 60);
 }
 
 TEST(ObservedSpace, CellsOnlyCrossedHoldNoOctoMapNodeYetTheirMissesCountAsOctoMapWouldCountThem) {
@@ -323,6 +373,35 @@ TEST(ObservedSpace, SpaceTheCraneSweptIsKnownFreeForSweptFreeSecondsAndAnObstacl
   EXPECT_TRUE(map.isNotKnownFree(indexOf(g, other))) << "sweeping does not clear what is occupied";
 }
 
+TEST(ObservedSpace, ASurfaceFlickeringBetweenHitAndMissNeverTouchesTheUnobservedField) {
+  using namespace observed;
+  const PerceptionConfig c = smallConfig();
+  const GridSpec g = smallGrid(c);
+  OccupancyMap map(c, g, ReachRegion{100.0, 100.0});
+  const Eigen::Vector3d origin(0.05, 0.05, 1.05), surface(2.05, 0.05, 1.05), beyond(3.05, 0.05, 1.05);
+  map.insert(cloudFrom(origin, {surface}, 0.0));
+  ASSERT_TRUE(map.isObstacle(indexOf(g, surface)));
+  EXPECT_TRUE(map.isNotKnownFree(indexOf(g, surface)));
+  EXPECT_FALSE(map.isUnobserved(indexOf(g, surface))) << "hit: observed";
+  // Rays through the surface to a point beyond it clear it; hits bring it back. Each
+  // step changes the occupied state; only the first ray beyond observes new cells.
+  bool occupied = true;
+  int flips = 0;
+  for (int k = 1; k <= 12; ++k) {
+    const bool through = k % 4 < 2;
+    map.insert(cloudFrom(origin, {through ? beyond : surface}, 0.1 * k));
+    const bool now = map.isObstacle(indexOf(g, surface));
+    EXPECT_EQ(map.isNotKnownFree(indexOf(g, surface)), now) << k;
+    if (k > 1) {
+      EXPECT_TRUE(map.lastUnobservedChanges().empty()) << "step " << k;
+    }
+    flips += now != occupied ? 1 : 0;
+    occupied = now;
+  }
+  EXPECT_GE(flips, 4) << "the surface's occupancy did change";
+  EXPECT_FALSE(map.isUnobserved(indexOf(g, beyond)));
+}
+
 TEST(ObservedSpace, TheEffectiveDistanceIsTheSmallerOfOccupiedAndNotKnownFreePlusTheRelief) {
   using namespace observed;
   PerceptionConfig c = smallConfig();
@@ -331,11 +410,13 @@ TEST(ObservedSpace, TheEffectiveDistanceIsTheSmallerOfOccupiedAndNotKnownFreePlu
   DistanceField occupied(g, c.max_distance), unknown(g, c.max_distance);
   const Eigen::Vector3d obstacle(3.55, 0.05, 1.05), unobserved(0.55, 0.05, 1.05);
   occupied.setOccupiedIndex(indexOf(g, obstacle), true);
-  unknown.setOccupiedIndex(indexOf(g, obstacle), true);  // occupied is never known free
   unknown.setOccupiedIndex(indexOf(g, unobserved), true);
   occupied.update();
   unknown.update();
   const DistanceFieldSnapshot s(occupied, &unknown, c.margin_relief, 1, 0.0);
+  EXPECT_TRUE(s.cellNotKnownFree(indexOf(g, obstacle))) << "occupied is never known free";
+  EXPECT_FALSE(s.cellUnobserved(indexOf(g, obstacle)));
+  EXPECT_TRUE(s.cellUnobserved(indexOf(g, unobserved)));
   ASSERT_TRUE(s.tracksObservedSpace());
   // Next to the unobserved cell: 0.5 m from it, 2.5 m from the obstacle.
   const Eigen::Vector3d p(1.05, 0.05, 1.05);
@@ -349,6 +430,7 @@ TEST(ObservedSpace, TheEffectiveDistanceIsTheSmallerOfOccupiedAndNotKnownFreePlu
   // Next to the obstacle the occupied field binds.
   const Eigen::Vector3d q(3.05, 0.05, 1.05);
   EXPECT_NEAR(s.distance(q), 0.5, 1e-5);
+  EXPECT_NEAR(s.notKnownFreeDistance(q), 0.5, 1e-5) << "not known free includes what is occupied";
   EXPECT_FALSE(s.unobservedBinds(q));
   s.distance(q, grad);
   EXPECT_NEAR(grad.x(), -1.0, 1e-4);

@@ -97,7 +97,7 @@ Report benchEdf(const crane::CraneModel& model, const PerceptionConfig& shipped,
   reference.update(true);
 
   std::vector<double> lidar_ms, filter_ms, insert_ms, edf_ms, ref_ms, snapshot_ms, step_ms, changes;
-  std::vector<double> observed_step_ms, observed_known_free_ms, observed_changes, observed_filter_ms,
+  std::vector<double> observed_step_ms, observed_unobserved_ms, observed_changes, observed_filter_ms,
       observed_insert_ms, observed_snapshot_ms;
   long crane_points = 0, crane_survived = 0, obstacle_points_lost = 0;
   const int warmup = static_cast<int>(std::ceil(1.0 / config.lidar_frame_period));  // the first second maps
@@ -136,7 +136,7 @@ Report benchEdf(const crane::CraneModel& model, const PerceptionConfig& shipped,
     if ((k + 1) % 10 == 0 || k < 5) {
       std::fprintf(stderr,
                    "  scan %3d/%d: %5zu changes, field %6.2f ms, dynamicEDT3D %7.2f ms; observed: %6d changes, step %7.2f ms\n",
-                   k + 1, scans, changed.size(), s.edf_ms, reference_ms, so.nkf_changes, so.total_ms);
+                   k + 1, scans, changed.size(), s.edf_ms, reference_ms, so.unobserved_changes, so.total_ms);
     }
     if (k < warmup) continue;
     lidar_ms.push_back(scan_ms);
@@ -148,8 +148,8 @@ Report benchEdf(const crane::CraneModel& model, const PerceptionConfig& shipped,
     ref_ms.push_back(reference_ms);
     changes.push_back(s.changes);
     observed_step_ms.push_back(so.total_ms);
-    observed_known_free_ms.push_back(so.known_free_ms);
-    observed_changes.push_back(so.nkf_changes);
+    observed_unobserved_ms.push_back(so.unobserved_ms);
+    observed_changes.push_back(so.unobserved_changes);
     observed_filter_ms.push_back(so.filter.crane_ms + so.filter.voxel_ms);
     observed_insert_ms.push_back(so.insert_ms);
     observed_snapshot_ms.push_back(so.snapshot_ms);
@@ -167,13 +167,13 @@ Report benchEdf(const crane::CraneModel& model, const PerceptionConfig& shipped,
     return static_cast<double>(reference.getDistance(c.x(), c.y(), c.z()));
   });
 
-  // The not-known-free field against the exact transform of its own cell set.
-  std::vector<std::uint8_t> not_known_free(grid.cellCount());
-  for (std::int64_t i = 0; i < grid.cellCount(); ++i) not_known_free[i] = observed.occupancy().isNotKnownFree(i) ? 1 : 0;
-  const std::vector<float> exact_nkf = exactDistanceTransform(grid.size, not_known_free);
-  const double nkf_cap = observed.notKnownFreeField()->maxDistance() / config.resolution;  // its own cap, voxels
+  // The unobserved field against the exact transform of its own cell set.
+  std::vector<std::uint8_t> unobserved(grid.cellCount());
+  for (std::int64_t i = 0; i < grid.cellCount(); ++i) unobserved[i] = observed.occupancy().isUnobserved(i) ? 1 : 0;
+  const std::vector<float> exact_nkf = exactDistanceTransform(grid.size, unobserved);
+  const double nkf_cap = observed.unobservedField()->maxDistance() / config.resolution;  // its own cap, voxels
   const ErrorStats nkf_error = compare(exact_nkf, grid.cellCount(), nkf_cap, [&](std::int64_t i) {
-    return observed.notKnownFreeField()->distance(i) / config.resolution;
+    return observed.unobservedField()->distance(i) / config.resolution;
   });
 
   // Queries: distance and gradient at random points in the crane's working volume.
@@ -214,21 +214,21 @@ Report benchEdf(const crane::CraneModel& model, const PerceptionConfig& shipped,
   r.add("changes_per_scan_p50", percentile(changes, 0.5), "cells whose obstacle state changed, median");
   r.add("edf_query_ns", query_ns, "one distance + gradient query (trilinear), random points");
   r.add("edf_not_known_free_query_ns", observed_query_ns,
-        "effective distance + gradient with the not-known-free field (both fields interpolated), target <= 50 ns");
+        "effective distance + gradient under not_known_free (one per-cell minimum interpolated), target <= 50 ns");
   r.add("observed_perception_step_ms_p50", percentile(observed_step_ms, 0.5),
-        "the step with the not-known-free field and the crane's sweeps (every fitted sensor), median");
+        "the step with the unobserved field and the crane's sweeps (every fitted sensor), median");
   r.add("observed_perception_step_ms_p95", percentile(observed_step_ms, 0.95), "... 95th percentile");
   r.add("observed_step_vs_dynamicedt3d", percentile(observed_step_ms, 0.5) / std::max(percentile(ref_ms, 0.5), 1e-9),
         "that median over dynamicEDT3D's median update in this run (target <= 0.45 with the shipped sensor set)");
   r.add("observed_self_filter_ms_p50", percentile(observed_filter_ms, 0.5), "of it, the self-filter (no-returns kept)");
   r.add("observed_octomap_insert_ms_p50", percentile(observed_insert_ms, 0.5),
         "of it, OctoMap insert, sweeps and change extraction");
-  r.add("observed_known_free_ms_p50", percentile(observed_known_free_ms, 0.5), "of it, the not-known-free field's update");
-  r.add("observed_snapshot_ms_p50", percentile(observed_snapshot_ms, 0.5), "of it, publishing the snapshot (both fields)");
-  r.add("observed_changes_per_scan_p50", percentile(observed_changes, 0.5), "cells whose not-known-free state changed");
+  r.add("observed_unobserved_field_ms_p50", percentile(observed_unobserved_ms, 0.5), "of it, the unobserved field's update");
+  r.add("observed_snapshot_ms_p50", percentile(observed_snapshot_ms, 0.5), "of it, publishing the snapshot (both fields and their minimum)");
+  r.add("observed_changes_per_scan_p50", percentile(observed_changes, 0.5), "cells whose unobserved state changed");
   r.add("observed_field_build_ms", observed_build_ms, "building both fields at start (the reach region unknown)");
-  r.add("not_known_free_rmse_voxels", nkf_error.rmse, "the not-known-free field against the exact transform, RMS");
-  r.add("not_known_free_max_error_voxels", nkf_error.max, "... worst voxel");
+  r.add("unobserved_rmse_voxels", nkf_error.rmse, "the unobserved field against the exact transform, RMS");
+  r.add("unobserved_max_error_voxels", nkf_error.max, "... worst voxel");
   r.add("edf_bytes_per_voxel", pipeline.field().bytesPerVoxel(), "the incremental field's memory per voxel");
   r.add("edf_rmse_voxels", ours.rmse, "error against the exact transform, RMS over all voxels");
   r.add("edf_max_error_voxels", ours.max, "... worst voxel");
