@@ -1,5 +1,6 @@
 #include "perception/perception_config.hpp"
 
+#include <algorithm>
 #include <cmath>
 
 #include "control/crane/json_reader.hpp"
@@ -27,6 +28,11 @@ double probability(Reader& r, const std::string& key) {
 }
 
 }  // namespace
+
+double occupiedFieldCap(const PerceptionConfig& c) {
+  if (c.unknown_policy != UnknownPolicy::kNotKnownFree) return c.max_distance;
+  return std::min(c.max_distance, c.unknown_max_distance + c.margin_relief);
+}
 
 PerceptionConfig parsePerceptionConfig(const nlohmann::json& j) {
   Reader root(j, "perception");

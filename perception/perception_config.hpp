@@ -35,7 +35,7 @@ struct PerceptionConfig {
   // gate's slow-down band); a short cap keeps the field's update to the band where
   // newly observed space changes a distance anyone reads.
   double unknown_max_distance = 1.0;
-  double max_distance = 3.0;    // m, the distance field saturates here
+  double max_distance = 3.0;    // m, the distance field saturates here (see occupiedFieldCap)
   double self_filter_inflation = 0.1;  // m added to every collision sphere's radius
   // Simulated LiDARs (every mount in crane.json; each model's point rate is its own).
   double lidar_frame_period = 0.1, lidar_range_noise = 0.01, lidar_min_range = 0.1, lidar_max_range = 200.0;
@@ -45,6 +45,12 @@ struct PerceptionConfig {
   double lidar_no_return_free_m = 0;
   std::uint64_t lidar_seed = 1;
 };
+
+// m, where the occupied field saturates. Under kNotKnownFree the effective distance,
+// min(occupied, unobserved + relief), never exceeds unknown_max_distance + margin_relief,
+// so no consumer ever reads the occupied field beyond that: it is built only that far
+// (its update then costs what a field of that reach costs). Otherwise max_distance.
+double occupiedFieldCap(const PerceptionConfig& c);
 
 PerceptionConfig parsePerceptionConfig(const nlohmann::json& j);   // throws crane::ConfigError naming the field
 PerceptionConfig loadPerceptionConfig(const std::string& path);

@@ -75,7 +75,7 @@ PerceptionPipeline::PerceptionPipeline(const crane::CraneModel& model, const Per
       filter_(model, config.self_filter_inflation, config.resolution, config.max_range,
               config.unknown_policy == UnknownPolicy::kNotKnownFree),
       occupancy_(config, grid_, reachRegion(model, config.reach_margin)),
-      field_(grid_, config.max_distance),
+      field_(grid_, occupiedFieldCap(config)),
       buffers_(SnapshotBufferPool::make(static_cast<std::size_t>(grid_.cellCount()))) {
   for (std::int64_t index : occupancy_.initialObstacles()) field_.setOccupiedIndex(index, true);
   field_.update();

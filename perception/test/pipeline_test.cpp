@@ -461,7 +461,13 @@ TEST(ObservedSpace, ThePipelineKnowsWhatItsSensorSawAndWhatTheCraneSwept) {
   EXPECT_GT(s->distance(in_view), 0.5) << "seen free";
   EXPECT_NEAR(s->distance(behind), config.margin_relief, 1e-6) << "never seen, within reach";
   EXPECT_TRUE(s->unobservedBinds(behind));
-  EXPECT_GT(s->occupiedDistance(behind), 2.9) << "nothing occupied there";
+  EXPECT_NEAR(s->occupiedDistance(behind), occupiedFieldCap(config), 1e-6) << "nothing occupied there";
+  // The occupied field stops where the effective distance does: beyond it nobody reads it.
+  EXPECT_NEAR(occupiedFieldCap(config), config.unknown_max_distance + config.margin_relief, 1e-12);
+  EXPECT_NEAR(s->maxDistance(), occupiedFieldCap(config), 1e-6);
+  PerceptionConfig free_policy = config;
+  free_policy.unknown_policy = UnknownPolicy::kFree;
+  EXPECT_EQ(occupiedFieldCap(free_policy), config.max_distance);
   // The crane's own spheres at the measured joints are known free, above the sensor's view too.
   const crane::SphereSet<double> spheres = crane::collisionSpheres(m, startPose());
   for (int link = 0; link < crane::kLinks; ++link) {

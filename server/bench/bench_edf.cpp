@@ -95,10 +95,21 @@ Report benchEdf(const crane::CraneModel& model, const PerceptionConfig& shipped,
     reference.occupyCell(c.x(), c.y(), c.z());
   }
   reference.update(true);
+  // And at the observed pipeline's occupied cap (occupiedFieldCap: shorter under
+  // not_known_free), fed that pipeline's changes: the peer of the observed step.
+  const double observed_cap = occupiedFieldCap(observed_config);
+  const int observed_cells = static_cast<int>(std::ceil(observed_cap / config.resolution - 1e-9));
+  DynamicEDT3D observed_reference(observed_cells * observed_cells);
+  observed_reference.initializeEmpty(grid.size.x(), grid.size.y(), grid.size.z(), true);
+  for (std::int64_t index : observed.occupancy().initialObstacles()) {
+    const Eigen::Vector3i c = grid.cellAt(index);
+    observed_reference.occupyCell(c.x(), c.y(), c.z());
+  }
+  observed_reference.update(true);
 
-  std::vector<double> lidar_ms, filter_ms, insert_ms, edf_ms, ref_ms, snapshot_ms, step_ms, changes;
+  std::vector<double> lidar_ms, filter_ms, insert_ms, edf_ms, ref_ms, observed_ref_ms, snapshot_ms, step_ms, changes;
   std::vector<double> observed_step_ms, observed_unobserved_ms, observed_changes, observed_filter_ms,
-      observed_insert_ms, observed_snapshot_ms;
+      observed_insert_ms, observed_snapshot_ms, observed_occupied_ms;
   long crane_points = 0, crane_survived = 0, obstacle_points_lost = 0;
   const int warmup = static_cast<int>(std::ceil(1.0 / config.lidar_frame_period));  // the first second maps
   std::vector<std::uint8_t> kept;
@@ -133,6 +144,14 @@ Report benchEdf(const crane::CraneModel& model, const PerceptionConfig& shipped,
     }
     reference.update(true);
     const double reference_ms = msSince(start);
+    start = std::chrono::steady_clock::now();
+    for (const OccupancyChange& c : observed.lastChanges()) {
+      const Eigen::Vector3i cell = grid.cellAt(c.index);
+      if (c.obstacle) observed_reference.occupyCell(cell.x(), cell.y(), cell.z());
+      else observed_reference.clearCell(cell.x(), cell.y(), cell.z());
+    }
+    observed_reference.update(true);
+    const double observed_reference_ms = msSince(start);
     if ((k + 1) % 10 == 0 || k < 5) {
       std::fprintf(stderr,
                    "  scan %3d/%d: %5zu changes, field %6.2f ms, dynamicEDT3D %7.2f ms; observed: %6d changes, step %7.2f ms\n",
@@ -146,9 +165,11 @@ Report benchEdf(const crane::CraneModel& model, const PerceptionConfig& shipped,
     snapshot_ms.push_back(s.snapshot_ms);
     step_ms.push_back(s.total_ms);
     ref_ms.push_back(reference_ms);
+    observed_ref_ms.push_back(observed_reference_ms);
     changes.push_back(s.changes);
     observed_step_ms.push_back(so.total_ms);
     observed_unobserved_ms.push_back(so.unobserved_ms);
+    observed_occupied_ms.push_back(so.edf.update_ms);
     observed_changes.push_back(so.unobserved_changes);
     observed_filter_ms.push_back(so.filter.crane_ms + so.filter.voxel_ms);
     observed_insert_ms.push_back(so.insert_ms);
@@ -218,11 +239,18 @@ Report benchEdf(const crane::CraneModel& model, const PerceptionConfig& shipped,
   r.add("observed_perception_step_ms_p50", percentile(observed_step_ms, 0.5),
         "the step with the unobserved field and the crane's sweeps (every fitted sensor), median");
   r.add("observed_perception_step_ms_p95", percentile(observed_step_ms, 0.95), "... 95th percentile");
-  r.add("observed_step_vs_dynamicedt3d", percentile(observed_step_ms, 0.5) / std::max(percentile(ref_ms, 0.5), 1e-9),
-        "that median over dynamicEDT3D's median update in this run (target <= 0.45 with the shipped sensor set)");
+  r.add("observed_dynamicedt3d_update_ms_p50", percentile(observed_ref_ms, 0.5),
+        "dynamicEDT3D fed the observed pipeline's changes, saturated at its occupied cap (" +
+            std::to_string(observed_cap).substr(0, 4) + " m), median");
+  r.add("observed_step_vs_dynamicedt3d", percentile(observed_step_ms, 0.5) / std::max(percentile(observed_ref_ms, 0.5), 1e-9),
+        "the observed step's median over that dynamicEDT3D median, same run (target <= 0.45 with the shipped sensor set)");
+  r.add("observed_step_vs_dynamicedt3d_full_cap", percentile(observed_step_ms, 0.5) / std::max(percentile(ref_ms, 0.5), 1e-9),
+        "... over dynamicEDT3D at the full cap (edf.max_distance), for comparison");
   r.add("observed_self_filter_ms_p50", percentile(observed_filter_ms, 0.5), "of it, the self-filter (no-returns kept)");
   r.add("observed_octomap_insert_ms_p50", percentile(observed_insert_ms, 0.5),
         "of it, OctoMap insert, sweeps and change extraction");
+  r.add("observed_occupied_field_ms_p50", percentile(observed_occupied_ms, 0.5),
+        "of it, the occupied field's update (at the occupied cap)");
   r.add("observed_unobserved_field_ms_p50", percentile(observed_unobserved_ms, 0.5), "of it, the unobserved field's update");
   r.add("observed_snapshot_ms_p50", percentile(observed_snapshot_ms, 0.5), "of it, publishing the snapshot (both fields and their minimum)");
   r.add("observed_changes_per_scan_p50", percentile(observed_changes, 0.5), "cells whose unobserved state changed");
