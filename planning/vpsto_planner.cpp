@@ -154,6 +154,90 @@ double minRadius(const crane::CraneModel& m) {
   return r;
 }
 
+// The best via-points CMA-ES finds for `evaluator` within `budget` seconds from `t0`: first
+// the candidate `first` (the straight joint-space move, or the plan to repair), then CMA-ES
+// runs (see initialSample; a repair's first run starts at `first`); a run ends when it
+// converges or stalls and the next one starts elsewhere with another seed: restarts
+// against local minima such as the long way round an obstacle, while the budget lasts.
+struct Search {
+  std::vector<JointVector5> best_via;  // empty: nothing feasible
+  double best_duration = std::numeric_limits<double>::infinity();
+  Evaluator::Result best_infeasible;
+};
+
+Search search(const Evaluator& evaluator, const ViaPointBasis& basis, const std::vector<JointVector5>& mean,
+              const Eigen::MatrixXd& L, const crane::CraneModel& m, const PlannerOptions& o,
+              const std::vector<JointVector5>& first, Clock::time_point t0, double budget, PlanResult& counts) {
+  Search out;
+  double best_cost = std::numeric_limits<double>::infinity();
+  {
+    const Evaluator::Result e = evaluator.evaluate(first);
+    ++counts.evaluations;
+    best_cost = e.cost;
+    out.best_infeasible = e;
+    if (e.feasible()) {
+      out.best_duration = e.duration;
+      out.best_via = first;
+    }
+  }
+  // `first` in whitened coordinates: via = mean + L x per joint.
+  const bool repair = &first != &mean;
+  Eigen::VectorXd x_first;
+  if (repair) {
+    const int n = basis.viaCount();
+    x_first.resize(n * kActuated);
+    for (int j = 0; j < kActuated; ++j) {
+      Eigen::VectorXd offset(n);
+      for (int i = 0; i < n; ++i) offset[i] = first[i][j] - mean[i][j];
+      x_first.segment(j * n, n) = L.triangularView<Eigen::Lower>().solve(offset);
+    }
+  }
+  std::vector<double> costs(o.population);
+  for (int run = 0; run <= o.restarts && secondsSince(t0) < budget; ++run) {
+    CmaesOptions cma;
+    cma.population = o.population;
+    cma.sigma = o.sigma * (run < 2 ? 1.0 : 1.5) * (repair && run == 0 ? 0.5 : 1.0);
+    cma.seed = o.seed + 7919 * run;
+    cma.max_iterations = o.max_iterations;
+    Cmaes cmaes(repair && run == 0 ? x_first : initialSample(run, basis, L, m), cma);
+    double run_best_duration = std::numeric_limits<double>::infinity();
+    double run_best_cost = run_best_duration;
+    int stalled = 0;
+    while (secondsSince(t0) < budget && !cmaes.converged()) {
+      const std::vector<Eigen::VectorXd>& samples = cmaes.ask();
+      const double before = run_best_duration, cost_before = run_best_cost;
+      for (std::size_t i = 0; i < samples.size(); ++i) {
+        const std::vector<JointVector5> via = viaOf(samples[i], mean, L);
+        const Evaluator::Result e = evaluator.evaluate(via);
+        ++counts.evaluations;
+        costs[i] = e.cost;
+        if (e.feasible()) {
+          run_best_duration = std::min(run_best_duration, e.duration);
+          if (e.duration < out.best_duration) {
+            out.best_duration = e.duration;
+            out.best_via = via;
+          }
+        }
+        run_best_cost = std::min(run_best_cost, e.cost);
+        if (e.cost < best_cost) {
+          best_cost = e.cost;
+          out.best_infeasible = e;
+        }
+      }
+      cmaes.tell(costs);
+      ++counts.iterations;
+      // Once this run has a collision-free plan, it ends when neither that nor its best
+      // cost (penalties included: it may still be crossing an obstacle towards a faster
+      // corridor) improves by `stall_gain` for `stall_iterations` iterations.
+      const bool improved =
+          run_best_duration < before * (1 - o.stall_gain) || run_best_cost < cost_before * (1 - o.stall_gain);
+      stalled = improved ? 0 : stalled + 1;
+      if (std::isfinite(run_best_duration) && stalled >= o.stall_iterations) break;
+    }
+  }
+  return out;
+}
+
 }  // namespace
 
 TrajectoryCheck checkTrajectory(const crane::CraneModel& m, const DistanceSource& d, const CubicSpline& reference,
@@ -241,10 +325,12 @@ PlanResult planToConfiguration(const crane::CraneModel& m, const DistanceSource&
   const LinkClearance at_goal = linkClearance(m, d, hanging(qg));
   for (int link = 0; link < kLinks; ++link) {
     if (at_goal[link] < 0) {
-      return failure(PlanError::kNoCollisionFreePath,
-                     std::string("the goal configuration is in collision: the ") + crane::kLinkNames[link] +
-                         " would be " + std::to_string(-at_goal[link]) + " m inside an obstacle",
-                     t0);
+      PlanResult r = failure(PlanError::kNoCollisionFreePath,
+                             std::string("the goal configuration is in collision: the ") + crane::kLinkNames[link] +
+                                 " would be " + std::to_string(-at_goal[link]) + " m inside an obstacle",
+                             t0);
+      r.goal = goal;  // the caller may say what holds it (the navigator: unobserved space there)
+      return r;
     }
   }
   const LinkClearance threshold = relaxedThresholds(o.clearance, at_start, at_goal);
@@ -265,94 +351,65 @@ PlanResult planToConfiguration(const crane::CraneModel& m, const DistanceSource&
   const Evaluator evaluator(m, d, basis, qs, qg, o, threshold);
 
   PlanResult r;
-  std::vector<JointVector5> best_via;
-  double best_duration = std::numeric_limits<double>::infinity();
-  double best_cost = best_duration;
-  Evaluator::Result best_infeasible;
-  // The straight joint-space move first: often already the answer in open space.
-  {
-    const Evaluator::Result e = evaluator.evaluate(mean);
-    ++r.evaluations;
-    best_cost = e.cost;
-    best_infeasible = e;
-    if (e.feasible()) {
-      best_duration = e.duration;
-      best_via = mean;
-    }
-  }
-  // CMA-ES runs (see initialSample); a run ends when it converges or stalls and the next
-  // one starts elsewhere with another seed: restarts against local minima such as the long
-  // way round an obstacle, while the budget lasts.
-  std::vector<double> costs(o.population);
-  for (int run = 0; run <= o.restarts && secondsSince(t0) < o.time_budget; ++run) {
-    CmaesOptions cma;
-    cma.population = o.population;
-    cma.sigma = o.sigma * (run < 2 ? 1.0 : 1.5);
-    cma.seed = o.seed + 7919 * run;
-    cma.max_iterations = o.max_iterations;
-    Cmaes search(initialSample(run, basis, L, m), cma);
-    double run_best_duration = std::numeric_limits<double>::infinity();
-    double run_best_cost = run_best_duration;
-    int stalled = 0;
-    while (secondsSince(t0) < o.time_budget && !search.converged()) {
-      const std::vector<Eigen::VectorXd>& samples = search.ask();
-      const double before = run_best_duration, cost_before = run_best_cost;
-      for (std::size_t i = 0; i < samples.size(); ++i) {
-        const std::vector<JointVector5> via = viaOf(samples[i], mean, L);
-        const Evaluator::Result e = evaluator.evaluate(via);
-        ++r.evaluations;
-        costs[i] = e.cost;
-        if (e.feasible()) {
-          run_best_duration = std::min(run_best_duration, e.duration);
-          if (e.duration < best_duration) {
-            best_duration = e.duration;
-            best_via = via;
-          }
-        }
-        run_best_cost = std::min(run_best_cost, e.cost);
-        if (e.cost < best_cost) {
-          best_cost = e.cost;
-          best_infeasible = e;
-        }
-      }
-      search.tell(costs);
-      ++r.iterations;
-      // Once this run has a collision-free plan, it ends when neither that nor its best
-      // cost (penalties included: it may still be crossing an obstacle towards a faster
-      // corridor) improves by `stall_gain` for `stall_iterations` iterations.
-      const bool improved =
-          run_best_duration < before * (1 - o.stall_gain) || run_best_cost < cost_before * (1 - o.stall_gain);
-      stalled = improved ? 0 : stalled + 1;
-      if (std::isfinite(run_best_duration) && stalled >= o.stall_iterations) break;
-    }
-  }
+  Search found = search(evaluator, basis, mean, L, m, o, mean, t0, o.time_budget, r);
   r.goal = goal;
-  if (best_via.empty()) {
+  if (found.best_via.empty()) {
     r.error = PlanError::kNoCollisionFreePath;
     r.message = "no collision-free path found within " + std::to_string(o.time_budget) +
-                " s (best candidate: collision penalty " + std::to_string(best_infeasible.collision) +
-                ", joint-limit penalty " + std::to_string(best_infeasible.joint_limits) + ", " +
+                " s (best candidate: collision penalty " + std::to_string(found.best_infeasible.collision) +
+                ", joint-limit penalty " + std::to_string(found.best_infeasible.joint_limits) + ", " +
                 std::to_string(r.evaluations) + " candidates evaluated)";
     r.planning_time = secondsSince(t0);
     return r;
   }
   // The spline between evaluation points may exceed a limit slightly: check densely and
   // stretch the duration (velocity scales with 1/T, acceleration with 1/T^2).
-  double duration = best_duration;
-  CubicSpline reference = basis.toSpline(qs, best_via, qg, duration);
-  TrajectoryCheck check = checkTrajectory(m, d, reference, o.sample_fraction);
-  const double stretch =
-      std::max({1.0, check.velocity_ratio, std::sqrt(check.acceleration_ratio), check.flow_ratio});
-  if (stretch > 1.0) {
-    duration *= stretch * (1 + 1e-9);
-    reference = basis.toSpline(qs, best_via, qg, duration);
-    check = checkTrajectory(m, d, reference, o.sample_fraction);
+  const auto finish = [&](const ViaPointBasis& b, const std::vector<JointVector5>& via, double duration,
+                          CubicSpline& reference) {
+    reference = b.toSpline(qs, via, qg, duration);
+    TrajectoryCheck check = checkTrajectory(m, d, reference, o.sample_fraction);
+    const double stretch =
+        std::max({1.0, check.velocity_ratio, std::sqrt(check.acceleration_ratio), check.flow_ratio});
+    if (stretch > 1.0) {
+      duration *= stretch * (1 + 1e-9);
+      reference = b.toSpline(qs, via, qg, duration);
+      check = checkTrajectory(m, d, reference, o.sample_fraction);
+    }
+    return std::make_pair(duration, check);
+  };
+  CubicSpline reference;
+  auto [duration, check] = finish(basis, found.best_via, found.best_duration, reference);
+  if (touchesObstacle(check.link_clearance, threshold)) {
+    // The search saw the clearance at its collision samples only, and the best plan dips
+    // into an obstacle between two of them (a long slew moves the gripper 0.5-0.8 m from
+    // one to the next, enough to cut the corner of a trunk). Search once more from that
+    // plan with the clearance at every one of three times as many points, in what is left
+    // of the budget (at least a quarter of it). Plans that pass the dense check at once,
+    // nearly all of them, never come here.
+    PlannerOptions dense_options = o;
+    dense_options.evaluation_points = 3 * o.evaluation_points;
+    dense_options.collision_stride = 1;
+    const ViaPointBasis dense_basis(o.via_points, dense_options.evaluation_points);
+    const Evaluator dense(m, d, dense_basis, qs, qg, dense_options, threshold);
+    const double budget = std::max(o.time_budget - secondsSince(t0), 0.25 * o.time_budget);
+    const Clock::time_point t1 = Clock::now();
+    r.dense_search = true;
+    Search repaired = search(dense, dense_basis, mean, L, m, dense_options, found.best_via, t1, budget, r);
+    if (!repaired.best_via.empty()) {
+      CubicSpline again;
+      auto [d2, c2] = finish(dense_basis, repaired.best_via, repaired.best_duration, again);
+      if (!touchesObstacle(c2.link_clearance, threshold)) {
+        duration = d2;
+        check = c2;
+        reference = std::move(again);
+      }
+    }
   }
   r.min_clearance = check.min_clearance;
   if (touchesObstacle(check.link_clearance, threshold)) {
     r.error = PlanError::kNoCollisionFreePath;
     r.message = "the best plan touches an obstacle between its samples (clearance " +
-                std::to_string(check.min_clearance) + " m)";
+                std::to_string(check.min_clearance) + " m), also after a search with dense samples";
     r.planning_time = secondsSince(t0);
     return r;
   }

@@ -60,6 +60,9 @@ struct PlanResult {
   // The path is clear of occupied space but passes through space no sensor has seen yet
   // (planObserved): a way to follow only as far as known-free space reaches, looking.
   bool provisional = false;
+  // The search's best plan dipped into an obstacle between its collision samples, and a
+  // second search with dense samples was run from it (ok says whether that one passed).
+  bool dense_search = false;
 };
 
 // Plans from `start` (the gripper's sway is ignored) to the gripper pose. The target is the

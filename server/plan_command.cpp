@@ -48,11 +48,13 @@ int runPlanCommand(const PlanCommand& c) {
     out["min_clearance"] = r.min_clearance;
     out["iterations"] = r.iterations;
     out["evaluations"] = r.evaluations;
+    out["dense_search"] = r.dense_search;
     out["goal_q"] = std::vector<double>(r.goal.data(), r.goal.data() + crane::kJoints);
     out["reference"] = r.reference.toJson();
   } else {
     out["error"] = {{"code", planning::toString(r.error)}, {"message", r.message}};
     out["planning_time"] = r.planning_time;
+    out["dense_search"] = r.dense_search;
   }
   std::printf("%s\n", out.dump().c_str());
   return 0;

@@ -134,6 +134,40 @@ TEST(Planner, GoalInsideAnObstacleFailsFastWithNoCollisionFreePath) {
   EXPECT_FALSE(r.ok);
   EXPECT_EQ(r.error, PlanError::kNoCollisionFreePath) << r.message;
   EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(), 0.1);
+  // The answer names the goal configuration, so that the caller can say what holds it.
+  const crane::GripperPose g = crane::gripperPose(m, r.goal);
+  EXPECT_NEAR(g.x, 6.0, 1e-3);
+  EXPECT_NEAR(g.z, 1.5, 1e-3);
+}
+
+TEST(Planner, APlanThatCutsATrunkBetweenItsCollisionSamplesIsSearchedAgainDenselyNotReturned) {
+  // Thin trunks along a long slew at reach, and a search that looks at the clearance at
+  // only 6 instants: its best plans pass between them through a trunk's corner, which the
+  // dense check finds; the second, dense search must come back clear of them.
+  const crane::CraneModel& m = defaultCrane();
+  perception::Scene scene;
+  for (double a = 0.35; a < 1.3; a += 0.3)
+    scene.cylinders.push_back({{5.2 * std::cos(a), 5.2 * std::sin(a), 0.0}, 0.12, 6.0, 0.0});
+  const SnapshotDistance field(perception::sceneSnapshot(scene, defaultGrid(), 3.0, 0));
+  PlannerOptions options;
+  options.evaluation_points = 12;
+  options.collision_stride = 2;
+  options.time_budget = 20.0;  // the outcome, not the wall clock, is under test
+  int dense = 0, repaired = 0;
+  for (std::uint64_t seed = 1; seed <= 4; ++seed) {
+    options.seed = seed;
+    const PlanResult r = planToPose(m, field, startPose(), {0.9, 5.6, 1.6, 0.0}, options);
+    dense += r.dense_search ? 1 : 0;
+    repaired += r.dense_search && r.ok ? 1 : 0;
+    if (!r.ok) {
+      EXPECT_EQ(r.error, PlanError::kNoCollisionFreePath) << r.message;
+      continue;
+    }
+    EXPECT_GE(exactClearance(m, scene, r.reference), 0.0) << "seed " << seed;
+    EXPECT_GE(checkTrajectory(m, field, r.reference, options.sample_fraction).min_clearance, 0.0) << "seed " << seed;
+  }
+  EXPECT_GE(dense, 1) << "no coarse plan cut a trunk: the case does not test the dense search";
+  EXPECT_GE(repaired, 1) << "the dense search found no clear plan where the coarse one cut a trunk";
 }
 
 TEST(Planner, SameSeedGivesTheSameTrajectory) {
