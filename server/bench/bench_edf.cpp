@@ -6,6 +6,7 @@
 #include "perception/stopwatch.hpp"
 #include <cmath>
 #include <cstdio>
+#include <memory>
 #include <random>
 #include <vector>
 
@@ -67,6 +68,31 @@ ErrorStats compare(const std::vector<float>& exact, std::int64_t count, double c
   return {std::sqrt(sum2 / count), worst, near ? std::sqrt(sum2_near / near) : 0.0};
 }
 
+// dynamicEDT3D over the grid, saturated at `cap` (m), holding `obstacles`.
+std::unique_ptr<DynamicEDT3D> dynamicEdt(const GridSpec& grid, double cap, const std::vector<std::int64_t>& obstacles) {
+  const int cells = static_cast<int>(std::ceil(cap / grid.resolution - 1e-9));
+  auto edt = std::make_unique<DynamicEDT3D>(cells * cells);
+  edt->initializeEmpty(grid.size.x(), grid.size.y(), grid.size.z(), true);
+  for (std::int64_t index : obstacles) {
+    const Eigen::Vector3i c = grid.cellAt(index);
+    edt->occupyCell(c.x(), c.y(), c.z());
+  }
+  edt->update(true);
+  return edt;
+}
+
+// Feeds the changes to it and updates: wall time, ms.
+double feed(DynamicEDT3D& edt, const GridSpec& grid, const std::vector<OccupancyChange>& changes) {
+  const auto start = std::chrono::steady_clock::now();
+  for (const OccupancyChange& c : changes) {
+    const Eigen::Vector3i cell = grid.cellAt(c.index);
+    if (c.obstacle) edt.occupyCell(cell.x(), cell.y(), cell.z());
+    else edt.clearCell(cell.x(), cell.y(), cell.z());
+  }
+  edt.update(true);
+  return msSince(start);
+}
+
 }  // namespace
 
 Report benchEdf(const crane::CraneModel& model, const PerceptionConfig& shipped, int scans) {
@@ -86,26 +112,12 @@ Report benchEdf(const crane::CraneModel& model, const PerceptionConfig& shipped,
   std::vector<SimulatedLidar> lidars = simulatedLidars(model, config);
   const Scene scene = benchScene();
 
-  // dynamicEDT3D over the same grid, saturated at the same distance (in cells).
-  const int max_cells = static_cast<int>(std::ceil(config.max_distance / config.resolution));
-  DynamicEDT3D reference(max_cells * max_cells);
-  reference.initializeEmpty(grid.size.x(), grid.size.y(), grid.size.z(), true);
-  for (std::int64_t index : pipeline.occupancy().initialObstacles()) {
-    const Eigen::Vector3i c = grid.cellAt(index);
-    reference.occupyCell(c.x(), c.y(), c.z());
-  }
-  reference.update(true);
-  // And at the observed pipeline's occupied cap (occupiedFieldCap: shorter under
-  // not_known_free), fed that pipeline's changes: the peer of the observed step.
+  // dynamicEDT3D over the same grid, saturated at the same distance (in cells), and at the
+  // observed pipeline's occupied cap (occupiedFieldCap: shorter under not_known_free), fed
+  // that pipeline's changes: the peer of the observed step.
+  const auto reference = dynamicEdt(grid, config.max_distance, pipeline.occupancy().initialObstacles());
   const double observed_cap = occupiedFieldCap(observed_config);
-  const int observed_cells = static_cast<int>(std::ceil(observed_cap / config.resolution - 1e-9));
-  DynamicEDT3D observed_reference(observed_cells * observed_cells);
-  observed_reference.initializeEmpty(grid.size.x(), grid.size.y(), grid.size.z(), true);
-  for (std::int64_t index : observed.occupancy().initialObstacles()) {
-    const Eigen::Vector3i c = grid.cellAt(index);
-    observed_reference.occupyCell(c.x(), c.y(), c.z());
-  }
-  observed_reference.update(true);
+  const auto observed_reference = dynamicEdt(grid, observed_cap, observed.occupancy().initialObstacles());
 
   std::vector<double> lidar_ms, filter_ms, insert_ms, edf_ms, ref_ms, observed_ref_ms, snapshot_ms, step_ms, changes;
   std::vector<double> observed_step_ms, observed_unobserved_ms, observed_changes, observed_filter_ms,
@@ -135,23 +147,9 @@ Report benchEdf(const crane::CraneModel& model, const PerceptionConfig& shipped,
     const PerceptionStepStats s = pipeline.process(clouds, q);
     const PerceptionStepStats so = observed.process(clouds, q);
     // The same changes into dynamicEDT3D.
-    start = std::chrono::steady_clock::now();
     const auto& changed = pipeline.lastChanges();
-    for (const OccupancyChange& c : changed) {
-      const Eigen::Vector3i cell = grid.cellAt(c.index);
-      if (c.obstacle) reference.occupyCell(cell.x(), cell.y(), cell.z());
-      else reference.clearCell(cell.x(), cell.y(), cell.z());
-    }
-    reference.update(true);
-    const double reference_ms = msSince(start);
-    start = std::chrono::steady_clock::now();
-    for (const OccupancyChange& c : observed.lastChanges()) {
-      const Eigen::Vector3i cell = grid.cellAt(c.index);
-      if (c.obstacle) observed_reference.occupyCell(cell.x(), cell.y(), cell.z());
-      else observed_reference.clearCell(cell.x(), cell.y(), cell.z());
-    }
-    observed_reference.update(true);
-    const double observed_reference_ms = msSince(start);
+    const double reference_ms = feed(*reference, grid, changed);
+    const double observed_reference_ms = feed(*observed_reference, grid, observed.lastChanges());
     if ((k + 1) % 10 == 0 || k < 5) {
       std::fprintf(stderr,
                    "  scan %3d/%d: %5zu changes, field %6.2f ms, dynamicEDT3D %7.2f ms; observed: %6d changes, step %7.2f ms\n",
@@ -185,7 +183,7 @@ Report benchEdf(const crane::CraneModel& model, const PerceptionConfig& shipped,
                                   [&](std::int64_t i) { return pipeline.field().distance(i) / config.resolution; });
   const ErrorStats theirs = compare(exact, grid.cellCount(), cap, [&](std::int64_t i) {
     const Eigen::Vector3i c = grid.cellAt(i);
-    return static_cast<double>(reference.getDistance(c.x(), c.y(), c.z()));
+    return static_cast<double>(reference->getDistance(c.x(), c.y(), c.z()));
   });
 
   // The unobserved field against the exact transform of its own cell set.
