@@ -152,8 +152,7 @@ void OccupancyMap::traceFree(const Eigen::Vector3d& from, const Eigen::Vector3d&
   const double eps = 1e-9;
   const Eigen::Vector3d start = from + d * (t0 + eps);
   const Eigen::Vector3d end = from + d * (t1 - eps);
-  const double length = d.norm() * (t1 - t0);
-  if (!(length > 0)) return;
+  if (!(d.norm() > 0)) return;
   // Amanatides-Woo walk over the grid cells from `start` to `end`. Each axis takes exactly
   // as many steps as the two end cells lie apart on it (an axis whose steps are used up
   // drops out), so the walk never leaves the grid whatever the rounding, and the loop runs

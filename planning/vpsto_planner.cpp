@@ -155,8 +155,8 @@ double minRadius(const crane::CraneModel& m) {
 }
 
 // The best via-points CMA-ES finds for `evaluator` within `budget` seconds from `t0`: first
-// the candidate `first` (the straight joint-space move, or the plan to repair), then CMA-ES
-// runs (see initialSample; a repair's first run starts at `first`); a run ends when it
+// the straight joint-space move (`mean`), or the plan to repair (`repair`, non-null), then
+// CMA-ES runs (see initialSample; a repair's first run starts at it); a run ends when it
 // converges or stalls and the next one starts elsewhere with another seed: restarts
 // against local minima such as the long way round an obstacle, while the budget lasts.
 struct Search {
@@ -167,7 +167,8 @@ struct Search {
 
 Search search(const Evaluator& evaluator, const ViaPointBasis& basis, const std::vector<JointVector5>& mean,
               const Eigen::MatrixXd& L, const crane::CraneModel& m, const PlannerOptions& o,
-              const std::vector<JointVector5>& first, Clock::time_point t0, double budget, PlanResult& counts) {
+              const std::vector<JointVector5>* repair, Clock::time_point t0, double budget, PlanResult& counts) {
+  const std::vector<JointVector5>& first = repair ? *repair : mean;
   Search out;
   double best_cost = std::numeric_limits<double>::infinity();
   {
@@ -181,7 +182,6 @@ Search search(const Evaluator& evaluator, const ViaPointBasis& basis, const std:
     }
   }
   // `first` in whitened coordinates: via = mean + L x per joint.
-  const bool repair = &first != &mean;
   Eigen::VectorXd x_first;
   if (repair) {
     const int n = basis.viaCount();
@@ -351,7 +351,7 @@ PlanResult planToConfiguration(const crane::CraneModel& m, const DistanceSource&
   const Evaluator evaluator(m, d, basis, qs, qg, o, threshold);
 
   PlanResult r;
-  Search found = search(evaluator, basis, mean, L, m, o, mean, t0, o.time_budget, r);
+  Search found = search(evaluator, basis, mean, L, m, o, nullptr, t0, o.time_budget, r);
   r.goal = goal;
   if (found.best_via.empty()) {
     r.error = PlanError::kNoCollisionFreePath;
@@ -394,7 +394,7 @@ PlanResult planToConfiguration(const crane::CraneModel& m, const DistanceSource&
     const double budget = std::max(o.time_budget - secondsSince(t0), 0.25 * o.time_budget);
     const Clock::time_point t1 = Clock::now();
     r.dense_search = true;
-    Search repaired = search(dense, dense_basis, mean, L, m, dense_options, found.best_via, t1, budget, r);
+    Search repaired = search(dense, dense_basis, mean, L, m, dense_options, &found.best_via, t1, budget, r);
     if (!repaired.best_via.empty()) {
       CubicSpline again;
       auto [d2, c2] = finish(dense_basis, repaired.best_via, repaired.best_duration, again);
