@@ -129,7 +129,8 @@ NavigatorConfig loadNavigatorConfig(const std::string& path) {
 }
 
 Navigator::Navigator(const CraneModel& model, const mpc::MpcConfig& mpc_config, const NavigatorConfig& config)
-    : model_(model), config_(config), mpc_(model, mpc_config), ts_(mpc_config.step) {}
+    : model_(model), config_(config), mpc_(model, mpc_config), ts_(mpc_config.step),
+      progress_window_(config.blocked_time_s, mpc_config.step, config.blocked_progress_rate) {}
 
 bool Navigator::setGoal(const GripperPose& goal) {
   if (mode_ != Mode::kAuto) return false;
@@ -318,6 +319,7 @@ CycleOutput Navigator::autoCycle(const CycleInput& in, const StateVectorD& x) {
       provisional_ = a.provisional;
       tau_ = 0;
       blocked_for_ = 0;
+      progress_window_.reset();
       state_ = NavigatorState::kMoving;
       reason_.reset();
     } else if (replan_) {
@@ -416,34 +418,38 @@ CycleOutput Navigator::autoCycle(const CycleInput& in, const StateVectorD& x) {
     } else {
       approach_window_ = false;
     }
-    const bool no_way = at_end ? (!at_goal && !approaching)
-                               : (sol.usable && sol.progress_rate < config_.blocked_progress_rate);
-    if (at_end && at_goal && standing && settled) {
-      state_ = NavigatorState::kReached;
-      blocked_for_ = 0;
-    } else if (at_end && at_goal) {
-      blocked_for_ = 0;  // there, still settling
-    } else if (no_way) {
-      blocked_for_ += ts_;
-      if (blocked_for_ >= config_.blocked_time_s - 1e-9) {
-        blocked_for_ = 0;
-        approach_window_ = false;
-        if (provisional_ && looks_ < config_.look_tries) {
-          // Held at the border of space not seen when the plan was made: the sensors have
-          // looked meanwhile, so plan again from here on what they saw.
-          ++looks_;
-          planAgainFromHere(x);
-        } else if (provisional_) {
-          blockedStop("Looked again " + std::to_string(looks_) + " times.", x, in);
-        } else if (replans_ < config_.replan_tries) {
-          ++replans_;
-          planAgainFromHere(x);
-        } else {
-          blockedStop(replans_ > 0 ? "Re-planned " + std::to_string(replans_) + " times." : std::string(), x, in);
-        }
+    bool blocked = false;
+    if (at_end) {
+      progress_window_.reset();
+      if (!at_goal && !approaching) {
+        blocked_for_ += ts_;
+        blocked = blocked_for_ >= config_.blocked_time_s - 1e-9;
+      } else {
+        blocked_for_ = 0;  // there, or came closer by blocked_approach
       }
     } else {
-      blocked_for_ = 0;  // progressing, or (at the plan's end) came closer by blocked_approach
+      blocked_for_ = 0;
+      blocked = progress_window_.blocked(tau_);  // see ProgressWindow
+    }
+    if (at_end && at_goal && standing && settled) {
+      state_ = NavigatorState::kReached;
+    } else if (blocked) {
+      blocked_for_ = 0;
+      progress_window_.reset();
+      approach_window_ = false;
+      if (provisional_ && looks_ < config_.look_tries) {
+        // Held at the border of space not seen when the plan was made: the sensors have
+        // looked meanwhile, so plan again from here on what they saw.
+        ++looks_;
+        planAgainFromHere(x);
+      } else if (provisional_) {
+        blockedStop("Looked again " + std::to_string(looks_) + " times.", x, in);
+      } else if (replans_ < config_.replan_tries) {
+        ++replans_;
+        planAgainFromHere(x);
+      } else {
+        blockedStop(replans_ > 0 ? "Re-planned " + std::to_string(replans_) + " times." : std::string(), x, in);
+      }
     }
   } else if (state_ == NavigatorState::kStopping) {
     // At rest means the joints still and the load settled: the MPC keeps moving the crane

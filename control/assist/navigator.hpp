@@ -16,7 +16,9 @@
 // a braking profile; never a jump in the command), operator_stop.
 #pragma once
 
+#include <cmath>
 #include <cstdint>
+#include <deque>
 #include <memory>
 #include <optional>
 #include <string>
@@ -58,10 +60,32 @@ std::optional<UnobservedBlocker> unobservedBlocker(const crane::CraneModel& mode
                                                    const perception::DistanceFieldSnapshot& field,
                                                    const crane::JointVectorD& q);
 
+// Short of the plan's end, "no progress" is judged on the plan's progress tau over a
+// window: blocked when tau advanced less than rate * window. Held at a border the MPC's
+// taudot_0 spikes above the threshold now and then (measured: 0 to 0.7 within a second
+// while the crane stood), so a test per cycle kept being reset and never judged.
+class ProgressWindow {
+ public:
+  ProgressWindow(double window_s, double step_s, double rate)
+      : samples_(static_cast<std::size_t>(std::lround(window_s / step_s))), span_s_(samples_ * step_s), rate_(rate) {}
+  // Adds this cycle's tau; true when the window is full and tau advanced too little over it.
+  bool blocked(double tau) {
+    taus_.push_back(tau);
+    if (taus_.size() > samples_ + 1) taus_.pop_front();
+    return taus_.size() == samples_ + 1 && taus_.back() - taus_.front() < rate_ * span_s_;
+  }
+  void reset() { taus_.clear(); }
+
+ private:
+  std::size_t samples_;
+  double span_s_, rate_;
+  std::deque<double> taus_;
+};
+
 struct NavigatorConfig {
   double map_stale_s = 1.0;            // field older than this: map_stale
-  double blocked_progress_rate = 0.2;  // taudot_0 below this counts as no progress
-  double blocked_time_s = 1.5;         // ... for this long: blocked
+  double blocked_progress_rate = 0.2;  // taudot_0 averaged below this over blocked_time_s: blocked
+  double blocked_time_s = 1.5;         // s, that window
   // m: at the plan's end short of the goal, the grapple centre must come this much closer
   // to the goal within blocked_time_s, else the way counts as blocked.
   double blocked_approach = 0.03;
@@ -211,6 +235,7 @@ class Navigator {
   std::shared_ptr<const planning::CubicSpline> plan_;
   double tau_ = 0;
   double blocked_for_ = 0;
+  ProgressWindow progress_window_;  // short of the plan's end
   bool approach_window_ = false;  // at the plan's end short of the goal: measuring the approach
   double approach_from_ = 0;      // the goal distance the current window started from
   int replans_ = 0;

@@ -430,5 +430,29 @@ TEST(Navigator, ConfigErrorsNameTheField) {
   }
 }
 
+TEST(ProgressWindow, SpikesAboveTheThresholdDoNotHideAStandstillButSteadyProgressIsNotBlocked) {
+  // 1.5 s at 0.1 s, threshold 0.2: held, with taudot 0.7 one cycle in five and 0.05 else
+  // (mean 0.18), the window judges blocked once full, which a per-cycle test never would.
+  ProgressWindow held(1.5, 0.1, 0.2);
+  double tau = 0;
+  int first_blocked = -1;
+  for (int i = 0; i < 40 && first_blocked < 0; ++i) {
+    tau += 0.1 * (i % 5 == 0 ? 0.7 : 0.05);
+    if (held.blocked(tau)) first_blocked = i;
+  }
+  EXPECT_EQ(first_blocked, 15) << "blocked as soon as the window spans 1.5 s, not before";
+  // Progress at 0.25 (above the threshold) with the same spikes' pattern is never blocked.
+  ProgressWindow moving(1.5, 0.1, 0.2);
+  tau = 0;
+  for (int i = 0; i < 100; ++i) {
+    tau += 0.1 * (i % 5 == 0 ? 0.45 : 0.1875);
+    EXPECT_FALSE(moving.blocked(tau)) << "cycle " << i;
+  }
+  // After a reset the window fills again before it judges.
+  held.reset();
+  for (int i = 0; i < 15; ++i) EXPECT_FALSE(held.blocked(tau));
+  EXPECT_TRUE(held.blocked(tau));
+}
+
 }  // namespace
 }  // namespace craneassist::assist
