@@ -174,8 +174,17 @@ void ControlLoop::cycle(double scheduled) {
   }
   for (const ControlCommand& c : work_) {
     if (const auto* g = std::get_if<GoalCommand>(&c)) {
-      navigator_.setGoal(g->pose);
-      operator_goal_ = true;
+      if (navigator_.setGoal(g->pose)) {
+        operator_goal_ = true;
+      } else {
+        // Acked by the hub against the last snapshot's mode, then overtaken by a mode
+        // change in this same batch: the sender must hear that it was dropped.
+        const std::string mode = assist::toString(navigator_.mode());
+        events.push_back(event(now, "refusal",
+                               "Goal dropped: the crane went to " + mode + " mode before the goal was taken up.",
+                               "wrong_mode", g->session));
+        log::write(log::kWarning, "control", "goal from %s dropped: %s mode", g->session.c_str(), mode.c_str());
+      }
     } else if (const auto* s = std::get_if<StopCommand>(&c)) {
       navigator_.requestStop(s->code);
     } else if (std::holds_alternative<ResumeCommand>(c)) {

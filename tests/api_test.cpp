@@ -444,6 +444,39 @@ TEST_F(Api, GoalOutOfReachIsRefusedAsGoalUnreachable) {
   EXPECT_NE(op->allOf("status").back().at("state"), "planning");
 }
 
+TEST_F(Api, AGoalAckedAndThenOvertakenByAModeChangeIsReportedAsARefusalNotDroppedSilently) {
+  start();
+  json welcome;
+  auto op = join("operator", &welcome);
+  ASSERT_NO_FATAL_FAILURE(waitForMap(*op));
+  // In one burst: the hub acks the goal against the last status (still auto), and the
+  // control loop then takes the mode change first, in the same cycle.
+  ASSERT_TRUE(op->send(json{{"type", "mode"}, {"id", "m1"}, {"mode", "manual"}}));
+  ASSERT_TRUE(op->send(msg::goal("g1", kGoalX, kGoalY, kGoalZ, 0)));
+  const std::optional<json> m = op->ack("m1", 2.0);
+  ASSERT_TRUE(m.has_value());
+  EXPECT_EQ(m->at("ok"), true) << m->dump();
+  const std::optional<json> g = op->ack("g1", 2.0);
+  ASSERT_TRUE(g.has_value());
+  if (g->at("ok") == true) {
+    const std::optional<json> e = op->waitFor(
+        [](const json& j) { return j.at("type") == "event" && j.at("kind") == "refusal"; }, 2.0);
+    ASSERT_TRUE(e.has_value()) << "a goal was acked and then dropped without a word";
+    EXPECT_EQ(e->at("code"), "wrong_mode") << e->dump();
+    EXPECT_EQ(e->at("session"), welcome.at("session")) << e->dump();
+  } else {
+    // A status with the new mode came between the two: refused at once, as it should be.
+    EXPECT_EQ(g->at("error").at("code"), "wrong_mode") << g->dump();
+    std::printf("the mode's status overtook the goal: refused by the hub (the loop's path not exercised)\n");
+  }
+  op->pump(1.0);
+  for (const json& st : op->allOf("status")) {
+    EXPECT_NE(st.at("state"), "planning");
+    EXPECT_NE(st.at("state"), "moving");
+  }
+  EXPECT_EQ(op->allOf("status").back().at("mode"), "manual");
+}
+
 // ---- 6. command authority ---------------------------------------------------------------
 
 TEST_F(Api, SecondOperatorIsToldWhoHoldsAuthorityAndItsGoalIsRefused) {
