@@ -1,6 +1,8 @@
 #include "server/service.hpp"
 
+#include <cmath>
 #include <csignal>
+#include <cstdio>
 #include <filesystem>
 #include <thread>
 
@@ -148,6 +150,13 @@ Service::Service(const ServerConfig& config, ServiceSeams seams) : config_(confi
   p.perception_config = perception::loadPerceptionConfig(config_.perception_file);
   p.mpc_config = mpc::loadMpcConfig(config_.mpc_file);
   p.nav_config = assist::loadNavigatorConfig(config_.navigator_file);
+  // The navigator's and the MPC's timers count control cycles of mpc.json's step.
+  if (std::abs(1.0 / config_.control_hz - p.mpc_config.step) > 1e-9) {
+    char why[256];
+    std::snprintf(why, sizeof why, "server.rates.control_hz (%g Hz) must be 1 / %s's horizon.step (%g s)", config_.control_hz,
+                  config_.mpc_file.c_str(), p.mpc_config.step);
+    throw ConfigError(why);
+  }
   if (config_.backend == "sim") {
     const perception::Scene scene = loadScene(config_.scene_file);
     p.ground_z = scene.ground_z;

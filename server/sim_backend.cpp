@@ -12,13 +12,13 @@ using namespace craneassist::crane;
 
 namespace {
 constexpr double kPhysicsPeriod = 0.002;  // s between physics ticks (the plant integrates its own fine steps)
-constexpr double kScanPeriod = 0.1;       // s, the Avia's 10 Hz frames
 }  // namespace
 
 SimBackend::SimBackend(const CraneModel& model, const perception::PerceptionConfig& perception,
                        const perception::Scene& scene, const JointVectorD& q0, std::uint64_t seed)
     : model_(model),
       ground_z_(scene.ground_z),
+      scan_period_(perception.lidar_frame_period),
       plant_(model_, q0, seed),
       lidars_(perception::simulatedLidars(model_, perception)) {
   q_true_ = q0;
@@ -50,7 +50,7 @@ void SimBackend::publishScene() {
 void SimBackend::start() {
   if (running_.exchange(true)) return;
   time_offset_ = serviceTime();
-  next_scan_ = std::ceil(time_offset_ / kScanPeriod) * kScanPeriod;
+  next_scan_ = std::ceil(time_offset_ / scan_period_) * scan_period_;
   physics_ = std::thread([this] { physicsLoop(); });
   server::setRealtimePriority(physics_, realtime_priority_, "sim");
 }
@@ -144,7 +144,7 @@ std::optional<std::vector<perception::PointCloud>> SimBackend::nextScans(double 
     const double t = next_scan_;
     // A perception thread that fell behind skips the frames it missed, as a real driver
     // hands over only the latest.
-    next_scan_ = std::max(next_scan_ + kScanPeriod, std::floor(serviceTime() / kScanPeriod) * kScanPeriod + kScanPeriod);
+    next_scan_ = std::max(next_scan_ + scan_period_, std::floor(serviceTime() / scan_period_) * scan_period_ + scan_period_);
     JointVectorD q;
     bool withheld;
     {

@@ -75,6 +75,7 @@ class SimBackend final : public Backend {
 
   crane::CraneModel model_;
   double ground_z_;
+  double scan_period_;          // s, perception.json's lidar.frame_period
   sim::Plant plant_;            // physics thread only (after start)
   std::vector<perception::SimulatedLidar> lidars_;  // one per mount; perception thread only
 

@@ -159,8 +159,9 @@ set_tests_properties(cli.can_sim_needs_script_or_keyboard PROPERTIES
   PASS_REGULAR_EXPRESSION "give exactly one of --script FILE and --keyboard\nexit=2\n")
 
 # `craneassist serve` as a process: SIGTERM ends it cleanly, a broken config names the field,
+# a control rate that is not the MPC's step is refused naming both,
 # a CAN interface that cannot be opened names itself and the errno.
-foreach(mode sigterm bad_config no_can)
+foreach(mode sigterm bad_config control_period no_can)
   add_test(NAME serve.process_${mode}
            COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/serve_process_test.sh ${mode} $<TARGET_FILE:craneassist>
                    ${CRANEASSIST_ROOT} ${CMAKE_CURRENT_BINARY_DIR})

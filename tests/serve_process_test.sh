@@ -7,6 +7,9 @@
 #   serve_process_test.sh bad_config CRANEASSIST REPO_ROOT WORK_DIR
 #     writes server.json with "port": "x" into WORK_DIR and expects
 #     `serve --config` to exit non-zero with a message naming server.port.
+#   serve_process_test.sh control_period CRANEASSIST REPO_ROOT WORK_DIR
+#     server.json with rates.control_hz 20 against mpc.json's 0.1 s step: exit code 2 with
+#     a message naming both (the navigator's timers count cycles of that step).
 #   serve_process_test.sh no_can     CRANEASSIST REPO_ROOT WORK_DIR
 #     the crane backend on a CAN interface that exists nowhere ("nosuchcan7", from a copy of
 #     can.json in WORK_DIR): exit code 2 with a message naming the interface and the errno.
@@ -84,6 +87,22 @@ bad_config)
   [ "$code" -ne 124 ] || { cat "$out" >&2; fail "serve did not exit within 20 s on a broken config"; }
   grep -q "server\.port" "$out" || { cat "$out" >&2; fail "the message does not name server.port"; }
   echo "serve --config (port \"x\"): exit $code: $(grep "server\.port" "$out" | head -1)"
+  ;;
+control_period)
+  config_dir="$root/deploy/config"
+  broken="$work/server_control_hz.json"
+  sed -e 's|"control_hz": 10|"control_hz": 20|' \
+      -e "s|\"\\([a-z_]*\\.json\\)\"|\"$config_dir/\\1\"|g" \
+      -e "s|\"\\.\\./|\"$config_dir/../|g" \
+      "$config_dir/server.json" > "$broken"
+  grep -q '"control_hz": 20' "$broken" || fail "could not write the config"
+  out="$work/serve_control_hz.out"
+  timeout 20 "$cli" serve --config "$broken" --port 0 > "$out" 2>&1
+  code=$?
+  [ "$code" -eq 2 ] || { cat "$out" >&2; fail "exit code $code for control_hz 20 against a 0.1 s MPC step, expected 2"; }
+  grep -q "server.rates.control_hz (20 Hz) must be 1 / .*mpc.json's horizon.step (0.1 s)" "$out" ||
+    { cat "$out" >&2; fail "the message does not name both settings"; }
+  echo "serve with control_hz 20: exit 2: $(grep "control_hz" "$out" | head -1)"
   ;;
 no_can)
   config_dir="$root/deploy/config"
