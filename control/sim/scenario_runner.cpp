@@ -29,11 +29,9 @@ namespace fs = std::filesystem;
 
 namespace {
 
-constexpr double kControlPeriod = 0.1;    // s, the control loop's rate (10 Hz)
 constexpr double kSettledBand = 0.02;     // rad, DESIGN.md's "at rest" band
 
 constexpr double kMappingTime = 1.0;      // s of mapping before the first global plan (DESIGN.md)
-constexpr double kReachedTolerance = 0.1; // m, grapple centre to the goal
 constexpr double kTrackingGain = 1.0;     // 1/s, position feedback on top of the reference velocity
 // Simulated time runs faster than the wall clock, and the wall clock differs between
 // machines: unless RunOptions::wall_clock_budgets, the MPC and the planner are bounded by
@@ -375,15 +373,20 @@ ScenarioResult runScenario(const Scenario& s, const RunOptions& options) {
   std::optional<BlindGoalRun> goal_run;
   std::optional<NavigatedRun> nav_run;
   double mpc_budget_ms = 0;
+  double control_period = 0, reached_tolerance = 0;  // s, m: from mpc.json and navigator.json below
   const double planner_budget_s = options.wall_clock_budgets ? planning::PlannerOptions{}.time_budget : kUncutPlannerBudgetS;
   {
     const fs::path config_dir = fs::path(resolveScenarioPath(s.crane_path, options.scenario_file)).parent_path();
     perception::PerceptionConfig perception_config = perception::loadPerceptionConfig((config_dir / "perception.json").string());
     if (s.unknown_policy) perception_config.unknown_policy = *s.unknown_policy;
+    // The control period is the MPC's step and "reached" the navigator's tolerance, as in
+    // the service (which refuses a control rate other than the step), for every run.
+    assist::NavigatorConfig nav_config = assist::loadNavigatorConfig((config_dir / "navigator.json").string());
+    mpc::MpcConfig mpc_config = mpc::loadMpcConfig((config_dir / "mpc.json").string());
+    control_period = mpc_config.step;
+    reached_tolerance = nav_config.reached_tolerance;
     if (s.mpc) {
-      assist::NavigatorConfig nav_config = assist::loadNavigatorConfig((config_dir / "navigator.json").string());
       nav_config.collision = s.collision;
-      mpc::MpcConfig mpc_config = mpc::loadMpcConfig((config_dir / "mpc.json").string());
       mpc_budget_ms = mpc_config.budget_ms;
       // Every solve runs to its iteration cap, never cut by the wall clock, so that a
       // scenario ends the same way on any machine and under any load; budget_overruns
@@ -444,7 +447,7 @@ ScenarioResult runScenario(const Scenario& s, const RunOptions& options) {
       } else {
         plant.commandValves(ActuatedVectorD::Zero());  // hold: valves neutral
       }
-      next_control += kControlPeriod;
+      next_control += control_period;
     }
     const Eigen::Vector3d force = disturbanceForce(s, t);
     plant.setForceOnGripper(force);
@@ -472,7 +475,7 @@ ScenarioResult runScenario(const Scenario& s, const RunOptions& options) {
       } else if (nav_run && nav_run->havePlan()) {
         r.final_tip_error = (tipPosition(model, q) - tipPosition(model, nav_run->planGoal())).norm();
       }
-      if (error <= kReachedTolerance) {
+      if (error <= reached_tolerance) {
         if (inside_since < 0) inside_since = plant.time();
       } else {
         inside_since = -1;
@@ -533,7 +536,7 @@ ScenarioResult runScenario(const Scenario& s, const RunOptions& options) {
   }
   const double settled_at = std::max(last_outside, last_disturbance_end);
   // Settled only if the band held for a meaningful stretch before the run ended.
-  if (last_outside < s.duration - 2 * kControlPeriod) r.sway_settling_time = settled_at - last_disturbance_end;
+  if (last_outside < s.duration - 2 * control_period) r.sway_settling_time = settled_at - last_disturbance_end;
   r.simulated_time = plant.time();
   r.wall_time = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start).count();
   return r;
