@@ -220,7 +220,7 @@ void ControlLoop::cycle(double scheduled) {
       const std::string why = js.stamp < 0 ? "(never received)"
                               : js.valid   ? "(no reading for " + std::to_string(static_cast<int>(1e3 * (now - js.stamp))) + " ms)"
                                            : "(" + js.why + ")";
-      navigator_.requestStop("joystick_lost", why);
+      navigator_.requestStop(assist::StopCode::kJoystickLost, why);
       joystick_lost_ = true;  // one stop per loss
       log::write(log::kWarning, "control", "joystick lost %s: stopping", why.c_str());
     }
@@ -230,7 +230,7 @@ void ControlLoop::cycle(double scheduled) {
   const JointFeedback fb = backend_.joints();
   const bool stale = fb.stamp < 0 || now - fb.stamp > settings_.joint_feedback_s;
   if (stale && !feedback_stale_) {
-    navigator_.requestStop("joint_feedback_stale");
+    navigator_.requestStop(assist::StopCode::kJointFeedbackStale);
     log::write(log::kWarning, "control", "joint feedback %s: valves neutral",
                fb.stamp < 0 ? "never received" : "stale");
   } else if (!stale && feedback_stale_) {
@@ -240,7 +240,7 @@ void ControlLoop::cycle(double scheduled) {
   const NavigatorState state = navigator_.state();
   const bool moving_on_goal = operator_goal_ && (state == NavigatorState::kMoving || state == NavigatorState::kPlanning);
   if (moving_on_goal && now - heartbeat_.load() > settings_.heartbeat_s) {
-    navigator_.requestStop("operator_link_lost");
+    navigator_.requestStop(assist::StopCode::kOperatorLinkLost);
     operator_goal_ = false;
     log::write(log::kWarning, "control", "operator heartbeat missed for %.2f s: stopping", now - heartbeat_.load());
   }
@@ -252,7 +252,7 @@ void ControlLoop::cycle(double scheduled) {
     events.push_back(event(now, "plan",
                            a->answer.ok ? "Planned a path to the goal (" + std::to_string(static_cast<int>(a->planning_ms)) + " ms)."
                                         : "Planning failed: " + a->answer.error_message,
-                           a->answer.ok ? "" : a->answer.error_code));
+                           a->answer.ok ? "" : assist::toString(a->answer.error_code)));
   }
 
   assist::CycleInput in;
@@ -267,7 +267,7 @@ void ControlLoop::cycle(double scheduled) {
     if (out.plan_request) planner_.request(*out.plan_request);
   } else {
     out.status.state = navigator_.state();
-    out.status.stop_reason = assist::stopReason("joint_feedback_stale", "(no joint reading received yet)");
+    out.status.stop_reason = assist::stopReason(assist::StopCode::kJointFeedbackStale, "(no joint reading received yet)");
   }
   if (stale) {
     backend_.neutral();
@@ -282,7 +282,7 @@ void ControlLoop::cycle(double scheduled) {
 
   // Events for state and stop-reason changes.
   const std::string state_name = assist::toString(out.status.state);
-  const std::string reason = out.status.stop_reason ? out.status.stop_reason->code : "";
+  const std::string reason = out.status.stop_reason ? assist::toString(out.status.stop_reason->code) : "";
   if (state_name != last_state_) {
     events.push_back(event(now, "state", "State: " + state_name + "."));
     log::write(log::kInfo, "control", "state %s -> %s", last_state_.empty() ? "(start)" : last_state_.c_str(),
@@ -301,7 +301,7 @@ void ControlLoop::cycle(double scheduled) {
   st.time = now;
   st.state = state_name;
   st.mode = assist::toString(navigator_.mode());
-  if (out.status.stop_reason) st.stop_reason = protocol::StopReasonInfo{out.status.stop_reason->code, out.status.stop_reason->text};
+  if (out.status.stop_reason) st.stop_reason = protocol::StopReasonInfo{assist::toString(out.status.stop_reason->code), out.status.stop_reason->text};
   st.q = toArray<7>(fb.q);
   st.qd = toArray<7>(fb.qd);
   st.gripper = toPose(gripperPose(model_, fb.q));

@@ -68,7 +68,7 @@ struct GoalCommand {
   std::string session;
 };
 struct StopCommand {
-  std::string code;     // operator_stop | service_shutdown | ...
+  assist::StopCode code = assist::StopCode::kOperatorStop;
   std::string session;
 };
 struct ResumeCommand {

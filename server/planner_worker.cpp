@@ -104,13 +104,13 @@ void PlannerWorker::loop() {
     const auto field = field_();
     if (!field) {
       out.answer.ok = false;
-      out.answer.error_code = "map_stale";
+      out.answer.error_code = assist::StopCode::kMapStale;
       out.answer.error_message = "No distance field yet.";
     } else {
       const planning::PlanResult r = planning::planObserved(model_, field, request.start, request.goal, options_);
       out.answer.ok = r.ok;
       out.answer.provisional = r.provisional;
-      out.answer.error_code = r.ok ? "" : planning::toString(r.error);
+      if (!r.ok) out.answer.error_code = assist::stopCodeOf(r.error);
       out.answer.error_message = r.message;
       if (r.error == planning::PlanError::kNoCollisionFreePath) out.answer.goal_joints = r.goal;
       if (r.ok) {
@@ -127,7 +127,7 @@ void PlannerWorker::loop() {
                  request.goal.yaw);
     }
     log::write(log::kInfo, "planner", "plan %llu%s: %s in %.0f ms%s%s", static_cast<unsigned long long>(request.id),
-               request.replan ? " (re-plan)" : "", out.answer.ok ? "ok" : out.answer.error_code.c_str(),
+               request.replan ? " (re-plan)" : "", out.answer.ok ? "ok" : assist::toString(out.answer.error_code),
                out.planning_ms, out.answer.ok ? "" : ": ", out.answer.ok ? "" : out.answer.error_message.c_str());
     lock.lock();
     done_ = std::move(out);

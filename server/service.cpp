@@ -248,7 +248,7 @@ void Service::shutdown() {
   p.stopped = true;
   log::write(log::kInfo, "service", "shutting down: bringing the crane to rest");
   p.network->beginShutdown();
-  p.control->submit(StopCommand{"service_shutdown", ""});
+  p.control->submit(StopCommand{assist::StopCode::kServiceShutdown, ""});
   const double deadline = serviceTime() + config_.shutdown_timeout_s;
   // Wait for at least one cycle to take the stop, then for rest.
   std::this_thread::sleep_for(std::chrono::duration<double>(2.0 / config_.control_hz));

@@ -72,27 +72,14 @@ std::optional<UnobservedBlocker> unobservedBlocker(const crane::CraneModel& mode
   return UnobservedBlocker{best_link, where};
 }
 
-StopReason stopReason(const std::string& code, const std::string& detail) {
-  static const std::map<std::string, std::string> texts = {
-      {"operator_stop", "Stopped by the operator."},
-      {"blocked_by_obstacle", "An obstacle blocks the way and no way around it was found."},
-      {"goal_unreachable", "The crane cannot reach that gripper position."},
-      {"no_collision_free_path", "No collision-free path to the goal was found."},
-      {"operator_link_lost", "The operator's tablet stopped answering."},
-      {"joystick_lost", "The joystick stopped sending."},
-      {"map_stale", "The obstacle map is out of date: the LiDAR or the mapping has stalled."},
-      {"joint_feedback_stale", "Joint sensor readings stopped arriving."},
-      {"solver_failure", "The motion controller found no safe command and braked."},
-      {"joint_limit", "A joint is beyond its limit."},
-      {"emergency_stop", "Emergency stop."},
-      {"service_shutdown", "The assist service is shutting down."},
-      {"enable_released", "The enable button was released; hold it to go on."},
-      {"unobserved_space", "Only space that no sensor has seen leads on; the crane does not move into it."},
-  };
-  const auto it = texts.find(code);
-  StopReason r{code, it != texts.end() ? it->second : "Stopped."};
+StopReason stopReason(StopCode code, const std::string& detail) {
+  StopReason r{code, stopText(code)};
   if (!detail.empty()) r.text += " " + detail;
   return r;
+}
+
+StopCode stopCodeOf(planning::PlanError error) {
+  return error == planning::PlanError::kGoalUnreachable ? StopCode::kGoalUnreachable : StopCode::kNoCollisionFreePath;
 }
 
 NavigatorConfig parseNavigatorConfig(const nlohmann::json& j) {
@@ -161,7 +148,7 @@ void Navigator::setMode(Mode mode) {
   have_hold_ = false;  // the next cycle holds where the crane can stop
 }
 
-void Navigator::requestStop(const std::string& code, const std::string& detail) {
+void Navigator::requestStop(StopCode code, const std::string& detail) {
   pending_stop_ = StopReason{code, detail};
 }
 
@@ -210,11 +197,11 @@ void Navigator::blockedStop(const std::string& detail, const StateVectorD& x, co
       char where[160];
       std::snprintf(where, sizeof where, "The %s would enter unobserved space near (%.1f, %.1f, %.1f) m.",
                     crane::kLinkNames[b->link], b->where.x(), b->where.y(), b->where.z());
-      beginStop("unobserved_space", detail.empty() ? where : std::string(where) + " " + detail, x);
+      beginStop(StopCode::kUnobservedSpace, detail.empty() ? where : std::string(where) + " " + detail, x);
       return;
     }
   }
-  beginStop("blocked_by_obstacle", detail, x);
+  beginStop(StopCode::kBlockedByObstacle, detail, x);
 }
 
 void Navigator::planAgainFromHere(const StateVectorD& x) {
@@ -225,7 +212,7 @@ void Navigator::planAgainFromHere(const StateVectorD& x) {
   have_hold_ = true;
 }
 
-void Navigator::beginStop(const std::string& code, const std::string& detail, const StateVectorD& x) {
+void Navigator::beginStop(StopCode code, const std::string& detail, const StateVectorD& x) {
   reason_ = stopReason(code, detail);
   state_ = NavigatorState::kStopping;
   hold_ = brakingTarget(x);
@@ -276,20 +263,20 @@ CycleOutput Navigator::autoCycle(const CycleInput& in, const StateVectorD& x) {
   if (enable_required_) {
     const bool going = state_ == NavigatorState::kMoving || state_ == NavigatorState::kPlanning || want_plan_;
     if (!in.op.enable && going) {
-      beginStop("enable_released", "", x);
-    } else if (in.op.enable && reason_ && reason_->code == "enable_released" && goal_ &&
+      beginStop(StopCode::kEnableReleased, "", x);
+    } else if (in.op.enable && reason_ && reason_->code == StopCode::kEnableReleased && goal_ &&
                (state_ == NavigatorState::kStopping || state_ == NavigatorState::kStopped)) {
       setGoal(*goal_);
     }
   }
   if (active && state_ != NavigatorState::kStopping) {
     if (!in.field || in.time - in.field->stamp() > config_.map_stale_s) {
-      beginStop("map_stale", "", x);
+      beginStop(StopCode::kMapStale, "", x);
     } else {
       for (int j = 0; j < kActuated; ++j) {
         const JointLimits& lim = model_.limits[j];
         if (in.q[j] < lim.min - config_.joint_limit_tolerance || in.q[j] > lim.max + config_.joint_limit_tolerance) {
-          beginStop("joint_limit", std::string("(") + kJointNames[j] + ")", x);
+          beginStop(StopCode::kJointLimit, std::string("(") + kJointNames[j] + ")", x);
           break;
         }
       }
@@ -324,15 +311,15 @@ CycleOutput Navigator::autoCycle(const CycleInput& in, const StateVectorD& x) {
       reason_.reset();
     } else if (replan_) {
       blockedStop("Re-planning from here found no path (" + a.error_message + ").", x, in);
-    } else if (const auto b = a.error_code == "no_collision_free_path" && a.goal_joints && in.field
+    } else if (const auto b = a.error_code == StopCode::kNoCollisionFreePath && a.goal_joints && in.field
                                   ? unobservedBlocker(model_, *in.field, *a.goal_joints)
                                   : std::nullopt) {
       char where[192];
       std::snprintf(where, sizeof where, "At the goal the %s would stand in unobserved space near (%.1f, %.1f, %.1f) m.",
                     crane::kLinkNames[b->link], b->where.x(), b->where.y(), b->where.z());
-      beginStop("unobserved_space", where, x);
+      beginStop(StopCode::kUnobservedSpace, where, x);
     } else {
-      beginStop(a.error_code.empty() ? "no_collision_free_path" : a.error_code, a.error_message, x);
+      beginStop(a.error_code, a.error_message, x);
     }
   }
 
@@ -389,7 +376,7 @@ CycleOutput Navigator::autoCycle(const CycleInput& in, const StateVectorD& x) {
     out.command = fallbackCommand();
     out.status.fallback = true;
     if (state_ == NavigatorState::kMoving || state_ == NavigatorState::kPlanning) {
-      beginStop("solver_failure", "(" + sol.message + ")", x);
+      beginStop(StopCode::kSolverFailure, "(" + sol.message + ")", x);
     }
   }
 
@@ -489,7 +476,7 @@ CycleOutput Navigator::joystickCycle(const CycleInput& in, const StateVectorD& x
   if (!sticks) interlock_ = false;
   bool drive = sticks && !interlock_ && !halted;
   if (drive && (!in.field || in.time - in.field->stamp() > config_.map_stale_s)) {
-    beginStop("map_stale", "", x);
+    beginStop(StopCode::kMapStale, "", x);
     drive = false;
   }
   const ActuatedVectorD axes = shapedAxes(jc, in.op);
@@ -604,7 +591,7 @@ CycleOutput Navigator::joystickCycle(const CycleInput& in, const StateVectorD& x
   } else {
     out.command = fallbackCommand();
     st.fallback = true;
-    if (drive) beginStop("solver_failure", "(" + sol.message + ")", x);
+    if (drive) beginStop(StopCode::kSolverFailure, "(" + sol.message + ")", x);
   }
   if (state_ == NavigatorState::kStopping && in.qd.head<kActuated>().cwiseAbs().maxCoeff() < config_.stopped_velocity &&
       in.qd.tail<kPassive>().cwiseAbs().maxCoeff() < config_.stopped_sway_rate) {

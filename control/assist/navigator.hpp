@@ -26,23 +26,27 @@
 #include <nlohmann/json_fwd.hpp>
 
 #include "control/assist/joystick.hpp"
+#include "control/assist/stop_code.hpp"
 #include "control/crane/kinematics.hpp"
 #include "control/crane/parameters.hpp"
 #include "control/mpc/mpc_controller.hpp"
 #include "planning/cubic_spline.hpp"
+#include "planning/vpsto_planner.hpp"
 
 namespace craneassist::assist {
 
 enum class NavigatorState { kIdle, kPlanning, kMoving, kStopping, kStopped, kReached, kFault };
 const char* toString(NavigatorState s);
 
-// One of DESIGN.md's stop-reason codes with the sentence shown to the operator.
+// One of DESIGN.md's stop reasons with the sentence shown to the operator.
 struct StopReason {
-  std::string code;
+  StopCode code = StopCode::kOperatorStop;
   std::string text;
 };
-// The operator's sentence for a code (DESIGN.md's list); `detail` is appended.
-StopReason stopReason(const std::string& code, const std::string& detail = "");
+// The operator's sentence for a code (stop_code.cpp); `detail` is appended.
+StopReason stopReason(StopCode code, const std::string& detail = "");
+// The stop for a planner's failure.
+StopCode stopCodeOf(planning::PlanError error);
 
 // Where unobserved space, not an obstacle, holds the crane back at q: the link whose
 // sphere has the smallest effective clearance, when the field's not-known-free part binds
@@ -122,7 +126,7 @@ struct PlanAnswer {
   std::uint64_t id = 0;
   bool ok = false;
   std::shared_ptr<const planning::CubicSpline> reference;
-  std::string error_code;     // goal_unreachable | no_collision_free_path (when !ok)
+  StopCode error_code = StopCode::kNoCollisionFreePath;  // when !ok: goal_unreachable, no_collision_free_path, map_stale
   std::string error_message;
   // The planner's target configuration when it had one (no_collision_free_path): where
   // unobserved space holds the goal, the stop says unobserved_space instead.
@@ -184,11 +188,11 @@ class Navigator {
   // Auto mode moves only while the operator holds the enable button (the real crane's
   // joystick); off where there is no such button (the simulated backend's tablet alone).
   void setEnableRequired(bool required) { enable_required_ = required; }
-  void operatorStop() { requestStop("operator_stop"); }
+  void operatorStop() { requestStop(StopCode::kOperatorStop); }
   // A stop with one of DESIGN.md's codes (the host's watchdogs: operator_link_lost,
   // joint_feedback_stale, service_shutdown, ...), taken at the next cycle; ignored when
   // there is nothing to stop (idle, or already stopped).
-  void requestStop(const std::string& code, const std::string& detail = "");
+  void requestStop(StopCode code, const std::string& detail = "");
   // After a stop: in auto mode plan again from where the crane stands to the same goal; in
   // the joystick modes hand the sticks back (after neutral). False when there is nothing
   // to resume.
@@ -207,7 +211,7 @@ class Navigator {
   // A global re-plan from the current state (blocked, or held at unobserved space), holding meanwhile.
   void planAgainFromHere(const crane::StateVectorD& x);
   void blockedStop(const std::string& detail, const crane::StateVectorD& x, const CycleInput& in);
-  void beginStop(const std::string& code, const std::string& detail, const crane::StateVectorD& x);
+  void beginStop(StopCode code, const std::string& detail, const crane::StateVectorD& x);
   crane::ActuatedVectorD brakingTarget(const crane::StateVectorD& x) const;
   crane::ActuatedVectorD fallbackCommand();
 

@@ -245,7 +245,7 @@ class NavigatedRun {
         have_plan_ = true;
         plan_goal_ = plan_.goal;
       }
-      a.error_code = planning::toString(plan_.error);
+      a.error_code = assist::stopCodeOf(plan_.error);
       a.error_message = plan_.message;
       if (plan_.error == planning::PlanError::kNoCollisionFreePath) a.goal_joints = plan_.goal;
       navigator_.planAnswer(a);
@@ -431,7 +431,7 @@ ScenarioResult runScenario(const Scenario& s, const RunOptions& options) {
         sample.tip = tipPosition(model, sample.q);
         sample.state = assist::toString(nav_run->last().status.state);
         sample.gate = nav_run->last().status.gate;
-        if (nav_run->last().status.stop_reason) sample.stop_reason = nav_run->last().status.stop_reason->code;
+        if (nav_run->last().status.stop_reason) sample.stop_reason = assist::toString(nav_run->last().status.stop_reason->code);
         r.samples.push_back(sample);
         // How near the crane came to space not known free in the map it was steered by.
         if (const auto field = nav_run->field(); field && field->tracksObservedSpace()) {
@@ -499,7 +499,7 @@ ScenarioResult runScenario(const Scenario& s, const RunOptions& options) {
   r.outcome = r.collided ? "collided" : "timeout";
   if (nav_run) {
     const assist::NavigatorStatus& st = nav_run->last().status;
-    if (st.stop_reason) r.stop_reason = StopReason{st.stop_reason->code, st.stop_reason->text};
+    if (st.stop_reason) r.stop_reason = StopReason{assist::toString(st.stop_reason->code), st.stop_reason->text};
     if (!r.collided) {
       if (st.stop_reason && (st.state == assist::NavigatorState::kStopped || st.state == assist::NavigatorState::kStopping)) {
         r.outcome = "stopped";

@@ -171,7 +171,7 @@ void Hub::tick() {
       log::write(log::kWarning, "network", "%s does not read (no pong for %.1f s): authority released, crane stopped",
                  holder_label_.c_str(), now - h->lastPong());
       h->stalled = true;
-      ctx_.control.submit(StopCommand{"operator_link_lost", h->name});
+      ctx_.control.submit(StopCommand{assist::StopCode::kOperatorLinkLost, h->name});
       releaseAuthority("it does not read what the service sends (no answer to pings)");
     } else if (now - last_ping_ >= config_.holder_ping_s) {
       last_ping_ = now;
@@ -389,7 +389,7 @@ bool Hub::command(WsSession& s, const protocol::ClientMessage& m) {
   // STOP from any operator, with or without authority, is exempt from every limit and
   // acted on even while the service shuts down: stopping is always safe.
   if (std::holds_alternative<protocol::Stop>(m) && s.role == protocol::Role::kOperator) {
-    ctx_.control.submit(StopCommand{"operator_stop", s.name});
+    ctx_.control.submit(StopCommand{assist::StopCode::kOperatorStop, s.name});
     ack(s, id, true);
     ++stops_pending_[s.name];
     return true;

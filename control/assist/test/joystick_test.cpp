@@ -232,7 +232,7 @@ TEST(NavigatorJoystick, AutoWaitsForTheEnableButtonWhereItIsRequired) {
   const CycleOutput out = d.step(sticks({0, 0, 0, 0, 0}, false));
   EXPECT_FALSE(out.plan_request.has_value()) << "planned without the enable button";
   ASSERT_TRUE(out.status.stop_reason.has_value());
-  EXPECT_EQ(out.status.stop_reason->code, "enable_released");
+  EXPECT_STREQ(toString(out.status.stop_reason->code), "enable_released");
   const CycleOutput again = d.step(sticks({0, 0, 0, 0, 0}, true));
   EXPECT_TRUE(d.step(sticks({0, 0, 0, 0, 0}, true)).plan_request.has_value() || again.plan_request.has_value())
       << "holding the enable again did not go on";

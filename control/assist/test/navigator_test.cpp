@@ -106,7 +106,7 @@ TEST(Navigator, AGoalRequestsAPlanFromTheCurrentStateAndReachesItOnTheAnswer) {
   EXPECT_EQ(out.status.state, NavigatorState::kPlanning);
   EXPECT_FALSE(out.plan_request->replan);
   EXPECT_LT((out.plan_request->start - start()).norm(), 1e-12);
-  loop.nav.planAnswer({out.plan_request->id, true, slewPlan(0.6, 4.0), "", "", std::nullopt});
+  loop.nav.planAnswer({out.plan_request->id, true, slewPlan(0.6, 4.0), StopCode::kNoCollisionFreePath, "", std::nullopt});
   NavigatorState last = out.status.state;
   for (int i = 0; i < 80 && last != NavigatorState::kReached; ++i) last = loop.step().status.state;
   EXPECT_EQ(last, NavigatorState::kReached);
@@ -120,12 +120,12 @@ TEST(Navigator, APlannerFailureStopsWithThePlannersCode) {
   Loop loop;
   loop.nav.setGoal(poseAt(0.6));
   const CycleOutput out = loop.step();
-  loop.nav.planAnswer({out.plan_request->id, false, nullptr, "goal_unreachable", "beyond reach", std::nullopt});
+  loop.nav.planAnswer({out.plan_request->id, false, nullptr, StopCode::kGoalUnreachable, "beyond reach", std::nullopt});
   NavigatorStatus st;
   for (int i = 0; i < 5; ++i) st = loop.step().status;
   EXPECT_EQ(st.state, NavigatorState::kStopped);
   ASSERT_TRUE(st.stop_reason);
-  EXPECT_EQ(st.stop_reason->code, "goal_unreachable");
+  EXPECT_STREQ(toString(st.stop_reason->code), "goal_unreachable");
   EXPECT_NE(st.stop_reason->text.find("beyond reach"), std::string::npos);
 }
 
@@ -136,7 +136,7 @@ TEST(Navigator, AnAnswerToAnOlderRequestIsIgnored) {
   loop.nav.setGoal(poseAt(-0.6));
   const CycleOutput second = loop.step();
   ASSERT_TRUE(second.plan_request);
-  loop.nav.planAnswer({first.plan_request->id, true, slewPlan(0.6, 4.0), "", "", std::nullopt});
+  loop.nav.planAnswer({first.plan_request->id, true, slewPlan(0.6, 4.0), StopCode::kNoCollisionFreePath, "", std::nullopt});
   EXPECT_EQ(loop.step().status.state, NavigatorState::kPlanning);
 }
 
@@ -144,7 +144,7 @@ TEST(Navigator, OperatorStopDeceleratesWithinTheLimitsAndEndsStopped) {
   Loop loop;
   loop.nav.setGoal(poseAt(1.2));
   const CycleOutput out = loop.step();
-  loop.nav.planAnswer({out.plan_request->id, true, slewPlan(1.2, 4.0), "", "", std::nullopt});
+  loop.nav.planAnswer({out.plan_request->id, true, slewPlan(1.2, 4.0), StopCode::kNoCollisionFreePath, "", std::nullopt});
   for (int i = 0; i < 20; ++i) loop.step();  // at speed, half way
   ASSERT_GT(std::abs(loop.x[kJoints + kSlew]), 0.2);
   loop.nav.operatorStop();
@@ -159,7 +159,7 @@ TEST(Navigator, OperatorStopDeceleratesWithinTheLimitsAndEndsStopped) {
   EXPECT_EQ(st.state, NavigatorState::kStopped);
   EXPECT_LT(loop.x.segment<kPassive>(kJoints + kActuated).cwiseAbs().maxCoeff(), navigatorConfig().stopped_sway_rate);
   ASSERT_TRUE(st.stop_reason);
-  EXPECT_EQ(st.stop_reason->code, "operator_stop");
+  EXPECT_STREQ(toString(st.stop_reason->code), "operator_stop");
   EXPECT_LT(loop.max_accel_ratio, 1.0 + 1e-6);
   EXPECT_LT(std::abs(loop.x[kJoints + kSlew]), 0.02);
 }
@@ -168,11 +168,11 @@ TEST(Navigator, AStaleMapStopsTheMove) {
   Loop loop(shippedConfig());  // the field was built at t = 0 and never again
   loop.nav.setGoal(poseAt(1.2));
   const CycleOutput out = loop.step();
-  loop.nav.planAnswer({out.plan_request->id, true, slewPlan(1.2, 4.0), "", "", std::nullopt});
+  loop.nav.planAnswer({out.plan_request->id, true, slewPlan(1.2, 4.0), StopCode::kNoCollisionFreePath, "", std::nullopt});
   NavigatorStatus st;
   for (int i = 0; i < 60; ++i) st = loop.step().status;
   ASSERT_TRUE(st.stop_reason);
-  EXPECT_EQ(st.stop_reason->code, "map_stale");
+  EXPECT_STREQ(toString(st.stop_reason->code), "map_stale");
   EXPECT_EQ(st.state, NavigatorState::kStopped);
 }
 
@@ -188,13 +188,13 @@ TEST(Navigator, ABlockedMoveReplansThenStopsWithBlockedByObstacle) {
     const CycleOutput out = loop.step();
     st = out.status;
     // The "planner" insists on the same plan through the wall from wherever the crane is.
-    if (out.plan_request) loop.nav.planAnswer({out.plan_request->id, true, slewPlan(1.2, 4.0), "", "", std::nullopt});
+    if (out.plan_request) loop.nav.planAnswer({out.plan_request->id, true, slewPlan(1.2, 4.0), StopCode::kNoCollisionFreePath, "", std::nullopt});
   }
   ASSERT_EQ(loop.requests.size(), 1u + navigatorConfig().replan_tries);
   EXPECT_TRUE(loop.requests.back().replan);
   EXPECT_EQ(st.state, NavigatorState::kStopped);
   ASSERT_TRUE(st.stop_reason);
-  EXPECT_EQ(st.stop_reason->code, "blocked_by_obstacle");
+  EXPECT_STREQ(toString(st.stop_reason->code), "blocked_by_obstacle");
 }
 
 // A scene of boxes far above the ground of the navigator tests (ground_z -5).
@@ -254,16 +254,16 @@ TEST(Navigator, HeldBackByUnobservedSpaceItStopsWithUnobservedSpaceNamingTheLink
     for (int i = 0; i < 200; ++i) {
       const CycleOutput out = loop.step();
       st = out.status;
-      if (out.plan_request) loop.nav.planAnswer({out.plan_request->id, true, slewPlan(1.2, 4.0), "", "", std::nullopt});
+      if (out.plan_request) loop.nav.planAnswer({out.plan_request->id, true, slewPlan(1.2, 4.0), StopCode::kNoCollisionFreePath, "", std::nullopt});
       min_clearance = std::min(min_clearance, trueClearance(wall, loop.x.head<kJoints>()));
     }
     EXPECT_EQ(st.state, NavigatorState::kStopped) << (seen ? "seen" : "unobserved");
     ASSERT_TRUE(st.stop_reason);
     EXPECT_GT(min_clearance, 0.0) << "the crane touched the wall";
     if (seen) {
-      EXPECT_EQ(st.stop_reason->code, "blocked_by_obstacle");
+      EXPECT_STREQ(toString(st.stop_reason->code), "blocked_by_obstacle");
     } else {
-      EXPECT_EQ(st.stop_reason->code, "unobserved_space") << st.stop_reason->text;
+      EXPECT_STREQ(toString(st.stop_reason->code), "unobserved_space") << st.stop_reason->text;
       EXPECT_NE(st.stop_reason->text.find("would enter unobserved space near ("), std::string::npos) << st.stop_reason->text;
     }
   }
@@ -321,12 +321,12 @@ TEST(Navigator, APlannerFailureWithTheGoalInUnobservedSpaceStopsWithUnobservedSp
     loop.field = unobserved ? observedField(around_goal, none) : observedField(none, none);
     loop.nav.setGoal(poseAt(1.2));
     const CycleOutput out = loop.step();
-    PlanAnswer a{out.plan_request->id, false, nullptr, "no_collision_free_path", "no path", goal_q};
+    PlanAnswer a{out.plan_request->id, false, nullptr, StopCode::kNoCollisionFreePath, "no path", goal_q};
     loop.nav.planAnswer(a);
     NavigatorStatus st;
     for (int i = 0; i < 5; ++i) st = loop.step().status;
     ASSERT_TRUE(st.stop_reason);
-    EXPECT_EQ(st.stop_reason->code, unobserved ? "unobserved_space" : "no_collision_free_path") << st.stop_reason->text;
+    EXPECT_STREQ(toString(st.stop_reason->code), unobserved ? "unobserved_space" : "no_collision_free_path") << st.stop_reason->text;
     if (unobserved) {
       EXPECT_NE(st.stop_reason->text.find("At the goal the gripper"), std::string::npos) << st.stop_reason->text;
     }
@@ -370,7 +370,7 @@ TEST(Navigator, AProvisionalPlanHeldAtUnobservedSpaceIsPlannedAgainFromThereOnce
           loop.field = observedField(none, none);
           wall_seen_free = true;
         }
-        PlanAnswer a{out.plan_request->id, true, slewPlanFrom(out.plan_request->start, 1.2, 4.0), "", "", std::nullopt};
+        PlanAnswer a{out.plan_request->id, true, slewPlanFrom(out.plan_request->start, 1.2, 4.0), StopCode::kNoCollisionFreePath, "", std::nullopt};
         a.provisional = first || !seen_later;
         loop.nav.planAnswer(a);
       }
@@ -390,7 +390,7 @@ TEST(Navigator, AProvisionalPlanHeldAtUnobservedSpaceIsPlannedAgainFromThereOnce
       EXPECT_EQ(st.looks, looks);
       EXPECT_GT(min_clearance, 0.0) << "the crane entered unobserved space";
       ASSERT_TRUE(st.stop_reason);
-      EXPECT_EQ(st.stop_reason->code, "unobserved_space") << st.stop_reason->text;
+      EXPECT_STREQ(toString(st.stop_reason->code), "unobserved_space") << st.stop_reason->text;
       EXPECT_NE(st.stop_reason->text.find("Looked again " + std::to_string(looks) + " times."), std::string::npos)
           << st.stop_reason->text;
     }
@@ -410,12 +410,12 @@ TEST(Navigator, APlanEndingInsideANewObstacleEndsBlockedOnceTheCraneStandsShortO
   for (int i = 0; i < 200; ++i) {
     const CycleOutput out = loop.step();
     st = out.status;
-    if (out.plan_request) loop.nav.planAnswer({out.plan_request->id, true, slewPlan(0.6, 3.0), "", "", std::nullopt});
+    if (out.plan_request) loop.nav.planAnswer({out.plan_request->id, true, slewPlan(0.6, 3.0), StopCode::kNoCollisionFreePath, "", std::nullopt});
   }
   EXPECT_EQ(loop.requests.size(), 1u + navigatorConfig().replan_tries);
   EXPECT_EQ(st.state, NavigatorState::kStopped);
   ASSERT_TRUE(st.stop_reason);
-  EXPECT_EQ(st.stop_reason->code, "blocked_by_obstacle");
+  EXPECT_STREQ(toString(st.stop_reason->code), "blocked_by_obstacle");
   EXPECT_LT(loop.x[kSlew], 0.5);
 }
 
