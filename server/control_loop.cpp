@@ -355,7 +355,7 @@ void ControlLoop::cycle(double scheduled) {
   }
   snap->reference = reference_;
   snap->feedback_fresh = !stale;
-  snap->at_rest = fb.stamp >= 0 && fb.qd.head<kActuated>().cwiseAbs().maxCoeff() < nav_config_.stopped_velocity;
+  snap->at_rest = fb.stamp >= 0 && assist::atRest(nav_config_, fb.qd);
 
   std::shared_ptr<const ControlSnapshot> published = std::move(snap);
   latest_.store(published);

@@ -59,7 +59,7 @@ struct ControlSnapshot {
   protocol::Horizon horizon;
   std::shared_ptr<const protocol::Reference> reference;  // the plan being followed (null before the first)
   std::vector<protocol::Event> events;                   // raised in this cycle
-  bool at_rest = false;            // actuated joints below the navigator's stopped velocity
+  bool at_rest = false;            // assist::atRest: the joints still and the load settled
   bool feedback_fresh = false;     // joint feedback younger than joint_feedback_s
 };
 

@@ -78,6 +78,14 @@ StopReason stopReason(StopCode code, const std::string& detail) {
   return r;
 }
 
+bool jointsStill(const NavigatorConfig& c, const JointVectorD& qd) {
+  return qd.head<kActuated>().cwiseAbs().maxCoeff() < c.stopped_velocity;
+}
+
+bool loadSettled(const NavigatorConfig& c, const JointVectorD& qd, double sway_factor) {
+  return qd.tail<kPassive>().cwiseAbs().maxCoeff() < sway_factor * c.stopped_sway_rate;
+}
+
 StopCode stopCodeOf(planning::PlanError error) {
   return error == planning::PlanError::kGoalUnreachable ? StopCode::kGoalUnreachable : StopCode::kNoCollisionFreePath;
 }
@@ -336,7 +344,7 @@ CycleOutput Navigator::autoCycle(const CycleInput& in, const StateVectorD& x) {
     // goal and with the load nearly settled, so sway does not wind it up.
     const ActuatedVectorD end = plan_->evaluate(plan_->duration()).position;
     const ActuatedVectorD error = end - in.q.head<kActuated>();
-    const bool settled = in.qd.tail<kPassive>().cwiseAbs().maxCoeff() < 2 * config_.stopped_sway_rate;
+    const bool settled = loadSettled(config_, in.qd, 2.0);
     if (settled) {
       for (int j = 0; j < kActuated; ++j) {
         // Per joint, and not within the deadzone: a joint at its target keeps its offset,
@@ -392,8 +400,8 @@ CycleOutput Navigator::autoCycle(const CycleInput& in, const StateVectorD& x) {
     // standing still: pressed against an obstacle's margin the MPC keeps the crane
     // creeping along it (measured: joints at 0.05-0.15 rad/s for over 10 s), which never
     // reads as standing although the gripper comes no closer.
-    const bool standing = in.qd.head<kActuated>().cwiseAbs().maxCoeff() < config_.stopped_velocity;
-    const bool settled = in.qd.tail<kPassive>().cwiseAbs().maxCoeff() < config_.stopped_sway_rate;
+    const bool standing = jointsStill(config_, in.qd);
+    const bool settled = loadSettled(config_, in.qd);
     const double goal_distance = goal_ ? std::hypot(g.x - goal_->x, g.y - goal_->y, g.z - goal_->z) : 0.0;
     bool approaching = false;
     if (at_end && !at_goal) {
@@ -441,8 +449,7 @@ CycleOutput Navigator::autoCycle(const CycleInput& in, const StateVectorD& x) {
   } else if (state_ == NavigatorState::kStopping) {
     // At rest means the joints still and the load settled: the MPC keeps moving the crane
     // to damp a swinging load, which an operator must not take for "stopped".
-    if (in.qd.head<kActuated>().cwiseAbs().maxCoeff() < config_.stopped_velocity &&
-        in.qd.tail<kPassive>().cwiseAbs().maxCoeff() < config_.stopped_sway_rate) {
+    if (atRest(config_, in.qd)) {
       state_ = NavigatorState::kStopped;
     }
   }
@@ -593,8 +600,7 @@ CycleOutput Navigator::joystickCycle(const CycleInput& in, const StateVectorD& x
     st.fallback = true;
     if (drive) beginStop(StopCode::kSolverFailure, "(" + sol.message + ")", x);
   }
-  if (state_ == NavigatorState::kStopping && in.qd.head<kActuated>().cwiseAbs().maxCoeff() < config_.stopped_velocity &&
-      in.qd.tail<kPassive>().cwiseAbs().maxCoeff() < config_.stopped_sway_rate) {
+  if (state_ == NavigatorState::kStopping && atRest(config_, in.qd)) {
     state_ = NavigatorState::kStopped;
   }
   driving_ = drive && state_ == NavigatorState::kMoving;

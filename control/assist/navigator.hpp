@@ -111,6 +111,13 @@ struct NavigatorConfig {
   bool collision = true;               // the MPC's collision terms
   JoystickConfig joystick;             // navigator.json's "joystick": the modes' stick mapping and gate
 };
+// At rest, the one definition: the actuated joints still (below stopped_velocity) and the
+// load settled (its sway rates below stopped_sway_rate, times `sway_factor`). The MPC
+// keeps moving the crane to damp a swinging load, which must not read as "stopped".
+bool jointsStill(const NavigatorConfig& c, const crane::JointVectorD& qd);
+bool loadSettled(const NavigatorConfig& c, const crane::JointVectorD& qd, double sway_factor = 1.0);
+inline bool atRest(const NavigatorConfig& c, const crane::JointVectorD& qd) { return jointsStill(c, qd) && loadSettled(c, qd); }
+
 NavigatorConfig parseNavigatorConfig(const nlohmann::json& j);
 NavigatorConfig loadNavigatorConfig(const std::string& path);
 

@@ -454,5 +454,20 @@ TEST(ProgressWindow, SpikesAboveTheThresholdDoNotHideAStandstillButSteadyProgres
   EXPECT_TRUE(held.blocked(tau));
 }
 
+TEST(AtRest, NeedsTheJointsStillAndTheLoadSettledTheOneDefinitionForEveryUser) {
+  const NavigatorConfig c = navigatorConfig();
+  JointVectorD qd = JointVectorD::Zero();
+  EXPECT_TRUE(atRest(c, qd));
+  qd[kSlew] = 1.5 * c.stopped_velocity;
+  EXPECT_FALSE(jointsStill(c, qd));
+  EXPECT_FALSE(atRest(c, qd));
+  qd.setZero();
+  qd[kJoints - 1] = 1.5 * c.stopped_sway_rate;  // a sway rate: the load still swinging
+  EXPECT_TRUE(jointsStill(c, qd));
+  EXPECT_FALSE(loadSettled(c, qd));
+  EXPECT_FALSE(atRest(c, qd)) << "a swinging load is not at rest, however still the joints";
+  EXPECT_TRUE(loadSettled(c, qd, 2.0)) << "nearly settled, the integral action's looser test";
+}
+
 }  // namespace
 }  // namespace craneassist::assist
