@@ -25,12 +25,8 @@ std::array<double, 3> fieldClearance(const CraneModel& m, const perception::Dist
     out.fill(0);
     return out;
   }
-  const SphereSet<double> s = collisionSpheres(m, q);
-  for (int link = 0; link < kLinks; ++link) {
-    double best = field->maxDistance();
-    for (int k = 0; k < s.count[link]; ++k) best = std::min(best, field->distance(s.center[link][k]) - s.radius[link][k]);
-    out[link] = best;
-  }
+  const auto c = linkClearances(collisionSpheres(m, q), [&](const Eigen::Vector3d& p) { return field->distance(p); });
+  for (int link = 0; link < kLinks; ++link) out[link] = c[link].value;
   return out;
 }
 

@@ -252,13 +252,9 @@ namespace {
 // Per link: min over its spheres of the field's distance minus the radius.
 std::array<double, kLinks> linkClearance(const CraneModel& m, const perception::DistanceFieldSnapshot& field,
                                          const JointVectorD& q) {
-  const SphereSet<double> s = collisionSpheres(m, q);
+  const auto c = linkClearances(collisionSpheres(m, q), [&](const Eigen::Vector3d& p) { return field.distance(p); });
   std::array<double, kLinks> out;
-  for (int link = 0; link < kLinks; ++link) {
-    double best = std::numeric_limits<double>::infinity();
-    for (int k = 0; k < s.count[link]; ++k) best = std::min(best, field.distance(s.center[link][k]) - s.radius[link][k]);
-    out[link] = best;
-  }
+  for (int link = 0; link < kLinks; ++link) out[link] = c[link].value;
   return out;
 }
 

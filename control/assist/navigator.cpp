@@ -30,20 +30,19 @@ const char* toString(NavigatorState s) {
   return "fault";
 }
 
+namespace {
+std::array<crane::LinkClearance, crane::kLinks> effectiveClearances(const crane::SphereSet<double>& spheres,
+                                                                    const perception::DistanceFieldSnapshot& field) {
+  return crane::linkClearances(spheres, [&](const Eigen::Vector3d& p) { return field.distance(p); });
+}
+}  // namespace
+
 bool linkHeldByUnobserved(const crane::CraneModel& model, const perception::DistanceFieldSnapshot& field,
                           const crane::JointVectorD& q, int link) {
   if (!field.tracksObservedSpace() || link < 0 || link >= crane::kLinks) return false;
   const crane::SphereSet<double> spheres = crane::collisionSpheres(model, q);
-  double best = std::numeric_limits<double>::infinity();
-  Eigen::Vector3d best_centre = Eigen::Vector3d::Zero();
-  for (int k = 0; k < spheres.count[link]; ++k) {
-    const double clearance = field.distance(spheres.center[link][k]) - spheres.radius[link][k];
-    if (clearance < best) {
-      best = clearance;
-      best_centre = spheres.center[link][k];
-    }
-  }
-  return std::isfinite(best) && field.unobservedBinds(best_centre);
+  const crane::LinkClearance c = effectiveClearances(spheres, field)[link];
+  return c.sphere >= 0 && std::isfinite(c.value) && field.unobservedBinds(spheres.center[link][c.sphere]);
 }
 
 std::optional<UnobservedBlocker> unobservedBlocker(const crane::CraneModel& model,
@@ -51,20 +50,13 @@ std::optional<UnobservedBlocker> unobservedBlocker(const crane::CraneModel& mode
                                                    const crane::JointVectorD& q) {
   if (!field.tracksObservedSpace()) return std::nullopt;
   const crane::SphereSet<double> spheres = crane::collisionSpheres(model, q);
-  int best_link = -1;
-  double best = std::numeric_limits<double>::infinity();
-  Eigen::Vector3d best_centre = Eigen::Vector3d::Zero();
-  for (int link = 0; link < crane::kLinks; ++link) {
-    for (int k = 0; k < spheres.count[link]; ++k) {
-      const double clearance = field.distance(spheres.center[link][k]) - spheres.radius[link][k];
-      if (clearance < best) {
-        best = clearance;
-        best_link = link;
-        best_centre = spheres.center[link][k];
-      }
-    }
-  }
-  if (best_link < 0 || !field.unobservedBinds(best_centre)) return std::nullopt;
+  const auto clearances = effectiveClearances(spheres, field);
+  const auto nearest = std::min_element(clearances.begin(), clearances.end(),
+                                        [](const auto& a, const auto& b) { return a.value < b.value; });
+  const int best_link = static_cast<int>(nearest - clearances.begin());
+  if (nearest->sphere < 0) return std::nullopt;
+  const Eigen::Vector3d best_centre = spheres.center[best_link][nearest->sphere];
+  if (!field.unobservedBinds(best_centre)) return std::nullopt;
   // The nearest not-known-free point: down the field's gradient by the sphere's distance.
   Eigen::Vector3d gradient;
   const double d = field.distance(best_centre, gradient);

@@ -4,9 +4,10 @@
 // The signed distance of a link is min over its spheres of EDF(center) - radius.
 #pragma once
 
-#include <array>
 #include <algorithm>
+#include <array>
 #include <cmath>
+#include <limits>
 
 #include "control/crane/kinematics.hpp"
 #include "control/crane/parameters.hpp"
@@ -23,6 +24,26 @@ struct SphereSet {
   std::array<std::array<double, kMaxSpheresPerLink>, kLinks> radius{};
   std::array<int, kLinks> count{};
 };
+
+// A link's clearance to whatever `distance` measures (the effective field, the not-known-
+// free one, the true scene): the least of its spheres' distance minus radius, and which
+// sphere that is. The one definition for the navigator, the gate, the status and the
+// runner (the MPC's batched evaluation computes the same per stage).
+struct LinkClearance {
+  double value = std::numeric_limits<double>::infinity();  // m; infinity for a link without spheres
+  int sphere = -1;                                        // index into the link's spheres
+};
+template <class Distance>
+std::array<LinkClearance, kLinks> linkClearances(const SphereSet<double>& s, const Distance& distance) {
+  std::array<LinkClearance, kLinks> out;
+  for (int link = 0; link < kLinks; ++link) {
+    for (int k = 0; k < s.count[link]; ++k) {
+      const double c = distance(s.center[link][k]) - s.radius[link][k];
+      if (c < out[link].value) out[link] = {c, k};
+    }
+  }
+  return out;
+}
 
 inline int boomSphereCount(const CraneModel& m) {
   return static_cast<int>(std::ceil(m.boom_length / m.collision.boom_spacing - 1e-9)) + 1;

@@ -134,15 +134,11 @@ Eigen::Vector3d disturbanceForce(const Scenario& s, double t) {
 // The true clearance of each link against the scene at time t.
 std::array<double, kLinks> clearances(const CraneModel& m, const perception::Scene& scene, const JointVectorD& q,
                                       double t) {
-  const SphereSet<double> s = collisionSpheres(m, q);
+  const auto c = linkClearances(collisionSpheres(m, q), [&](const Eigen::Vector3d& p) {
+    return perception::distanceToScene(scene, p, t).distance;
+  });
   std::array<double, kLinks> out;
-  for (int link = 0; link < kLinks; ++link) {
-    double best = std::numeric_limits<double>::infinity();
-    for (int k = 0; k < s.count[link]; ++k) {
-      best = std::min(best, perception::distanceToScene(scene, s.center[link][k], t).distance - s.radius[link][k]);
-    }
-    out[link] = best;
-  }
+  for (int link = 0; link < kLinks; ++link) out[link] = c[link].value;
   return out;
 }
 
@@ -435,11 +431,12 @@ ScenarioResult runScenario(const Scenario& s, const RunOptions& options) {
         r.samples.push_back(sample);
         // How near the crane came to space not known free in the map it was steered by.
         if (const auto field = nav_run->field(); field && field->tracksObservedSpace()) {
-          const crane::SphereSet<double> spheres = crane::collisionSpheres(model, sample.q);
           double least = r.min_unobserved_clearance.value_or(std::numeric_limits<double>::infinity());
-          for (int link = 0; link < kLinks; ++link)
-            for (int k = 0; k < spheres.count[link]; ++k)
-              least = std::min(least, field->notKnownFreeDistance(spheres.center[link][k]) - spheres.radius[link][k]);
+          for (const crane::LinkClearance& c : crane::linkClearances(
+                   crane::collisionSpheres(model, sample.q),
+                   [&](const Eigen::Vector3d& p) { return field->notKnownFreeDistance(p); })) {
+            least = std::min(least, c.value);
+          }
           r.min_unobserved_clearance = least;
         }
       } else if (goal_run) {
