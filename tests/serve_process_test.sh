@@ -26,6 +26,18 @@ fail() {
   exit 1
 }
 
+config_dir="$root/deploy/config"
+
+# shipped_server_config OUT SED_EXPRESSION...: the shipped server.json edited by the
+# expressions, its relative paths made absolute so that nothing else changes.
+shipped_server_config() {
+  target=$1
+  shift
+  for expression in "$@"; do set -- "$@" -e "$expression"; shift; done
+  sed "$@" -e "s|\"\\([a-z_]*\\.json\\)\"|\"$config_dir/\\1\"|g" -e "s|\"\\.\\./|\"$config_dir/../|g" \
+      "$config_dir/server.json" > "$target"
+}
+
 case "$mode" in
 sigterm)
   log="$work/serve_sigterm.stderr"
@@ -71,14 +83,8 @@ sigterm)
   echo "serve: listening on $port, SIGTERM, exit 0 after $((waited / 10)).$((waited % 10)) s"
   ;;
 bad_config)
-  config_dir="$root/deploy/config"
   broken="$work/server_bad_port.json"
-  # The shipped config with a string port; its relative paths made absolute so that
-  # nothing but the port is wrong.
-  sed -e 's|"port": 8080|"port": "x"|' \
-      -e "s|\"\\([a-z_]*\\.json\\)\"|\"$config_dir/\\1\"|g" \
-      -e "s|\"\\.\\./|\"$config_dir/../|g" \
-      "$config_dir/server.json" > "$broken"
+  shipped_server_config "$broken" 's|"port": 8080|"port": "x"|'
   grep -q '"port": "x"' "$broken" || fail "could not write the broken config"
   out="$work/serve_bad_config.out"
   timeout 20 "$cli" serve --config "$broken" > "$out" 2>&1
@@ -89,12 +95,8 @@ bad_config)
   echo "serve --config (port \"x\"): exit $code: $(grep "server\.port" "$out" | head -1)"
   ;;
 control_period)
-  config_dir="$root/deploy/config"
   broken="$work/server_control_hz.json"
-  sed -e 's|"control_hz": 10|"control_hz": 20|' \
-      -e "s|\"\\([a-z_]*\\.json\\)\"|\"$config_dir/\\1\"|g" \
-      -e "s|\"\\.\\./|\"$config_dir/../|g" \
-      "$config_dir/server.json" > "$broken"
+  shipped_server_config "$broken" 's|"control_hz": 10|"control_hz": 20|'
   grep -q '"control_hz": 20' "$broken" || fail "could not write the config"
   out="$work/serve_control_hz.out"
   timeout 20 "$cli" serve --config "$broken" --port 0 > "$out" 2>&1
@@ -105,19 +107,15 @@ control_period)
   echo "serve with control_hz 20: exit 2: $(grep "control_hz" "$out" | head -1)"
   ;;
 no_can)
-  config_dir="$root/deploy/config"
   can="$work/can_nosuchcan.json"
   config="$work/server_no_can.json"
   mkdir -p "$work/replay_empty"
   sed -e 's|"interface": "can0"|"interface": "nosuchcan7"|' "$config_dir/can.json" > "$can"
   grep -q '"nosuchcan7"' "$can" || fail "could not write the CAN map"
-  # The shipped config on the crane backend, its relative paths made absolute, the map above.
-  sed -e 's|"kind": "sim"|"kind": "crane"|' \
-      -e "s|\"can_config\": \"can.json\"|\"can_config\": \"$can\"|" \
-      -e "s|\"replay_dir\": \"[^\"]*\"|\"replay_dir\": \"$work/replay_empty\"|" \
-      -e "s|\"\\([a-z_]*\\.json\\)\"|\"$config_dir/\\1\"|g" \
-      -e "s|\"\\.\\./|\"$config_dir/../|g" \
-      "$config_dir/server.json" > "$config"
+  # The shipped config on the crane backend with the map above.
+  shipped_server_config "$config" 's|"kind": "sim"|"kind": "crane"|' \
+      "s|\"can_config\": \"can.json\"|\"can_config\": \"$can\"|" \
+      "s|\"replay_dir\": \"[^\"]*\"|\"replay_dir\": \"$work/replay_empty\"|"
   grep -q '"kind": "crane"' "$config" && grep -q "$can" "$config" || { cat "$config" >&2; fail "could not write the config"; }
   out="$work/serve_no_can.out"
   timeout 60 "$cli" serve --config "$config" --port 0 > "$out" 2>&1
