@@ -295,8 +295,11 @@ void ControlLoop::cycle(double scheduled) {
   protocol::Status& st = snap->status;
   st.seq = ++seq_;
   st.time = now;
+  snap->state = out.status.state;
+  snap->mode = navigator_.mode();
+  if (out.status.stop_reason) snap->stop_code = out.status.stop_reason->code;
   st.state = state_name;
-  st.mode = assist::toString(navigator_.mode());
+  st.mode = assist::toString(snap->mode);
   if (out.status.stop_reason) st.stop_reason = protocol::StopReasonInfo{assist::toString(out.status.stop_reason->code), out.status.stop_reason->text};
   st.q = toArray<7>(fb.q);
   st.qd = toArray<7>(fb.qd);

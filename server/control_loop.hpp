@@ -20,6 +20,7 @@
 #include <functional>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <string>
 #include <thread>
 #include <variant>
@@ -55,7 +56,11 @@ struct LoopStats {
 
 // Everything a client may be sent about one cycle; immutable once published.
 struct ControlSnapshot {
-  protocol::Status status;         // authority_holder is the network's to fill
+  protocol::Status status;         // for the wire; authority_holder is the network's to fill
+  // The same cycle, typed, for the code that decides on it (the hub, the shutdown).
+  assist::Mode mode = assist::Mode::kAuto;
+  assist::NavigatorState state = assist::NavigatorState::kIdle;
+  std::optional<assist::StopCode> stop_code;
   protocol::Horizon horizon;
   std::shared_ptr<const protocol::Reference> reference;  // the plan being followed (null before the first)
   std::vector<protocol::Event> events;                   // raised in this cycle

@@ -254,9 +254,9 @@ void Service::shutdown() {
   std::this_thread::sleep_for(std::chrono::duration<double>(2.0 / config_.control_hz));
   for (;;) {
     const auto s = p.control->latest();
-    const bool stale = s && s->status.stop_reason && s->status.stop_reason->code == "joint_feedback_stale";
-    const bool moving = s && (s->status.state == "moving" || s->status.state == "planning" ||
-                              s->status.state == "stopping");
+    const bool stale = s && s->stop_code == assist::StopCode::kJointFeedbackStale;
+    const bool moving = s && (s->state == assist::NavigatorState::kMoving || s->state == assist::NavigatorState::kPlanning ||
+                              s->state == assist::NavigatorState::kStopping);
     if (!s || stale || (!moving && s->at_rest)) break;
     if (serviceTime() > deadline) {
       log::write(log::kWarning, "service", "the crane was not at rest after %.0f s: valves to neutral anyway",

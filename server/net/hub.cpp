@@ -452,7 +452,7 @@ bool Hub::command(WsSession& s, const protocol::ClientMessage& m) {
                  r.message);
       return false;
     }
-    if (latest_ && latest_->status.mode != "auto") {
+    if (latest_ && latest_->mode != assist::Mode::kAuto) {
       refuse(s, id, "wrong_mode",
              "Goals are driven in auto mode; the crane is in " + latest_->status.mode + " mode (switch to auto first).");
       return false;
@@ -486,8 +486,9 @@ bool Hub::command(WsSession& s, const protocol::ClientMessage& m) {
     return false;
   }
   if (std::holds_alternative<protocol::Resume>(m)) {
-    const bool stopped = latest_ && (latest_->status.state == "stopped" || latest_->status.state == "stopping");
-    const bool joystick_mode = latest_ && latest_->status.mode != "auto";
+    const bool stopped = latest_ && (latest_->state == assist::NavigatorState::kStopped ||
+                                      latest_->state == assist::NavigatorState::kStopping);
+    const bool joystick_mode = latest_ && latest_->mode != assist::Mode::kAuto;
     if (!stopped || (!latest_->status.goal && !joystick_mode)) {
       refuse(s, id, "nothing_to_resume", "There is no stopped goal to resume.");
       return false;
