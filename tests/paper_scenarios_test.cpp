@@ -64,6 +64,8 @@ TEST(PaperScenarios, ReplanBypassSingleReachesTheGoalPastTheNewTree) {
   EXPECT_EQ(r.outcome, "reached") << toJson(r).dump();
   EXPECT_FALSE(r.collided);
   EXPECT_GT(minClearance(r), 0.0);
+  ASSERT_TRUE(r.mpc.has_value());
+  EXPECT_GE(r.mpc->plans, 2) << "the README says it re-plans from where the MPC held off";
 }
 
 TEST(PaperScenarios, NarrowGapTouchesWithoutCollisionTermsAndIsReachedWithoutContactWithThem) {
@@ -118,12 +120,20 @@ TEST(PaperScenarios, CloseObstacleStopTouchesWithoutCollisionTermsAndStopsClearW
   const ScenarioResult on = run("close_obstacle_stop");
   EXPECT_FALSE(on.collided);
   EXPECT_GT(minClearance(on), 0.0);
+  // As the README states: stopped with blocked_by_obstacle after the re-plans.
+  EXPECT_EQ(on.outcome, "stopped") << toJson(on).dump();
+  ASSERT_TRUE(on.stop_reason.has_value());
+  EXPECT_EQ(on.stop_reason->code, "blocked_by_obstacle");
+  ASSERT_TRUE(on.mpc.has_value());
+  EXPECT_GE(on.mpc->replans, 1) << "stopped without a global re-plan";
 }
 
 TEST(PaperScenarios, ReplanBypassMultipleReachesTheGoalPastThreeNewTrees) {
   const ScenarioResult r = run("replan_bypass_multiple");
   EXPECT_EQ(r.outcome, "reached") << toJson(r).dump();
   EXPECT_GT(minClearance(r), 0.0);
+  ASSERT_TRUE(r.mpc.has_value());
+  EXPECT_GE(r.mpc->plans, 2) << "the README says it re-plans from where the MPC held off";
 }
 
 }  // namespace
