@@ -1,6 +1,6 @@
 # control/assist: the navigator (one control cycle, free of threads and clocks) and its
 # supervisor.
-add_library(assist navigator.cpp joystick.cpp stop_code.cpp)
+add_library(assist navigator.cpp navigator_joystick.cpp joystick.cpp stop_code.cpp)
 target_link_libraries(assist PUBLIC mpc crane_model planning)
 
 add_executable(assist_test test/navigator_test.cpp test/joystick_test.cpp test/stop_code_test.cpp)
