@@ -51,7 +51,9 @@ ControlLoop::ControlLoop(Backend& backend, const mpc::MpcConfig& mpc_config, con
       ts_(mpc_config.step),
       field_(std::move(field)),
       planner_(planner),
-      publish_(std::move(publish)) {
+      publish_(std::move(publish)),
+      supervisor_(assist::SupervisorConfig{settings.heartbeat_s, settings.joint_feedback_s, settings.joystick_s,
+                                           settings.enable_required}) {
   const std::size_t window = static_cast<std::size_t>(std::ceil(60.0 * settings_.rate_hz));
   jitter_window_.reserve(window);
   work_window_.reserve(window);
@@ -154,7 +156,7 @@ void ControlLoop::run() {
 void ControlLoop::setMode(assist::Mode mode, const std::string& who, std::vector<protocol::Event>& events, double now) {
   if (mode == navigator_.mode()) return;
   navigator_.setMode(mode);
-  operator_goal_ = false;
+  supervisor_.setOperatorGoal(false);
   events.push_back(event(now, "mode", std::string("Mode: ") + assist::toString(mode) + " (" + who + ").", ""));
   log::write(log::kInfo, "control", "mode %s (%s)", assist::toString(mode), who.c_str());
 }
@@ -171,7 +173,7 @@ void ControlLoop::cycle(double scheduled) {
   for (const ControlCommand& c : work_) {
     if (const auto* g = std::get_if<GoalCommand>(&c)) {
       if (navigator_.setGoal(g->pose)) {
-        operator_goal_ = true;
+        supervisor_.setOperatorGoal(true);
       } else {
         // Acked by the hub against the last snapshot's mode, then overtaken by a mode
         // change in this same batch: the sender must hear that it was dropped.
@@ -184,62 +186,51 @@ void ControlLoop::cycle(double scheduled) {
     } else if (const auto* s = std::get_if<StopCommand>(&c)) {
       navigator_.requestStop(s->code);
     } else if (std::holds_alternative<ResumeCommand>(c)) {
-      if (navigator_.resume()) operator_goal_ = navigator_.mode() == assist::Mode::kAuto;
+      if (navigator_.resume()) supervisor_.setOperatorGoal(navigator_.mode() == assist::Mode::kAuto);
     } else if (const auto* m = std::get_if<ModeCommand>(&c)) {
       setMode(m->mode, m->session, events, now);
     }
   }
   work_.clear();
 
-  // The joystick: fresh and valid, or no joystick at all (sticks neutral, enable released).
+  // The watchdogs (assist::Supervisor) on this cycle's stamps.
   const JoystickState js = backend_.joystick();
+  const JointFeedback fb = backend_.joints();
+  assist::SupervisorInput watch;
+  watch.now = now;
+  watch.heartbeat = heartbeat_.load();
+  watch.joints = fb.stamp;
+  watch.joystick = js.stamp;
+  watch.joystick_valid = js.valid;
+  watch.joystick_fault = js.why;
+  watch.mode = navigator_.mode();
+  watch.state = navigator_.state();
+  const assist::SupervisorVerdict verdict = supervisor_.check(watch);
+  if (verdict.stop) navigator_.requestStop(verdict.stop->code, verdict.stop->detail);
+  if (verdict.feedback_lost) {
+    log::write(log::kWarning, "control", "joint feedback %s: valves neutral", fb.stamp < 0 ? "never received" : "stale");
+  } else if (verdict.feedback_back) {
+    log::write(log::kInfo, "control", "joint feedback back");
+  }
+  if (verdict.joystick_lost) log::write(log::kWarning, "control", "joystick lost %s: stopping", verdict.joystick_why.c_str());
+  if (verdict.link_lost) {
+    log::write(log::kWarning, "control", "operator heartbeat missed for %.2f s: stopping", verdict.heartbeat_age);
+  }
+  const bool stale = !verdict.feedback_fresh;
+
+  // The joystick (sticks neutral and enable released when there is none); its mode button
+  // steps through the modes.
   assist::OperatorInput op;
-  op.present = js.valid && js.stamp >= 0 && now - js.stamp <= settings_.joystick_s;
+  op.present = verdict.joystick_present;
   if (op.present) {
     op.axes = js.axes;
     op.enable = js.enable;
   }
   if (op.present && js.mode_button && !mode_button_) {
-    // The joystick's mode button steps through the modes.
     const assist::Mode next[] = {assist::Mode::kAssist, assist::Mode::kTip, assist::Mode::kAuto, assist::Mode::kManual};
     setMode(next[static_cast<int>(navigator_.mode())], "joystick", events, now);
   }
   mode_button_ = op.present && js.mode_button;
-  {
-    // Driving on the sticks (or auto on the enable button) needs the joystick.
-    const bool sticks_drive = navigator_.mode() != assist::Mode::kAuto && navigator_.state() == NavigatorState::kMoving;
-    const bool enable_drives = navigator_.mode() == assist::Mode::kAuto && settings_.enable_required &&
-                               (navigator_.state() == NavigatorState::kMoving || navigator_.state() == NavigatorState::kPlanning);
-    if (op.present) {
-      joystick_lost_ = false;
-    } else if ((sticks_drive || enable_drives) && !joystick_lost_) {
-      const std::string why = js.stamp < 0 ? "(never received)"
-                              : js.valid   ? "(no reading for " + std::to_string(static_cast<int>(1e3 * (now - js.stamp))) + " ms)"
-                                           : "(" + js.why + ")";
-      navigator_.requestStop(assist::StopCode::kJoystickLost, why);
-      joystick_lost_ = true;  // one stop per loss
-      log::write(log::kWarning, "control", "joystick lost %s: stopping", why.c_str());
-    }
-  }
-
-  // Watchdogs.
-  const JointFeedback fb = backend_.joints();
-  const bool stale = fb.stamp < 0 || now - fb.stamp > settings_.joint_feedback_s;
-  if (stale && !feedback_stale_) {
-    navigator_.requestStop(assist::StopCode::kJointFeedbackStale);
-    log::write(log::kWarning, "control", "joint feedback %s: valves neutral",
-               fb.stamp < 0 ? "never received" : "stale");
-  } else if (!stale && feedback_stale_) {
-    log::write(log::kInfo, "control", "joint feedback back");
-  }
-  feedback_stale_ = stale;
-  const NavigatorState state = navigator_.state();
-  const bool moving_on_goal = operator_goal_ && (state == NavigatorState::kMoving || state == NavigatorState::kPlanning);
-  if (moving_on_goal && now - heartbeat_.load() > settings_.heartbeat_s) {
-    navigator_.requestStop(assist::StopCode::kOperatorLinkLost);
-    operator_goal_ = false;
-    log::write(log::kWarning, "control", "operator heartbeat missed for %.2f s: stopping", now - heartbeat_.load());
-  }
 
   // Planner answers (taken before the cycle so that they count this cycle).
   if (std::optional<PlannedAnswer> a = planner_.take()) {
@@ -267,6 +258,7 @@ void ControlLoop::cycle(double scheduled) {
   }
   if (stale) {
     backend_.neutral();
+    navigator_.commandOverridden();
   } else {
     backend_.command(out.command);
   }

@@ -10,10 +10,9 @@
 // against its slot; an overrun is a cycle whose work runs into the next slot (the missed
 // slots are skipped, not run late in a burst). Both are counted and reported.
 //
-// Watchdogs (each a stop with its reason): joint feedback older than joint_feedback_s
-// (joint_feedback_stale: the valves go neutral, as no closed loop is possible without
-// feedback), the operator's heartbeat older than heartbeat_s while the crane moves on an
-// operator's goal (operator_link_lost), and the navigator's own map_stale.
+// Watchdogs: assist::Supervisor decides them on the stamps of the operator's heartbeat,
+// the joystick and the joint readings (joint_feedback_stale puts the valves to neutral);
+// the navigator its own map_stale, joint_limit and blocked_by_obstacle.
 #pragma once
 
 #include <atomic>
@@ -27,6 +26,7 @@
 #include <vector>
 
 #include "control/assist/navigator.hpp"
+#include "control/assist/supervisor.hpp"
 #include "control/mpc/mpc_config.hpp"
 #include "protocol/messages.hpp"
 #include "server/backend.hpp"
@@ -126,9 +126,7 @@ class ControlLoop {
   std::thread thread_;
 
   // Control thread only.
-  bool operator_goal_ = false;
-  bool feedback_stale_ = false;
-  bool joystick_lost_ = false;
+  assist::Supervisor supervisor_;
   bool mode_button_ = false;  // the joystick's mode button last cycle (steps on the press)
   std::string last_state_;
   std::string last_reason_;

@@ -105,6 +105,12 @@ target_link_libraries(joystick_scenarios_test PRIVATE crane_sim GTest::gtest_mai
 target_compile_definitions(joystick_scenarios_test PRIVATE CRANEASSIST_SOURCE_DIR="${CRANEASSIST_ROOT}")
 gtest_discover_tests(joystick_scenarios_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE)
 
+# The supervisor's watchdogs in closed loop: the shipped watchdog_* scenarios.
+add_executable(watchdog_scenarios_test watchdog_scenarios_test.cpp)
+target_link_libraries(watchdog_scenarios_test PRIVATE crane_sim GTest::gtest_main)
+target_compile_definitions(watchdog_scenarios_test PRIVATE CRANEASSIST_SOURCE_DIR="${CRANEASSIST_ROOT}")
+gtest_discover_tests(watchdog_scenarios_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE)
+
 # The observed-space scenarios, each checked against its row in deploy/scenarios/README.md.
 add_executable(observed_space_scenarios_test observed_space_scenarios_test.cpp)
 target_link_libraries(observed_space_scenarios_test PRIVATE crane_sim GTest::gtest_main)

@@ -31,7 +31,10 @@ Scenario base(const std::string& name, double duration) {
 }
 
 OperatorEntry sticks(double t, std::array<double, 5> axes, std::optional<OperatorMode> mode = std::nullopt) {
-  OperatorEntry e{t, mode, axes, std::nullopt};
+  OperatorEntry e;
+  e.t = t;
+  e.mode = mode;
+  e.axes = axes;
   return e;
 }
 
@@ -174,9 +177,15 @@ TEST(AutoMode, EnableReleasedMidMoveStopsSmoothlyAndHoldingAgainGoesOn) {
   Scenario s = base("auto_enable", 26.0);
   s.start.ee = std::array<double, 4>{5.0, -3.0, 2.0, 0.0};
   s.goal_ee = std::array<double, 4>{5.0, 3.0, 2.0, 0.0};
-  OperatorEntry hold{0.0, OperatorMode::Auto, std::nullopt, true};
-  OperatorEntry release{4.0, std::nullopt, std::nullopt, false};
-  OperatorEntry again{10.0, std::nullopt, std::nullopt, true};
+  const auto enableAt = [](double t, bool enable) {
+    OperatorEntry e;
+    e.t = t;
+    e.enable = enable;
+    return e;
+  };
+  OperatorEntry hold = enableAt(0.0, true);
+  hold.mode = OperatorMode::Auto;
+  const OperatorEntry release = enableAt(4.0, false), again = enableAt(10.0, true);
   s.operator_timeline = {hold, release, again};
   const ScenarioResult r = run(s);
   const crane::CraneModel m = crane::loadCraneModel(kCrane);

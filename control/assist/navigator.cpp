@@ -238,8 +238,17 @@ StateVectorD Navigator::estimateState(const CycleInput& in) const {
   return x;
 }
 
+void Navigator::commandOverridden() {
+  last_command_.setZero();
+  reaim_stop_ = true;
+}
+
 CycleOutput Navigator::cycle(const CycleInput& in) {
   const StateVectorD x = estimateState(in);
+  if (reaim_stop_) {
+    reaim_stop_ = false;
+    if (state_ == NavigatorState::kStopping) hold_ = brakingTarget(x);
+  }
   CycleOutput out = mode_ == Mode::kAuto ? autoCycle(in, x) : joystickCycle(in, x);
   estimate_ = x;
   have_estimate_ = true;

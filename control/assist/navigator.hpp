@@ -200,6 +200,11 @@ class Navigator {
   // joint_feedback_stale, service_shutdown, ...), taken at the next cycle; ignored when
   // there is nothing to stop (idle, or already stopped).
   void requestStop(StopCode code, const std::string& detail = "");
+  // The host put the valves to neutral instead of this cycle's command (no joint feedback):
+  // the state estimate then predicts from neutral valves, and a stop under way is re-aimed
+  // at the next cycle from where the crane is measured then, rather than driven back to the
+  // point it was aimed at from the last reading before the loss.
+  void commandOverridden();
   // After a stop: in auto mode plan again from where the crane stands to the same goal; in
   // the joystick modes hand the sticks back (after neutral). False when there is nothing
   // to resume.
@@ -258,6 +263,7 @@ class Navigator {
 
   // State estimate: qdd_A predicted by the model from the last cycle.
   bool have_estimate_ = false;
+  bool reaim_stop_ = false;  // commandOverridden(): re-aim a stop under way
   crane::StateVectorD estimate_ = crane::StateVectorD::Zero();
   crane::InputVectorD last_command_ = crane::InputVectorD::Zero();
   // Fallback: the last good horizon's inputs and how far into it we are.

@@ -177,7 +177,7 @@ std::vector<OperatorEntry> parseOperator(const json& j, const std::string& path,
   for (std::size_t i = 0; i < j.size(); ++i) {
     const std::string p = index(path, i);
     expectObject(j[i], p);
-    refuseUnknownKeys(j[i], p, {"t", "mode", "axes", "enable"});
+    refuseUnknownKeys(j[i], p, {"t", "mode", "axes", "enable", "heartbeat", "joystick", "joint_feedback", "resume"});
     OperatorEntry entry;
     entry.t = scenarioTime(required(j[i], "t", p), p + ".t", duration);
     // Invariant: timeline is sorted by t, so each entry holds until the next one.
@@ -195,6 +195,13 @@ std::vector<OperatorEntry> parseOperator(const json& j, const std::string& path,
         if (std::abs((*entry.axes)[a]) > 1) fail(index(p + ".axes", a), "must be in [-1, 1]");
     }
     if (const json* enable = find(j[i], "enable")) entry.enable = boolean(*enable, p + ".enable");
+    if (const json* v = find(j[i], "heartbeat")) entry.heartbeat = boolean(*v, p + ".heartbeat");
+    if (const json* v = find(j[i], "joystick")) entry.joystick = boolean(*v, p + ".joystick");
+    if (const json* v = find(j[i], "joint_feedback")) entry.joint_feedback = boolean(*v, p + ".joint_feedback");
+    if (const json* v = find(j[i], "resume")) {
+      entry.resume = boolean(*v, p + ".resume");
+      if (!entry.resume) fail(p + ".resume", "only true (the operator presses resume at t); leave it out otherwise");
+    }
     timeline.push_back(entry);
   }
   return timeline;

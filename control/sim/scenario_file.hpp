@@ -28,10 +28,16 @@ const char* toString(OperatorMode mode);
 // One step of the operator timeline. It holds from t until the next entry's t; fields
 // left empty here are for the runner to carry over (or default), not set by the parser.
 struct OperatorEntry {
-  double t;
+  double t = 0;
   std::optional<OperatorMode> mode;
   std::optional<std::array<double, 5>> axes;  // each in [-1, 1], actuated-joint order
   std::optional<bool> enable;
+  // The inputs the supervisor watches, each on (the default) or off from t: the operator's
+  // heartbeat (its link), the joystick's readings, the joint sensors' readings.
+  std::optional<bool> heartbeat;
+  std::optional<bool> joystick;
+  std::optional<bool> joint_feedback;
+  bool resume = false;  // the operator presses resume at t
 };
 
 // A force on the gripper, constant over [t, t + duration]; the interval lies within

@@ -20,6 +20,8 @@
 #include "perception/stopwatch.hpp"
 #include "planning/vpsto_planner.hpp"
 #include "control/assist/navigator.hpp"
+#include "control/assist/supervisor.hpp"
+#include "control/crane/json_reader.hpp"
 #include "control/mpc/mpc_config.hpp"
 
 namespace craneassist::sim {
@@ -62,6 +64,7 @@ struct OperatorSide {
   assist::Mode mode = assist::Mode::kAuto;
   ActuatedVectorD axes = ActuatedVectorD::Zero();
   bool enable = false;
+  bool heartbeat = true, joystick = true, joint_feedback = true;  // the watched inputs arrive
 };
 
 OperatorSide operatorAt(const Scenario& s, double t) {
@@ -73,8 +76,32 @@ OperatorSide operatorAt(const Scenario& s, double t) {
       for (int j = 0; j < kActuated; ++j) o.axes[j] = (*e.axes)[j];
     }
     if (e.enable) o.enable = *e.enable;
+    if (e.heartbeat) o.heartbeat = *e.heartbeat;
+    if (e.joystick) o.joystick = *e.joystick;
+    if (e.joint_feedback) o.joint_feedback = *e.joint_feedback;
   }
   return o;
+}
+
+// The watchdogs' limits: server.json's "watchdogs" beside crane.json, as the service
+// reads them.
+assist::SupervisorConfig loadSupervisorLimits(const fs::path& server_json, bool enable_required) {
+  const config::json j = config::readJsonFile(server_json.string(), "server configuration");
+  const std::string path = server_json.string() + ": watchdogs";
+  if (!j.is_object() || !j.contains("watchdogs") || !j["watchdogs"].is_object()) config::fail(path, "missing");
+  const config::json& w = j["watchdogs"];
+  const auto limit = [&](const char* key) {
+    if (!w.contains(key) || !w[key].is_number() || !(w[key].get<double>() > 0)) {
+      config::fail(path + "." + key, "must be a positive number of seconds");
+    }
+    return w[key].get<double>();
+  };
+  assist::SupervisorConfig c;
+  c.heartbeat_s = limit("operator_heartbeat_s");
+  c.joint_feedback_s = limit("joint_feedback_s");
+  c.joystick_s = limit("joystick_s");
+  c.enable_required = enable_required;
+  return c;
 }
 
 // The times at which the sticks go from deflected to all neutral: the sway's settling
@@ -197,33 +224,65 @@ class BlindGoalRun {
 class NavigatedRun {
  public:
   NavigatedRun(const CraneModel& m, const perception::PerceptionConfig& config, const mpc::MpcConfig& mpc_config,
-               const assist::NavigatorConfig& nav_config, const Scenario& s, double planner_budget_s)
+               const assist::NavigatorConfig& nav_config, const assist::SupervisorConfig& limits, const Scenario& s,
+               double planner_budget_s)
       : m_(m), pipeline_(m, config), lidars_(perception::simulatedLidars(m, config)),
-        navigator_(m, mpc_config, nav_config), ground_z_(s.scene.ground_z), planner_budget_s_(planner_budget_s),
-        scenario_(s) {
+        navigator_(m, mpc_config, nav_config), supervisor_(limits), ground_z_(s.scene.ground_z),
+        planner_budget_s_(planner_budget_s), scenario_(s) {
     if (s.goal_ee) goal_ = GripperPose{(*s.goal_ee)[0], (*s.goal_ee)[1], (*s.goal_ee)[2], (*s.goal_ee)[3]};
     // With an operator timeline the operator holds the enable button (or not) for auto.
-    navigator_.setEnableRequired(s.has_operator);
+    navigator_.setEnableRequired(limits.enable_required);
   }
 
-  ActuatedVectorD tick(const perception::Scene& scene, const JointVectorD& q_true, const JointMeasurement& y) {
-    pipeline_.process(perception::scanAll(lidars_, scene, q_true, y.time), y.q);
-    const OperatorSide op = operatorAt(scenario_, y.time);
+  // One control cycle at the reading's time: the command for the plant, or nothing when
+  // the supervisor puts the valves to neutral.
+  std::optional<ActuatedVectorD> tick(const perception::Scene& scene, const JointVectorD& q_true,
+                                      const JointMeasurement& reading) {
+    const double now = reading.time;
+    const OperatorSide op = operatorAt(scenario_, now);
+    // The watched inputs: each arrives (its stamp is now) unless the timeline holds it off;
+    // without joint readings the loop works on the last one, as the service does.
+    if (op.heartbeat) heartbeat_ = now;
+    if (op.joystick) joystick_ = now;
+    if (op.joint_feedback) joints_ = now;
+    if (op.joint_feedback || !last_reading_) last_reading_ = reading;
+    const JointMeasurement& y = *last_reading_;
+    pipeline_.process(perception::scanAll(lidars_, scene, q_true, now), y.q);
     if (op.mode != navigator_.mode()) {
       navigator_.setMode(op.mode);
+      supervisor_.setOperatorGoal(false);
       goal_given_ = false;  // a mode change drops the goal; auto again takes it anew
     }
-    if (goal_ && !goal_given_ && y.time >= kMappingTime - 1e-9 && op.mode == assist::Mode::kAuto) {
+    if (goal_ && !goal_given_ && now >= kMappingTime - 1e-9 && op.mode == assist::Mode::kAuto) {
       goal_given_ = navigator_.setGoal(*goal_);
+      supervisor_.setOperatorGoal(goal_given_);  // the scenario's goal stands for an operator's
     }
+    const std::vector<OperatorEntry>& timeline = scenario_.operator_timeline;
+    for (; next_entry_ < timeline.size() && timeline[next_entry_].t <= now + 1e-9; ++next_entry_) {
+      if (timeline[next_entry_].resume && navigator_.resume()) {
+        supervisor_.setOperatorGoal(navigator_.mode() == assist::Mode::kAuto);
+      }
+    }
+    assist::SupervisorInput watch;
+    watch.now = now;
+    watch.heartbeat = heartbeat_;
+    watch.joints = joints_;
+    watch.joystick = joystick_;
+    watch.joystick_valid = true;
+    watch.mode = navigator_.mode();
+    watch.state = navigator_.state();
+    const assist::SupervisorVerdict verdict = supervisor_.check(watch);
+    if (verdict.stop) navigator_.requestStop(verdict.stop->code, verdict.stop->detail);
     assist::CycleInput in;
-    in.time = y.time;
+    in.time = now;
     in.q = y.q;
     in.qd = y.qd;
     in.field = pipeline_.snapshot();
-    in.op.present = true;
-    in.op.axes = op.axes;
-    in.op.enable = op.enable;
+    in.op.present = verdict.joystick_present;
+    if (in.op.present) {
+      in.op.axes = op.axes;
+      in.op.enable = op.enable;
+    }
     last_ = navigator_.cycle(in);
     if (last_.plan_request) {
       planning::PlannerOptions options;
@@ -255,6 +314,10 @@ class NavigatedRun {
       if (sol.status == mpc::SolveStatus::kBudget) ++budget_stops_;
       if (!sol.usable) ++failures_;
     }
+    if (!verdict.feedback_fresh) {
+      navigator_.commandOverridden();
+      return std::nullopt;
+    }
     return last_.command;
   }
 
@@ -276,9 +339,13 @@ class NavigatedRun {
   perception::PerceptionPipeline pipeline_;
   std::vector<perception::SimulatedLidar> lidars_;
   assist::Navigator navigator_;
+  assist::Supervisor supervisor_;
   double ground_z_;
   double planner_budget_s_;
   const Scenario& scenario_;
+  double heartbeat_ = -1, joystick_ = -1, joints_ = -1;  // stamps of the watched inputs
+  std::optional<JointMeasurement> last_reading_;
+  std::size_t next_entry_ = 0;  // the first timeline entry whose resume is still ahead
   std::optional<GripperPose> goal_;
   bool goal_given_ = false;
   assist::CycleOutput last_;
@@ -388,7 +455,8 @@ ScenarioResult runScenario(const Scenario& s, const RunOptions& options) {
       // scenario ends the same way on any machine and under any load; budget_overruns
       // counts the solves that took longer than the service's budget.
       if (!options.wall_clock_budgets) mpc_config.budget_ms = kUncutMpcBudgetMs;
-      nav_run.emplace(model, perception_config, mpc_config, nav_config, s, planner_budget_s);
+      nav_run.emplace(model, perception_config, mpc_config, nav_config,
+                      loadSupervisorLimits(config_dir / "server.json", s.has_operator), s, planner_budget_s);
     } else if (s.goal_ee) {
       goal_run.emplace(model, perception_config, s, planner_budget_s);
     }
@@ -418,7 +486,11 @@ ScenarioResult runScenario(const Scenario& s, const RunOptions& options) {
     const double t = plant.time();
     if (t >= next_control - 1e-9) {
       if (nav_run) {
-        plant.commandVelocities(nav_run->tick(s.scene, plant.q(), plant.measure()));
+        if (const std::optional<ActuatedVectorD> u = nav_run->tick(s.scene, plant.q(), plant.measure())) {
+          plant.commandVelocities(*u);
+        } else {
+          plant.commandValves(ActuatedVectorD::Zero());  // no joint feedback: valves neutral
+        }
         Sample sample;
         sample.t = t;
         sample.q = plant.q();

@@ -126,6 +126,31 @@ TEST(ScenarioFile, OperatorTimelineKeepsOnlyTheFieldsEachEntrySets) {
   EXPECT_EQ(s.operator_timeline[4].mode, OperatorMode::Manual);
 }
 
+TEST(ScenarioFile, OperatorTimelineDropsTheWatchedInputsAndResumes) {
+  json j = designExample();
+  j["operator"] = json::parse(R"([
+    {"t": 0.0, "mode": "auto", "enable": true},
+    {"t": 4.0, "heartbeat": false, "joystick": false, "joint_feedback": false},
+    {"t": 5.0, "heartbeat": true},
+    {"t": 6.0, "resume": true}])");
+  const Scenario s = parseScenario(j);
+  ASSERT_EQ(s.operator_timeline.size(), 4u);
+  EXPECT_FALSE(s.operator_timeline[0].heartbeat.has_value());
+  EXPECT_FALSE(s.operator_timeline[0].resume);
+  EXPECT_EQ(s.operator_timeline[1].heartbeat, false);
+  EXPECT_EQ(s.operator_timeline[1].joystick, false);
+  EXPECT_EQ(s.operator_timeline[1].joint_feedback, false);
+  EXPECT_EQ(s.operator_timeline[2].heartbeat, true);
+  EXPECT_FALSE(s.operator_timeline[2].joystick.has_value());
+  EXPECT_TRUE(s.operator_timeline[3].resume);
+  j["operator"] = {{{"t", 0}, {"resume", false}}};
+  expectError(j, {"scenario.operator[0].resume: only true"});
+  j["operator"] = {{{"t", 0}, {"joint_feedback", 0}}};
+  expectError(j, {"scenario.operator[0].joint_feedback: expected a boolean, got number"});
+  j["operator"] = {{{"t", 0}, {"heartbeats", false}}};
+  expectError(j, {"unknown field 'heartbeats' in scenario.operator[0]"});
+}
+
 TEST(ScenarioFile, ModesAreSpelledAsInTheFile) {
   EXPECT_STREQ(toString(OperatorMode::Manual), "manual");
   EXPECT_STREQ(toString(OperatorMode::Assist), "assist");

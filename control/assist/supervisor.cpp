@@ -1,0 +1,51 @@
+#include "control/assist/supervisor.hpp"
+
+#include <cmath>
+
+namespace craneassist::assist {
+
+SupervisorVerdict Supervisor::check(const SupervisorInput& in) {
+  SupervisorVerdict v;
+  const auto fresh = [&](double stamp, double limit) { return stamp >= 0 && in.now - stamp <= limit; };
+  const auto ms = [&](double stamp) { return std::to_string(static_cast<int>(std::lround(1e3 * (in.now - stamp)))); };
+  const bool moving = in.state == NavigatorState::kMoving || in.state == NavigatorState::kPlanning;
+
+  // Joint feedback.
+  v.feedback_fresh = fresh(in.joints, config_.joint_feedback_s);
+  std::optional<WatchdogStop> feedback_stop, joystick_stop, link_stop;
+  if (!v.feedback_fresh && !feedback_stale_) {
+    v.feedback_lost = true;
+    feedback_stop = WatchdogStop{StopCode::kJointFeedbackStale,
+                                 in.joints < 0 ? "(no joint reading received yet)" : "(no reading for " + ms(in.joints) + " ms)"};
+  }
+  v.feedback_back = v.feedback_fresh && feedback_stale_;
+  feedback_stale_ = !v.feedback_fresh;
+
+  // The joystick: fresh and valid, or no joystick at all. Driving on the sticks (or auto
+  // on the enable button) needs it.
+  v.joystick_present = in.joystick_valid && fresh(in.joystick, config_.joystick_s);
+  const bool sticks_drive = in.mode != Mode::kAuto && in.state == NavigatorState::kMoving;
+  const bool enable_drives = in.mode == Mode::kAuto && config_.enable_required && moving;
+  if (v.joystick_present) {
+    joystick_lost_ = false;
+  } else if ((sticks_drive || enable_drives) && !joystick_lost_) {
+    const std::string why = in.joystick < 0      ? "(never received)"
+                            : in.joystick_valid ? "(no reading for " + ms(in.joystick) + " ms)"
+                                                : "(" + in.joystick_fault + ")";
+    joystick_stop = WatchdogStop{StopCode::kJoystickLost, why};
+    v.joystick_why = why;
+    v.joystick_lost = joystick_lost_ = true;  // one stop per loss
+  }
+
+  // The operator's link, while the crane moves on their goal.
+  if (operator_goal_ && moving && !fresh(in.heartbeat, config_.heartbeat_s)) {
+    link_stop = WatchdogStop{StopCode::kOperatorLinkLost, ""};
+    v.link_lost = true;
+    v.heartbeat_age = in.heartbeat < 0 ? INFINITY : in.now - in.heartbeat;
+    operator_goal_ = false;  // the goal is given up; a resume takes it up again
+  }
+  v.stop = feedback_stop ? feedback_stop : joystick_stop ? joystick_stop : link_stop;
+  return v;
+}
+
+}  // namespace craneassist::assist

@@ -1,0 +1,82 @@
+// The supervisor: the watchdogs on what the navigator is fed from outside, decided on time
+// stamps alone. No threads, no clocks: the server's control loop feeds it the service
+// clock and the stamps of the last operator heartbeat, joystick reading and joint reading;
+// the scenario runner feeds it simulated time and the stamps its operator timeline lets
+// through. Both therefore run the same watchdogs, and a scenario can drop each input.
+//
+// The watchdogs (each stops once per onset, with its reason):
+//   joint_feedback_stale  no joint reading within joint_feedback_s (or none yet): no
+//                         closed loop is possible, the valves go neutral until readings
+//                         are fresh again;
+//   joystick_lost         no valid joystick reading within joystick_s while the sticks
+//                         drive (manual, assist, tip) or the enable button drives auto;
+//   operator_link_lost    no operator heartbeat within heartbeat_s while the crane moves
+//                         on a goal that an operator sent.
+// When several fire in one cycle the most severe is the stop: feedback, joystick, link.
+// The navigator keeps the checks on its own inputs (the field's age: map_stale; the joint
+// limits; progress: blocked_by_obstacle), where it acts on them within the same cycle.
+#pragma once
+
+#include <optional>
+#include <string>
+
+#include "control/assist/navigator.hpp"
+
+namespace craneassist::assist {
+
+struct SupervisorConfig {
+  double heartbeat_s = 0.5;       // operator heartbeat age, s
+  double joint_feedback_s = 0.2;  // joint reading age, s
+  double joystick_s = 0.2;        // joystick reading age, s
+  bool enable_required = false;   // auto moves only while the joystick's enable button is held
+};
+
+// One cycle's stamps, in seconds on one clock; a stamp < 0 was never received.
+struct SupervisorInput {
+  double now = 0;
+  double heartbeat = -1;        // the operator's last heartbeat
+  double joints = -1;           // the last joint reading
+  double joystick = -1;         // the last joystick reading
+  bool joystick_valid = false;  // that reading passed its checks
+  std::string joystick_fault;   // why not, when not
+  Mode mode = Mode::kAuto;
+  NavigatorState state = NavigatorState::kIdle;
+};
+
+// A stop the supervisor asks the navigator to begin: the code and the detail appended to
+// its sentence (Navigator::requestStop).
+struct WatchdogStop {
+  StopCode code = StopCode::kJointFeedbackStale;
+  std::string detail;
+};
+
+struct SupervisorVerdict {
+  bool joystick_present = false;  // fresh and valid: its sticks and buttons count this cycle
+  bool feedback_fresh = false;    // false: valves neutral, whatever the navigator commands
+  std::optional<WatchdogStop> stop;  // begin this stop now
+  // Onsets and recoveries of this cycle, for the log.
+  bool feedback_lost = false, feedback_back = false, joystick_lost = false, link_lost = false;
+  std::string joystick_why;       // when joystick_lost
+  double heartbeat_age = 0;       // s, when link_lost
+};
+
+class Supervisor {
+ public:
+  explicit Supervisor(const SupervisorConfig& config) : config_(config) {}
+  const SupervisorConfig& config() const { return config_; }
+
+  // The crane now moves on (or no longer on) a goal an operator sent: the heartbeat
+  // watchdog guards it while it does.
+  void setOperatorGoal(bool active) { operator_goal_ = active; }
+  bool operatorGoal() const { return operator_goal_; }
+
+  SupervisorVerdict check(const SupervisorInput& in);
+
+ private:
+  SupervisorConfig config_;
+  bool operator_goal_ = false;
+  bool feedback_stale_ = false;
+  bool joystick_lost_ = false;
+};
+
+}  // namespace craneassist::assist

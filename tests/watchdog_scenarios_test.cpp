@@ -1,0 +1,156 @@
+// The supervisor's watchdogs in closed loop (issue 15): the shipped watchdog_* scenarios
+// drop one watched input at a time through their operator timeline (the heartbeat, the
+// joystick, the joint readings), and the whole pipeline of the scenario runner runs in
+// simulated time. Each must stop with its reason within its limit, decelerate within the
+// acceleration limits (or, without joint readings, with the valves neutral), touch
+// nothing, and after the input is back and the operator resumes, go on: the goal reached,
+// or the sticks driving again.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <string>
+
+#include <nlohmann/json.hpp>
+
+#include "control/crane/kinematics.hpp"
+#include "control/crane/parameters.hpp"
+#include "control/sim/scenario_file.hpp"
+#include "control/sim/scenario_runner.hpp"
+
+namespace craneassist::sim {
+namespace {
+
+using crane::kActuated;
+
+const std::string kRoot = CRANEASSIST_SOURCE_DIR;
+const std::string kCrane = kRoot + "/deploy/config/crane.json";
+
+ScenarioResult runShipped(const std::string& name, Scenario* loaded = nullptr) {
+  const std::string file = kRoot + "/deploy/scenarios/" + name + ".json";
+  const Scenario s = loadScenarioFile(file);
+  if (loaded) *loaded = s;
+  RunOptions options;
+  options.scenario_file = file;
+  return runScenario(s, options);
+}
+
+// The timeline's entry that switches `input` off, and the one that switches it back.
+struct Loss {
+  double off = -1, on = -1, resume = -1;
+};
+Loss lossOf(const Scenario& s, std::optional<bool> OperatorEntry::*input) {
+  Loss l;
+  for (const OperatorEntry& e : s.operator_timeline) {
+    if (e.*input && !*(e.*input) && l.off < 0) l.off = e.t;
+    if (e.*input && *(e.*input) && l.off >= 0 && l.on < 0) l.on = e.t;
+    if (e.resume && l.on >= 0 && l.resume < 0) l.resume = e.t;
+  }
+  return l;
+}
+
+double maxAcceleration(const ScenarioResult& r, double from, double to, int joint) {
+  double most = 0;
+  for (std::size_t i = 1; i < r.samples.size(); ++i) {
+    const Sample& a = r.samples[i - 1];
+    const Sample& b = r.samples[i];
+    if (b.t < from || b.t > to) continue;
+    most = std::max(most, std::abs(b.qd[joint] - a.qd[joint]) / (b.t - a.t));
+  }
+  return most;
+}
+
+// The first sample at or after `from` whose stop reason is `code`.
+const Sample* firstStop(const ScenarioResult& r, double from, const std::string& code) {
+  for (const Sample& x : r.samples) {
+    if (x.t >= from && x.stop_reason == code) return &x;
+  }
+  return nullptr;
+}
+
+struct Case {
+  const char* scenario;
+  std::optional<bool> OperatorEntry::*input;
+  const char* code;
+  double limit_s;            // server.json's watchdog for the input
+  bool valves_neutral;       // the response is neutral valves rather than a braked stop
+  bool reaches_goal;         // auto: the goal reached after the resume
+};
+
+class Watchdog : public ::testing::TestWithParam<Case> {};
+
+TEST_P(Watchdog, StopsWithItsReasonWithinItsLimitAndGoesOnAfterTheResume) {
+  const Case c = GetParam();
+  Scenario s;
+  const ScenarioResult r = runShipped(c.scenario, &s);
+  const Loss loss = lossOf(s, c.input);
+  ASSERT_GT(loss.off, 0) << "the scenario drops no input";
+  ASSERT_GT(loss.on, loss.off);
+  ASSERT_GT(loss.resume, loss.on);
+  const crane::CraneModel m = crane::loadCraneModel(kCrane);
+
+  // Moving when the input was lost; stopped with its reason within the limit and a cycle.
+  double speed_at_loss = 0;
+  for (const Sample& x : r.samples) {
+    if (x.t <= loss.off) speed_at_loss = x.qd.head<kActuated>().cwiseAbs().maxCoeff();
+  }
+  EXPECT_GT(speed_at_loss, 0.05) << "the crane was not moving when the input was lost";
+  const Sample* stop = firstStop(r, loss.off, c.code);
+  ASSERT_NE(stop, nullptr) << "no " << c.code << " stop; " << toJson(r).dump();
+  EXPECT_LE(stop->t - loss.off, c.limit_s + 0.1 + 1e-6) << "the stop came late";
+  for (const Sample& x : r.samples) {
+    if (x.t > loss.off && x.t < stop->t) {
+      EXPECT_TRUE(x.stop_reason.empty()) << "another stop first at t = " << x.t;
+    }
+  }
+
+  // The deceleration: within the acceleration limits (the margin is the plant's mismatch),
+  // or under neutral valves as the actuators bring themselves to rest.
+  double worst_ratio = 0;
+  for (int j = 0; j < kActuated; ++j) {
+    const double most = maxAcceleration(r, stop->t, loss.resume, j);
+    worst_ratio = std::max(worst_ratio, most / m.limits[j].max_acceleration);
+    if (!c.valves_neutral) {
+      EXPECT_LE(most, 1.15 * m.limits[j].max_acceleration) << crane::kJointNames[j];
+    }
+  }
+  // Standing before the resume: the stop holds until the operator resumes.
+  for (const Sample& x : r.samples) {
+    if (x.t > stop->t && x.t < loss.resume) {
+      EXPECT_TRUE(x.state == "stopping" || x.state == "stopped") << x.state << " at t = " << x.t;
+    }
+  }
+  std::printf("%s: %s %.2f s after the loss (moving at %.2f rad/s), deceleration %.2f of the limit, %s %s, closest %.2f m, "
+              "to not-known-free space %.3f m\n",
+              c.scenario, c.code, stop->t - loss.off, speed_at_loss, worst_ratio, r.outcome.c_str(),
+              r.time_to_goal ? std::to_string(*r.time_to_goal).c_str() : "-",
+              std::min({r.min_clearance[0], r.min_clearance[1], r.min_clearance[2]}),
+              r.min_unobserved_clearance.value_or(NAN));
+  // After the resume: on again.
+  EXPECT_FALSE(r.collided) << toJson(r).dump();
+  if (c.reaches_goal) {
+    EXPECT_EQ(r.outcome, "reached") << toJson(r).dump();
+    ASSERT_TRUE(r.time_to_goal);
+    EXPECT_GT(*r.time_to_goal, loss.resume);
+  } else {
+    double moved = 0;
+    for (const Sample& x : r.samples) {
+      if (x.t > loss.resume + 1.0) moved = std::max(moved, std::abs(x.qd[crane::kSlew]));
+    }
+    EXPECT_GT(moved, 0.05) << "the sticks did not drive again after the resume";
+    EXPECT_EQ(r.samples.back().state, "moving");
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    Shipped, Watchdog,
+    ::testing::Values(
+        Case{"watchdog_operator_link_lost", &OperatorEntry::heartbeat, "operator_link_lost", 0.5, false, true},
+        Case{"watchdog_joystick_lost_auto", &OperatorEntry::joystick, "joystick_lost", 0.2, false, true},
+        Case{"watchdog_joystick_lost_assist", &OperatorEntry::joystick, "joystick_lost", 0.2, false, false},
+        Case{"watchdog_joint_feedback_lost", &OperatorEntry::joint_feedback, "joint_feedback_stale", 0.2, true, true}),
+    [](const ::testing::TestParamInfo<Case>& info) { return std::string(info.param.scenario); });
+
+}  // namespace
+}  // namespace craneassist::sim
