@@ -21,6 +21,7 @@ const char* toString(PlanError e) {
     case PlanError::kNone: return "none";
     case PlanError::kGoalUnreachable: return "goal_unreachable";
     case PlanError::kNoCollisionFreePath: return "no_collision_free_path";
+    case PlanError::kCancelled: return "cancelled";
   }
   return "unknown";
 }
@@ -140,6 +141,18 @@ Eigen::VectorXd initialSample(int run, const ViaPointBasis& basis, const Eigen::
   return x;
 }
 
+bool cancelled(const PlannerOptions& o) { return o.cancel && o.cancel->load(std::memory_order_relaxed); }
+
+PlanResult failure(PlanError e, std::string message, Clock::time_point start);
+
+// A cancelled plan, with the work done so far counted.
+PlanResult cancelledAfter(const PlanResult& counts, Clock::time_point start) {
+  PlanResult r = failure(PlanError::kCancelled, "cancelled", start);
+  r.iterations = counts.iterations;
+  r.evaluations = counts.evaluations;
+  return r;
+}
+
 PlanResult failure(PlanError e, std::string message, Clock::time_point start) {
   PlanResult r;
   r.error = e;
@@ -193,7 +206,7 @@ Search search(const Evaluator& evaluator, const ViaPointBasis& basis, const std:
     }
   }
   std::vector<double> costs(o.population);
-  for (int run = 0; run <= o.restarts && secondsSince(t0) < budget; ++run) {
+  for (int run = 0; run <= o.restarts && secondsSince(t0) < budget && !cancelled(o); ++run) {
     CmaesOptions cma;
     cma.population = o.population;
     cma.sigma = o.sigma * (run < 2 ? 1.0 : 1.5) * (repair && run == 0 ? 0.5 : 1.0);
@@ -207,6 +220,7 @@ Search search(const Evaluator& evaluator, const ViaPointBasis& basis, const std:
       const std::vector<Eigen::VectorXd>& samples = cmaes.ask();
       const double before = run_best_duration, cost_before = run_best_cost;
       for (std::size_t i = 0; i < samples.size(); ++i) {
+        if (cancelled(o)) return out;
         const std::vector<JointVector5> via = viaOf(samples[i], mean, L);
         const Evaluator::Result e = evaluator.evaluate(via);
         ++counts.evaluations;
@@ -353,6 +367,7 @@ PlanResult planToConfiguration(const crane::CraneModel& m, const DistanceSource&
   PlanResult r;
   Search found = search(evaluator, basis, mean, L, m, o, nullptr, t0, o.time_budget, r);
   r.goal = goal;
+  if (cancelled(o)) return cancelledAfter(r, t0);
   if (found.best_via.empty()) {
     r.error = PlanError::kNoCollisionFreePath;
     r.message = "no collision-free path found within " + std::to_string(o.time_budget) +
@@ -395,6 +410,7 @@ PlanResult planToConfiguration(const crane::CraneModel& m, const DistanceSource&
     const Clock::time_point t1 = Clock::now();
     r.dense_search = true;
     Search repaired = search(dense, dense_basis, mean, L, m, dense_options, &found.best_via, t1, budget, r);
+    if (cancelled(o)) return cancelledAfter(r, t0);
     if (!repaired.best_via.empty()) {
       CubicSpline again;
       auto [d2, c2] = finish(dense_basis, repaired.best_via, repaired.best_duration, again);
@@ -423,7 +439,9 @@ PlanResult planToConfiguration(const crane::CraneModel& m, const DistanceSource&
 PlanResult planObserved(const crane::CraneModel& m, std::shared_ptr<const perception::DistanceFieldSnapshot> snapshot,
                         const crane::JointVectorD& start, const crane::GripperPose& goal, const PlannerOptions& o) {
   PlanResult seen = planToPose(m, SnapshotDistance(snapshot), start, goal, o);
-  if (seen.ok || seen.error != PlanError::kNoCollisionFreePath || !snapshot->tracksObservedSpace()) return seen;
+  if (seen.ok || seen.error != PlanError::kNoCollisionFreePath || !snapshot->tracksObservedSpace() || cancelled(o)) {
+    return seen;
+  }
   PlanResult looking = planToPose(m, OccupiedSnapshotDistance(snapshot), start, goal, o);
   looking.planning_time += seen.planning_time;
   if (!looking.ok) {

@@ -15,6 +15,7 @@
 #pragma once
 
 #include <array>
+#include <atomic>
 #include <cstdint>
 #include <string>
 
@@ -25,8 +26,10 @@
 
 namespace craneassist::planning {
 
-enum class PlanError { kNone, kGoalUnreachable, kNoCollisionFreePath };
-const char* toString(PlanError e);  // goal_unreachable, no_collision_free_path (DESIGN.md)
+// kCancelled: PlannerOptions::cancel was raised while planning; no stop reason, the caller
+// asked for it (a newer request, a stop).
+enum class PlanError { kNone, kGoalUnreachable, kNoCollisionFreePath, kCancelled };
+const char* toString(PlanError e);  // goal_unreachable, no_collision_free_path (DESIGN.md), cancelled
 
 struct PlannerOptions {
   int via_points = 6;
@@ -45,6 +48,9 @@ struct PlannerOptions {
   double joint_limit_weight = 1e4;
   double sample_fraction = 0.5;    // final check: no sphere moves more than this fraction of its radius between samples
   double ground_z = 0.0;           // for the inverse kinematics
+  // Raised by another thread: the plan ends within one candidate's evaluation with
+  // PlanError::kCancelled. Null: never cancelled.
+  const std::atomic<bool>* cancel = nullptr;
 };
 
 struct PlanResult {

@@ -252,6 +252,9 @@ void ControlLoop::cycle(double scheduled) {
   if (fb.stamp >= 0) {
     out = navigator_.cycle(in);
     if (out.plan_request) planner_.request(*out.plan_request);
+    // A stop or a mode change leaves a running plan that nobody waits for: end it, so that
+    // the planner's core is free and the next request starts at once.
+    if (!navigator_.awaitingPlan()) planner_.cancel();
   } else {
     out.status.state = navigator_.state();
     out.status.stop_reason = assist::stopReason(assist::StopCode::kJointFeedbackStale, "(no joint reading received yet)");

@@ -19,6 +19,7 @@
 #include "server/bench/bench_plan.hpp"
 #include "server/bench/bench_server.hpp"
 #include "server/can/can_tools.hpp"
+#include "server/configuration.hpp"
 #include "server/coverage_command.hpp"
 #include "server/edf_command.hpp"
 #include "server/plan_command.hpp"
@@ -195,6 +196,16 @@ int main(int argc, char** argv) {
   serve->add_option("--log-level", serve_log_level, "debug, info, warning or error; overrides the config's")
       ->check(CLI::IsMember({"debug", "info", "warning", "error"}));
 
+  server::ServeOptions config_options;
+  CLI::App* config_command = app.add_subcommand("config", "The service's configuration");
+  config_command->require_subcommand(1);
+  CLI::App* config_check = config_command->add_subcommand(
+      "check", "Load server.json and every file it names, check them against each other, and print the resolved "
+               "configuration as JSON (exit 0) or the error naming the file and the field (exit 2)");
+  config_check->add_option("file", config_options.config_file, "server.json (default: the shipped deploy/config/server.json)")
+      ->check(CLI::ExistingFile);
+  config_check->add_flag("--sim", config_options.sim, "As `serve --sim`: the simulated crane whatever backend.kind says");
+
   can::CanDumpCommand can_dump_command;
   can_dump_command.config_file = server::findDataFile("config/can.json");
   CLI::App* can_dump = app.add_subcommand(
@@ -238,6 +249,11 @@ int main(int argc, char** argv) {
     if (*edf) return server::runEdfCommand(edf_command);
     if (*plan) return server::runPlanCommand(plan_command);
     if (*coverage) return server::runCoverageCommand(coverage_command);
+    if (*config_check) {
+      const server::Configuration c = server::loadConfiguration(server::resolveServeConfig(config_options));
+      std::printf("%s\n", server::describeConfiguration(c).dump(2).c_str());
+      return 0;
+    }
     if (*can_dump) return can::runCanDumpCommand(can_dump_command);
     if (*can_sim) return can::runCanSimCommand(can_sim_command);
     if (*serve) {

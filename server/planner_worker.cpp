@@ -74,8 +74,26 @@ void PlannerWorker::request(const assist::PlanRequest& request) {
   {
     std::lock_guard lock(mutex_);
     pending_ = request;
+    if (busy_ && !cancel_.load()) {
+      cancel_at_ = std::chrono::steady_clock::now();
+      cancel_.store(true);
+    }
   }
   wake_.notify_one();
+}
+
+void PlannerWorker::cancel() {
+  std::lock_guard lock(mutex_);
+  pending_.reset();
+  if (busy_ && !cancel_.load()) {
+    cancel_at_ = std::chrono::steady_clock::now();
+    cancel_.store(true);
+  }
+}
+
+PlannerWorker::Stats PlannerWorker::stats() const {
+  std::lock_guard lock(mutex_);
+  return stats_;
 }
 
 std::optional<PlannedAnswer> PlannerWorker::take() {
@@ -96,6 +114,8 @@ void PlannerWorker::loop() {
     if (!running_) return;
     const assist::PlanRequest request = *pending_;
     pending_.reset();
+    busy_ = true;
+    cancel_.store(false);
     lock.unlock();
 
     const auto start = std::chrono::steady_clock::now();
@@ -107,7 +127,20 @@ void PlannerWorker::loop() {
       out.answer.error_code = assist::StopCode::kMapStale;
       out.answer.error_message = "No distance field yet.";
     } else {
-      const planning::PlanResult r = planning::planObserved(model_, field, request.start, request.goal, options_);
+      planning::PlannerOptions options = options_;
+      options.cancel = &cancel_;
+      const planning::PlanResult r = planning::planObserved(model_, field, request.start, request.goal, options);
+      if (r.error == planning::PlanError::kCancelled) {
+        lock.lock();
+        busy_ = false;
+        const double ms = perception::msSince(cancel_at_);
+        ++stats_.cancelled;
+        stats_.cancel_ms_last = ms;
+        stats_.cancel_ms_max = std::max(stats_.cancel_ms_max, ms);
+        log::write(log::kInfo, "planner", "plan %llu cancelled (ended %.1f ms after the cancellation)",
+                   static_cast<unsigned long long>(request.id), ms);
+        continue;
+      }
       out.answer.ok = r.ok;
       out.answer.provisional = r.provisional;
       if (!r.ok) out.answer.error_code = assist::stopCodeOf(r.error);
@@ -130,6 +163,8 @@ void PlannerWorker::loop() {
                request.replan ? " (re-plan)" : "", out.answer.ok ? "ok" : assist::toString(out.answer.error_code),
                out.planning_ms, out.answer.ok ? "" : ": ", out.answer.ok ? "" : out.answer.error_message.c_str());
     lock.lock();
+    busy_ = false;
+    ++stats_.plans;
     done_ = std::move(out);
   }
 }

@@ -1,11 +1,17 @@
 // The global planner on its own thread: the control loop hands over a plan request and
 // never waits; the worker plans on the latest distance field and leaves the answer (with
 // the plan as skeleton points for the previews) for the control loop to pick up.
-// A newer request replaces one not yet started; an answer for an old request is still
-// delivered and the navigator ignores it (it matches answers to requests by id).
+// A newer request replaces one not yet started and cancels one running (it ends within
+// one candidate's evaluation, PlannerOptions::cancel); `cancel()` ends a running plan that
+// nobody waits for any more (a stop, a mode change). A cancelled plan delivers no answer;
+// an answer for an old request that finished is still delivered and the navigator ignores
+// it (it matches answers to requests by id).
 #pragma once
 
+#include <atomic>
+#include <chrono>
 #include <condition_variable>
+#include <cstdint>
 #include <functional>
 #include <memory>
 #include <mutex>
@@ -49,6 +55,16 @@ class PlannerWorker {
 
   void request(const assist::PlanRequest& request);  // any thread, never blocks for long
   std::optional<PlannedAnswer> take();              // any thread, non-blocking
+  // Ends the running plan, if any, and drops one not yet started; any thread, non-blocking.
+  void cancel();
+
+  struct Stats {
+    std::uint64_t plans = 0;          // finished with an answer
+    std::uint64_t cancelled = 0;      // ended by a cancellation
+    double cancel_ms_last = 0;        // from the cancellation to the planner thread free again
+    double cancel_ms_max = 0;
+  };
+  Stats stats() const;
 
  private:
   void loop();
@@ -57,11 +73,15 @@ class PlannerWorker {
   planning::PlannerOptions options_;
   FieldSource field_;
   int nice_;
-  std::mutex mutex_;
+  mutable std::mutex mutex_;
   std::condition_variable wake_;
   std::optional<assist::PlanRequest> pending_;
   std::optional<PlannedAnswer> done_;
   bool running_ = false;
+  bool busy_ = false;                                // a plan runs
+  std::atomic<bool> cancel_{false};                  // raised for the running plan
+  std::chrono::steady_clock::time_point cancel_at_;  // when it was raised
+  Stats stats_;
   std::thread thread_;
 };
 

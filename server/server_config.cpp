@@ -213,7 +213,8 @@ ServerConfig loadServerConfig(const std::string& path) {
   const nlohmann::json j = config::readJsonFile(path, "server configuration");
   try {
     ServerConfig c = parseServerConfig(j, fs::absolute(path).parent_path().string());
-    checkWebRootHoldsNoConfiguration(c, fs::absolute(path).string());
+    c.config_file = fs::absolute(path).string();
+    checkWebRootHoldsNoConfiguration(c, c.config_file);
     return c;
   } catch (const crane::ConfigError& e) {
     throw crane::ConfigError(path + ": " + e.what());

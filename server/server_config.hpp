@@ -15,6 +15,7 @@ namespace craneassist::server {
 
 struct ServerConfig {
   // Network.
+  std::string config_file;               // the file this was read from (absolute; empty when parsed from JSON)
   std::string bind_address = "127.0.0.1";
   int port = 8080;                       // 0: any free port (tests)
   // Browser Origin headers accepted besides the service's own (http://<bind_address>:<port>,

@@ -18,6 +18,7 @@
 #include "perception/scene.hpp"
 #include "server/can/can_socket.hpp"
 #include "server/can/frame_map.hpp"
+#include "server/configuration.hpp"
 #include "server/control_loop.hpp"
 #include "server/crane_backend.hpp"
 #include "server/log.hpp"
@@ -36,40 +37,6 @@ namespace craneassist::server {
 using namespace craneassist::crane;
 
 namespace {
-
-perception::Scene loadScene(const std::string& file) {
-  if (file.empty()) return perception::Scene{};
-  const nlohmann::json j = config::readJsonFile(file, "scene");
-  try {
-    return perception::parseScene(j);
-  } catch (const perception::SceneError& e) {
-    throw ConfigError(file + ": " + e.what());
-  }
-}
-
-JointVectorD simStart(const CraneModel& m, const ServerConfig& c, double ground_z) {
-  if (c.sim_start_q) {
-    JointVectorD q;
-    for (int i = 0; i < kJoints; ++i) q[i] = (*c.sim_start_q)[i];
-    for (int i = 0; i < kActuated; ++i) {
-      if (q[i] < m.limits[i].min || q[i] > m.limits[i].max) {
-        throw ConfigError("server.backend.sim.start_q[" + std::to_string(i) + "]: " + kJointNames[i] +
-                          " outside its limits");
-      }
-    }
-    return q;
-  }
-  if (!c.sim_start_ee) throw ConfigError("server.backend.sim: give start_q or start_ee");
-  const auto& e = *c.sim_start_ee;
-  JointVectorD seed = JointVectorD::Zero();
-  seed[kBoom] = 0.5 * (m.limits[kBoom].min + m.limits[kBoom].max);
-  seed[kArm] = 0.5 * (m.limits[kArm].min + m.limits[kArm].max);
-  IkOptions ik;
-  ik.ground_z = ground_z;
-  const IkResult r = solveInverseKinematics(m, {e[0], e[1], e[2], e[3]}, seed, ik);
-  if (!r.ok) throw ConfigError("server.backend.sim.start_ee: " + r.message);
-  return r.q;
-}
 
 protocol::CraneDescription describe(const CraneModel& m) {
   protocol::CraneDescription d;
@@ -146,33 +113,21 @@ Service::Service(const ServerConfig& config, ServiceSeams seams) : config_(confi
     else ::close(seams.can_fd);
   }
   log::setLevel(log::parseLevel(config_.log_level));
-  p.model = loadCraneModel(config_.crane_file);
-  p.perception_config = perception::loadPerceptionConfig(config_.perception_file);
-  p.mpc_config = mpc::loadMpcConfig(config_.mpc_file);
-  p.nav_config = assist::loadNavigatorConfig(config_.navigator_file);
-  // The navigator's and the MPC's timers count control cycles of mpc.json's step.
-  if (std::abs(1.0 / config_.control_hz - p.mpc_config.step) > 1e-9) {
-    char why[256];
-    std::snprintf(why, sizeof why, "server.rates.control_hz (%g Hz) must be 1 / %s's horizon.step (%g s)", config_.control_hz,
-                  config_.mpc_file.c_str(), p.mpc_config.step);
-    throw ConfigError(why);
-  }
+  Configuration all = loadConfiguration(config_);
+  p.model = std::move(all.crane);
+  p.perception_config = all.perception;
+  p.mpc_config = all.mpc;
+  p.nav_config = all.navigator;
   if (config_.backend == "sim") {
-    const perception::Scene scene = loadScene(config_.scene_file);
+    const perception::Scene& scene = all.scene;
     p.ground_z = scene.ground_z;
-    auto sim = std::make_unique<SimBackend>(p.model, p.perception_config, scene, simStart(p.model, config_, p.ground_z),
-                                            config_.sim_seed);
+    auto sim = std::make_unique<SimBackend>(p.model, p.perception_config, scene, all.sim_start, config_.sim_seed);
     // The physics thread plays the crane, which is never late: above the control loop.
     if (config_.realtime_priority > 0) sim->setRealtimePriority(config_.realtime_priority + 1);
     p.sim = sim.get();
     p.backend = std::move(sim);
   } else {
-    can::FrameMap map;
-    try {
-      map = can::loadFrameMap(config_.can_config_file);
-    } catch (const ConfigError& e) {
-      throw ConfigError(config_.can_config_file + ": " + e.what());
-    }
+    const can::FrameMap& map = *all.can;
     CraneBackendSettings settings;
     settings.replay_dir = config_.replay_dir;
     settings.replay_hz = config_.replay_hz;

@@ -151,7 +151,7 @@ add_test(NAME cli.can_dump_bad_config_is_named
          COMMAND sh -c "\"$0\" can-dump --config \"$1\" --interface nosuchcan0; echo \"exit=$?\"" ${CLI}
                  ${DATA}/can_bad_sign.json)
 set_tests_properties(cli.can_dump_bad_config_is_named PROPERTIES
-  PASS_REGULAR_EXPRESSION "craneassist can-dump: error: can\\.joystick\\.functions\\.arm\\.sign: must be 1 or -1\nexit=2\n")
+  PASS_REGULAR_EXPRESSION "craneassist can-dump: error: [^\n]*can_bad_sign\\.json: can\\.joystick\\.functions\\.arm\\.sign: must be 1 or -1\nexit=2\n")
 
 add_test(NAME cli.can_sim_bad_script_is_named
          COMMAND sh -c "\"$0\" can-sim --script \"$1\" --interface nosuchcan0; echo \"exit=$?\"" ${CLI}
@@ -167,7 +167,7 @@ set_tests_properties(cli.can_sim_needs_script_or_keyboard PROPERTIES
 # `craneassist serve` as a process: SIGTERM ends it cleanly, a broken config names the field,
 # a control rate that is not the MPC's step is refused naming both,
 # a CAN interface that cannot be opened names itself and the errno.
-foreach(mode sigterm bad_config control_period no_can)
+foreach(mode sigterm bad_config control_period no_can config_check)
   add_test(NAME serve.process_${mode}
            COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/serve_process_test.sh ${mode} $<TARGET_FILE:craneassist>
                    ${CRANEASSIST_ROOT} ${CMAKE_CURRENT_BINARY_DIR})

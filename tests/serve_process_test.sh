@@ -10,6 +10,9 @@
 #   serve_process_test.sh control_period CRANEASSIST REPO_ROOT WORK_DIR
 #     server.json with rates.control_hz 20 against mpc.json's 0.1 s step: exit code 2 with
 #     a message naming both (the navigator's timers count cycles of that step).
+#   serve_process_test.sh config_check CRANEASSIST REPO_ROOT WORK_DIR
+#     `config check` prints the shipped configuration resolved (exit 0), and names the file
+#     and the field of a broken mpc.json and of a check across files (exit 2).
 #   serve_process_test.sh no_can     CRANEASSIST REPO_ROOT WORK_DIR
 #     the crane backend on a CAN interface that exists nowhere ("nosuchcan7", from a copy of
 #     can.json in WORK_DIR): exit code 2 with a message naming the interface and the errno.
@@ -124,6 +127,38 @@ no_can)
   grep -q "cannot open CAN interface 'nosuchcan7'" "$out" || { cat "$out" >&2; fail "the message does not name the interface"; }
   grep -q "(errno [0-9]" "$out" || { cat "$out" >&2; fail "the message does not give the errno"; }
   echo "serve on the crane backend without CAN: exit 2: $(grep "nosuchcan7" "$out" | head -1)"
+  ;;
+config_check)
+  out="$work/config_check.out"
+  "$cli" config check "$config_dir/server.json" > "$out" 2>&1
+  code=$?
+  [ "$code" -eq 0 ] || { cat "$out" >&2; fail "config check of the shipped server.json: exit $code, expected 0"; }
+  for key in '"files"' 'config/mpc.json"' 'config/navigator.json"' 'config/perception.json"' 'config/crane.json"' '"control_hz": 10' \
+             '"step_s": 0.1' '"lidar_mounts_enabled"' '"start_q"'; do
+    grep -q "$key" "$out" || { cat "$out" >&2; fail "config check does not print $key"; }
+  done
+  # A field broken in a file that server.json names: exit 2, the file and the field named.
+  mpc="$work/mpc_bad_step.json"
+  sed -e 's|"step": 0.1|"step": -0.1|' "$config_dir/mpc.json" > "$mpc"
+  broken="$work/server_bad_mpc.json"
+  shipped_server_config "$broken" "s|\"mpc\": \"mpc.json\"|\"mpc\": \"$mpc\"|"
+  grep -q "$mpc" "$broken" || fail "could not write the config"
+  "$cli" config check "$broken" > "$out" 2>&1
+  code=$?
+  [ "$code" -eq 2 ] || { cat "$out" >&2; fail "config check with a negative MPC step: exit $code, expected 2"; }
+  grep -q "mpc_bad_step.json: mpc.horizon.step" "$out" || { cat "$out" >&2; fail "the message does not name the file and the field"; }
+  echo "config check with a broken mpc.json: exit 2: $(head -1 "$out")"
+  # Across files: map_stale_s shorter than two LiDAR frames.
+  nav="$work/navigator_short_stale.json"
+  sed -e 's|"map_stale_s": [0-9.]*|"map_stale_s": 0.15|' "$config_dir/navigator.json" > "$nav"
+  grep -q '"map_stale_s": 0.15' "$nav" || fail "could not write the navigator config"
+  shipped_server_config "$broken" "s|\"navigator\": \"navigator.json\"|\"navigator\": \"$nav\"|"
+  "$cli" config check "$broken" > "$out" 2>&1
+  code=$?
+  [ "$code" -eq 2 ] || { cat "$out" >&2; fail "config check with map_stale_s 0.15: exit $code, expected 2"; }
+  grep -q "navigator_short_stale.json: navigator.map_stale_s (0.15.* s) must be at least two LiDAR frame periods" "$out" ||
+    { cat "$out" >&2; fail "the message does not name the check across files"; }
+  echo "config check with map_stale_s 0.15: exit 2: $(head -1 "$out")"
   ;;
 *)
   fail "unknown mode '$mode'"

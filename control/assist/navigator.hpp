@@ -192,6 +192,9 @@ class Navigator {
   // stays until resume(). The sticks act only after they have been back in neutral.
   void setMode(Mode mode);
   Mode mode() const { return mode_; }
+  // A plan was requested and its answer is still awaited (or about to be requested): the
+  // host may cancel a running plan when this is false.
+  bool awaitingPlan() const { return awaited_ != 0 || want_plan_; }
   // Auto mode moves only while the operator holds the enable button (the real crane's
   // joystick); off where there is no such button (the simulated backend's tablet alone).
   void setEnableRequired(bool required) { enable_required_ = required; }

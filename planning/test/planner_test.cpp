@@ -1,6 +1,8 @@
 #include "planning/vpsto_planner.hpp"
 
 #include <array>
+#include <atomic>
+#include <thread>
 #include <chrono>
 #include <vector>
 #include <cmath>
@@ -111,6 +113,44 @@ TEST(Planner, GoalBehindAWallIsReachedOverItCollisionFreeOnTheExactGeometry) {
   EXPECT_NEAR(g.x, 3.8, 1e-3);
   EXPECT_NEAR(g.y, 5.2, 1e-3);
   EXPECT_NEAR(g.z, 1.2, 1e-3);
+}
+
+// Options under which the search would run out a 30 s budget.
+PlannerOptions neverEndingSearch() {
+  PlannerOptions o;
+  o.time_budget = 30.0;
+  o.restarts = 1000;
+  o.max_iterations = 100000;
+  o.stall_iterations = 1000000;
+  return o;
+}
+
+TEST(Planner, ARaisedCancelEndsThePlanWithCancelled) {
+  const crane::CraneModel& m = defaultCrane();
+  perception::Scene scene;
+  scene.boxes.push_back({{4.8, 2.6, 1.4}, {0.5, 2.4, 2.8}, 0.55, 0.0});
+  const SnapshotDistance field(perception::sceneSnapshot(scene, defaultGrid(), 3.0, 0));
+  PlannerOptions options = neverEndingSearch();
+  std::atomic<bool> cancel{false};
+  options.cancel = &cancel;
+  std::chrono::steady_clock::time_point raised;
+  std::thread canceller([&] {
+    std::this_thread::sleep_for(std::chrono::milliseconds(200));
+    raised = std::chrono::steady_clock::now();
+    cancel.store(true);
+  });
+  const PlanResult r = planToPose(m, field, startPose(), {3.8, 5.2, 1.2, 0.0}, options);
+  const double after_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - raised).count();
+  canceller.join();
+  EXPECT_FALSE(r.ok);
+  EXPECT_EQ(r.error, PlanError::kCancelled) << r.message;
+  EXPECT_STREQ(toString(r.error), "cancelled");
+  EXPECT_GT(r.evaluations, 0) << "it was planning when cancelled";
+  // Functional, not a timing target (bench plan measures the latency): far inside the 30 s.
+  EXPECT_LT(after_s, 1.0);
+  // Raised before the start: nothing is planned.
+  const PlanResult none = planToPose(m, field, startPose(), {3.8, 5.2, 1.2, 0.0}, options);
+  EXPECT_EQ(none.error, PlanError::kCancelled);
 }
 
 TEST(Planner, GoalOutOfReachFailsFastWithGoalUnreachable) {

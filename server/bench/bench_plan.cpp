@@ -1,9 +1,12 @@
 #include "server/bench/bench_plan.hpp"
 
 #include <algorithm>
+#include <atomic>
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <fstream>
+#include <thread>
 #include <vector>
 
 #include <nlohmann/json.hpp>
@@ -80,6 +83,31 @@ double stopAtCornersDuration(const crane::CraneModel& m, const CubicSpline& path
   return total;
 }
 
+// A cancellation in mid-search: the query under options that would search for 30 s,
+// cancelled from another thread after `delay_ms`; ms from raising the flag to the
+// planner's return (the planner thread is free again then).
+double cancellationMs(const crane::CraneModel& m, const DistanceSource& field, const crane::JointVectorD& start,
+                      const crane::GripperPose& goal, int delay_ms) {
+  PlannerOptions o;
+  o.time_budget = 30.0;
+  o.restarts = 1000;
+  o.max_iterations = 100000;
+  o.stall_iterations = 1000000;
+  std::atomic<bool> cancel{false};
+  o.cancel = &cancel;
+  std::chrono::steady_clock::time_point raised;
+  std::thread canceller([&] {
+    std::this_thread::sleep_for(std::chrono::milliseconds(delay_ms));
+    raised = std::chrono::steady_clock::now();
+    cancel.store(true);
+  });
+  const PlanResult r = planToPose(m, field, start, goal, o);
+  const auto returned = std::chrono::steady_clock::now();
+  canceller.join();
+  if (r.error != PlanError::kCancelled) return -1;  // ended before the cancellation (a failing goal)
+  return std::chrono::duration<double, std::milli>(returned - raised).count();
+}
+
 double percentile(std::vector<double> v, double p) {
   if (v.empty()) return 0;
   std::sort(v.begin(), v.end());
@@ -90,6 +118,7 @@ double percentile(std::vector<double> v, double p) {
 
 Report benchPlan(const crane::CraneModel& m, const perception::PerceptionConfig& config, const std::string& dir) {
   const auto grid = perception::GridSpec::around(config.map_min, config.map_max, config.resolution);
+  std::vector<double> cancel_ms;
   std::vector<double> ours_ms, ompl_ms, ratios, spline_ratios, ours_duration, ompl_duration, ompl_spline_duration;
   int total = 0, ours_ok = 0, ompl_ok = 0;
   double worst_exact = 1e9;
@@ -124,6 +153,9 @@ Report benchPlan(const crane::CraneModel& m, const perception::PerceptionConfig&
         }
         goal = ik.q;
       }
+      if (const double ms = cancellationMs(m, field, start.q, query.goal, 50 + (37 * total) % 200); ms >= 0) {
+        cancel_ms.push_back(ms);
+      }
       const PlanResult ompl = planWithOmpl(m, field, start.q, goal);
       ompl_ms.push_back(1e3 * ompl.planning_time);
       std::fprintf(stderr, " | OMPL %s %6.2f s (corners %6.2f s) in %4.0f ms\n", ompl.ok ? "ok  " : "FAIL",
@@ -153,6 +185,11 @@ Report benchPlan(const crane::CraneModel& m, const perception::PerceptionConfig&
   r.add("plan_time_ms_p95", percentile(ours_ms, 0.95), "... 95th percentile");
   r.add("plan_duration_s_mean", mean(ours_duration), "trajectory duration, mean over successes");
   r.add("plan_exact_clearance_min", worst_exact, "smallest clearance of any plan on the scene's exact geometry, m");
+  r.add("plan_cancellations", static_cast<double>(cancel_ms.size()),
+        "plans cancelled in mid-search (a 30 s search, cancelled after 50-250 ms)");
+  r.add("plan_cancel_ms_p50", percentile(cancel_ms, 0.5), "from the cancellation to the planner's return, median");
+  r.add("plan_cancel_ms_max", cancel_ms.empty() ? 0.0 : *std::max_element(cancel_ms.begin(), cancel_ms.end()),
+        "... the longest (target <= 50)");
   r.add("ompl_success_rate", double(ompl_ok) / total, "RRT-Connect + shortcutting + time scaling, same checker");
   r.add("ompl_time_ms_p50", percentile(ompl_ms, 0.5), "OMPL planning + parameterisation time, median");
   r.add("ompl_duration_s_mean", mean(ompl_spline_duration), "OMPL C2 reference duration, mean over successes");

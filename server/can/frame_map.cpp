@@ -186,7 +186,12 @@ FrameMap parseFrameMap(const json& j, const std::string& path) {
 }
 
 FrameMap loadFrameMap(const std::string& file) {
-  return parseFrameMap(config::readJsonFile(file, "CAN frame map"), "can");
+  const nlohmann::json j = config::readJsonFile(file, "CAN frame map");
+  try {
+    return parseFrameMap(j, "can");
+  } catch (const crane::ConfigError& e) {
+    throw crane::ConfigError(file + ": " + e.what());
+  }
 }
 
 }  // namespace craneassist::can
