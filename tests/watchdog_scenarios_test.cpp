@@ -10,6 +10,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <ostream>
 #include <string>
 
 #include <nlohmann/json.hpp>
@@ -77,6 +78,8 @@ struct Case {
   bool valves_neutral;       // the response is neutral valves rather than a braked stop
   bool reaches_goal;         // auto: the goal reached after the resume
 };
+
+void PrintTo(const Case& c, std::ostream* os) { *os << c.scenario; }
 
 class Watchdog : public ::testing::TestWithParam<Case> {};
 

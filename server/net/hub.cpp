@@ -54,6 +54,8 @@ constexpr double kPendingGrace_s = 0.25;  // a connection refused before its hel
 
 Hub::Hub(const NetworkContext& ctx, boost::asio::io_context& ioc)
     : ctx_(ctx),
+      gate_(ctx.model, ctx.ground_z, ctx.map_stale_s),
+      authority_(ctx.config.authority_lease_s, ctx.config.holder_ping_s),
       ioc_(ioc),
       config_(ctx.config),
       welcome_(ctx.welcome),
@@ -105,7 +107,7 @@ bool Hub::tokenValid(const std::string& token) const {
 void Hub::closed(WsSession& s) {
   admission_.leave(s.ticket);
   sessions_.erase(s.id);
-  if (holder_ == s.id) releaseAuthority("the operator's connection closed");
+  if (authority_.heldBy(s.id)) releaseAuthority("the operator's connection closed");
   if (s.is_authenticated) {
     if (s.role == protocol::Role::kOperator) {
       clientEvent("connection", "operator " + s.name + " disconnected.", "", s.name);
@@ -123,25 +125,22 @@ void Hub::helloTimedOut(WsSession& s) {
   s.closeAfterFlush(CloseCode::policy_error, "hello_timeout", kPendingGrace_s);
 }
 
-std::string Hub::holderName() const { return holder_ == 0 ? std::string() : holder_label_; }
+std::string Hub::holderName() const { return authority_.label(); }
 
 bool Hub::takeAuthority(WsSession& s) {
   if (s.stalled) return false;
-  holder_ = s.id;
-  holder_label_ = s.client.empty() ? s.name + " (" + s.peer + ")" : s.name + " '" + s.client + "' (" + s.peer + ")";
-  holder_heartbeat_ = serviceTime();
-  s.resetPongClock(holder_heartbeat_);
-  last_ping_ = -1e9;
-  ctx_.control.heartbeat(holder_heartbeat_);
-  clientEvent("authority", "Command authority: " + holder_label_ + ".", "", s.name);
+  const double now = serviceTime();
+  authority_.take(s.id, s.client.empty() ? s.name + " (" + s.peer + ")" : s.name + " '" + s.client + "' (" + s.peer + ")",
+                  now);
+  s.resetPongClock(now);
+  ctx_.control.heartbeat(now);
+  clientEvent("authority", "Command authority: " + authority_.label() + ".", "", s.name);
   return true;
 }
 
 void Hub::releaseAuthority(const std::string& why) {
-  if (holder_ == 0) return;
-  const std::string who = holder_label_;
-  holder_ = 0;
-  holder_label_.clear();
+  if (!authority_.held()) return;
+  const std::string who = authority_.release();
   clientEvent("authority", "Command authority released by " + who + ": " + why + ".", "", "");
 }
 
@@ -156,32 +155,36 @@ void Hub::armTick() {
 
 void Hub::tick() {
   const double now = serviceTime();
-  if (holder_ != 0) {
-    const auto it = sessions_.find(holder_);
+  if (authority_.held()) {
+    const auto it = sessions_.find(authority_.holder());
     const std::shared_ptr<WsSession> h = it == sessions_.end() ? nullptr : it->second.lock();
     if (!h) {
       releaseAuthority("its connection is gone");
-    } else if (now - holder_heartbeat_ > config_.authority_lease_s) {
-      log::write(log::kWarning, "network", "authority lease of %s expired (no heartbeat for %.1f s)",
-                 holder_label_.c_str(), now - holder_heartbeat_);
-      releaseAuthority("no heartbeat");
-    } else if (now - h->lastPong() > config_.authority_lease_s) {
-      // Heartbeats arrive, but what the service sends is not read: the cab shows an old
-      // picture. The crane stops; the connection may hold authority again once it reads.
-      log::write(log::kWarning, "network", "%s does not read (no pong for %.1f s): authority released, crane stopped",
-                 holder_label_.c_str(), now - h->lastPong());
-      h->stalled = true;
-      ctx_.control.submit(StopCommand{assist::StopCode::kOperatorLinkLost, h->name});
-      releaseAuthority("it does not read what the service sends (no answer to pings)");
-    } else if (now - last_ping_ >= config_.holder_ping_s) {
-      last_ping_ = now;
-      h->ping();
+    } else {
+      switch (authority_.judge(now, h->lastPong())) {
+        case Authority::Lease::kKept: break;
+        case Authority::Lease::kPingDue: h->ping(); break;
+        case Authority::Lease::kNoHeartbeat:
+          log::write(log::kWarning, "network", "authority lease of %s expired (no heartbeat for %.1f s)",
+                     authority_.label().c_str(), now - authority_.lastHeartbeat());
+          releaseAuthority("no heartbeat");
+          break;
+        case Authority::Lease::kNotReading:
+          // Heartbeats arrive, but what the service sends is not read: the cab shows an old
+          // picture. The crane stops; the connection may hold authority again once it reads.
+          log::write(log::kWarning, "network", "%s does not read (no pong for %.1f s): authority released, crane stopped",
+                     authority_.label().c_str(), now - h->lastPong());
+          h->stalled = true;
+          ctx_.control.submit(StopCommand{assist::StopCode::kOperatorLinkLost, h->name});
+          releaseAuthority("it does not read what the service sends (no answer to pings)");
+          break;
+      }
     }
   }
   for (const auto& s : live()) {
     // A client that does not read: its write waits for ever (status and previews are
     // latest-only, so its queue need not grow). The holder is judged by its pings instead.
-    if (holder_ != s->id && s->writeStalledFor(now) > config_.write_stall_s) {
+    if (!authority_.heldBy(s->id) && s->writeStalledFor(now) > config_.write_stall_s) {
       log::write(log::kWarning, "network", "%s (%s): nothing read for %.1f s: the client is not reading, closed",
                  s->name.c_str(), s->peer.c_str(), s->writeStalledFor(now));
       ++stats_.closed_slow;
@@ -242,9 +245,10 @@ bool Hub::message(WsSession& s, const std::string& text, bool binary) {
     return false;
   }
   if (std::holds_alternative<protocol::Heartbeat>(m)) {
-    if (s.role == protocol::Role::kOperator && holder_ == s.id) {
-      holder_heartbeat_ = serviceTime();
-      ctx_.control.heartbeat(holder_heartbeat_);
+    if (s.role == protocol::Role::kOperator && authority_.heldBy(s.id)) {
+      const double now = serviceTime();
+      authority_.heartbeat(now);
+      ctx_.control.heartbeat(now);
     }
     return false;
   }
@@ -261,9 +265,9 @@ void Hub::joystick(WsSession& s, const protocol::Joystick& js) {
     s.sendQueued(errorText("forbidden", "A viewer may not send joystick input."));
     return;
   }
-  if (holder_ != s.id) {
-    if (holder_ != 0) {
-      s.sendQueued(errorText("authority_held", "Command authority is held by " + holder_label_ + "."));
+  if (!authority_.heldBy(s.id)) {
+    if (authority_.held()) {
+      s.sendQueued(errorText("authority_held", "Command authority is held by " + authority_.label() + "."));
       return;
     }
     if (!takeAuthority(s)) {
@@ -333,11 +337,11 @@ void Hub::hello(WsSession& s, const protocol::Hello& h) {
   s.streams["status"].rate_hz = config_.status_hz;
   log::write(log::kInfo, "network", "%s (%s): %s%s%s", s.name.c_str(), s.peer.c_str(), protocol::toString(h.role),
              h.client.empty() ? "" : " ", h.client.c_str());
-  if (op && holder_ == 0) takeAuthority(s);
+  if (op && !authority_.held()) takeAuthority(s);
   protocol::Welcome w = welcome_;
   w.session = s.name;
   w.role = h.role;
-  w.authority = holder_ == s.id;
+  w.authority = authority_.heldBy(s.id);
   w.authority_holder = holderName();
   s.sendQueued(makeText(protocol::welcomeJson(w)), true);
   if (op) clientEvent("connection", "operator " + s.name + " connected from " + s.peer + ".", "", s.name);
@@ -413,7 +417,7 @@ bool Hub::command(WsSession& s, const protocol::ClientMessage& m) {
     return false;
   }
   if (std::holds_alternative<protocol::Release>(m)) {
-    if (holder_ != s.id) {
+    if (!authority_.heldBy(s.id)) {
       refuse(s, id, "no_authority", "This connection does not hold command authority.");
       return false;
     }
@@ -422,9 +426,9 @@ bool Hub::command(WsSession& s, const protocol::ClientMessage& m) {
     return false;
   }
   // Everything else needs command authority, taken here when nobody holds it.
-  if (holder_ != s.id) {
-    if (holder_ != 0) {
-      refuse(s, id, "authority_held", "Command authority is held by " + holder_label_ + ".");
+  if (!authority_.heldBy(s.id)) {
+    if (authority_.held()) {
+      refuse(s, id, "authority_held", "Command authority is held by " + authority_.label() + ".");
       return false;
     }
     if (!takeAuthority(s)) {
@@ -437,65 +441,19 @@ bool Hub::command(WsSession& s, const protocol::ClientMessage& m) {
     ack(s, id);
     return false;
   }
-  if (const auto* g = std::get_if<protocol::Goal>(&m)) {
-    const crane::GripperPose pose{g->pose.x, g->pose.y, g->pose.z, g->pose.yaw};
-    crane::JointVectorD seed = crane::JointVectorD::Zero();
-    if (latest_) {
-      for (int i = 0; i < crane::kJoints; ++i) seed[i] = latest_->status.q[i];
-    }
-    crane::IkOptions ik;
-    ik.ground_z = ctx_.ground_z;
-    const crane::IkResult r = crane::solveInverseKinematics(ctx_.model, pose, seed, ik);
-    if (!r.ok) {
-      refuse(s, id, "goal_unreachable",
-             std::string("No crane configuration reaches that gripper pose (") + crane::toString(r.failure) + "): " +
-                 r.message);
+  // Goals, modes and resumes: the command gate's policy.
+  std::optional<GateDecision> decision;
+  if (const auto* g = std::get_if<protocol::Goal>(&m)) decision = gate_.goal(*g, s.name, latest_.get());
+  if (const auto* mode = std::get_if<protocol::ModeRequest>(&m)) decision = gate_.mode(*mode, s.name);
+  if (std::holds_alternative<protocol::Resume>(m)) decision = gate_.resume(s.name, latest_.get());
+  if (decision) {
+    if (!decision->accepted()) {
+      refuse(s, id, decision->code, decision->message);
       return false;
     }
-    if (latest_ && latest_->mode != assist::Mode::kAuto) {
-      refuse(s, id, "wrong_mode",
-             "Goals are driven in auto mode; the crane is in " + latest_->status.mode + " mode (switch to auto first).");
-      return false;
-    }
-    if (latest_ && !latest_->feedback_fresh) {
-      refuse(s, id, "joint_feedback_stale", "No current joint readings from the crane, so it cannot be moved.");
-      return false;
-    }
-    if (!latest_ || latest_->status.map_version == 0 || latest_->status.map_age > ctx_.map_stale_s) {
-      refuse(s, id, "map_stale",
-             "The obstacle map is not ready (no recent scan), so no path can be planned yet; try again shortly.");
-      return false;
-    }
-    ctx_.control.submit(GoalCommand{pose, s.name});
+    ctx_.control.submit(std::move(*decision->command));
     ack(s, id);
-    char text[160];
-    std::snprintf(text, sizeof text, "Goal x %.2f, y %.2f, z %.2f m, yaw %.2f rad from %s.", pose.x, pose.y, pose.z,
-                  pose.yaw, s.name.c_str());
-    clientEvent("command", text, "", s.name);
-    return false;
-  }
-  if (const auto* mode = std::get_if<protocol::ModeRequest>(&m)) {
-    const std::optional<assist::Mode> wanted = assist::parseMode(mode->mode);
-    if (!wanted) {  // the schema's enum makes this unreachable; kept for a future mode
-      refuse(s, id, "mode_unavailable", "Mode '" + mode->mode + "' is not offered.");
-      return false;
-    }
-    ctx_.control.submit(ModeCommand{*wanted, s.name});
-    ack(s, id);
-    clientEvent("command", "Mode " + mode->mode + " requested by " + s.name + ".", "", s.name);
-    return false;
-  }
-  if (std::holds_alternative<protocol::Resume>(m)) {
-    const bool stopped = latest_ && (latest_->state == assist::NavigatorState::kStopped ||
-                                      latest_->state == assist::NavigatorState::kStopping);
-    const bool joystick_mode = latest_ && latest_->mode != assist::Mode::kAuto;
-    if (!stopped || (!latest_->status.goal && !joystick_mode)) {
-      refuse(s, id, "nothing_to_resume", "There is no stopped goal to resume.");
-      return false;
-    }
-    ctx_.control.submit(ResumeCommand{s.name});
-    ack(s, id);
-    clientEvent("command", "Resume from " + s.name + ".", "", s.name);
+    clientEvent("command", decision->event, "", s.name);
     return false;
   }
   if (const auto* d = std::get_if<protocol::Disturb>(&m)) {
@@ -668,9 +626,9 @@ void Hub::deliver(const std::shared_ptr<const ControlSnapshot>& snap) {
   f->reference_text = reference_text_;
   f->map_text = ctx_.perception.mapMessage();
   // The holder first: the operator's picture is never behind the viewers'.
-  if (const auto h = sessions_.find(holder_); h != sessions_.end()) f->targets.push_back(h->second);
+  if (const auto h = sessions_.find(authority_.holder()); h != sessions_.end()) f->targets.push_back(h->second);
   for (const auto& [id, weak] : sessions_) {
-    if (id != holder_) f->targets.push_back(weak);
+    if (id != authority_.holder()) f->targets.push_back(weak);
   }
   deliverChunk(f);
 }

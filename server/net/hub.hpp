@@ -1,6 +1,7 @@
 // The hub: every session's shared state on the network thread (no locks): admission,
-// authentication, command authority and its lease, rate limits, subscriptions, the
-// command policy, event fan-out, /health. Sessions call in; other threads reach it only
+// authentication, command authority and its lease, rate limits, subscriptions, event
+// fan-out, /health. What an authority holder may ask of the crane (goals, modes, resumes)
+// is the command gate's (command_gate.hpp). Sessions call in; other threads reach it only
 // through NetworkServer, which posts.
 //
 // Authority: one operator session holds it. It renews its lease with heartbeats and by
@@ -26,6 +27,8 @@
 #include <boost/asio/steady_timer.hpp>
 
 #include "server/net/admission.hpp"
+#include "server/net/authority.hpp"
+#include "server/net/command_gate.hpp"
 #include "server/net/token_bucket.hpp"
 #include "server/net/ws_session.hpp"
 #include "server/ws_server.hpp"
@@ -45,7 +48,7 @@ class Hub {
   NetworkStats& stats() { return stats_; }
   NetworkStats statsNow() const;
   Admission& admission() { return admission_; }
-  bool holds(const WsSession& s) const { return holder_ == s.id; }
+  bool holds(const WsSession& s) const { return authority_.heldBy(s.id); }
 
   void opened(const std::shared_ptr<WsSession>& s) { sessions_[s->id] = s; }
   void closed(WsSession& s);
@@ -86,16 +89,14 @@ class Hub {
   Text edfSlice(const perception::DistanceFieldSnapshot& field, double z);
 
   NetworkContext ctx_;
+  CommandGate gate_;
+  Authority authority_;
   boost::asio::io_context& ioc_;
   const ServerConfig& config_;
   protocol::Welcome welcome_;
   Admission admission_;
   std::map<std::uint64_t, std::weak_ptr<WsSession>> sessions_;
   std::uint64_t next_id_ = 1;
-  std::uint64_t holder_ = 0;       // session holding command authority, 0: nobody
-  std::string holder_label_;
-  double holder_heartbeat_ = 0;    // service time of the holder's last heartbeat
-  double last_ping_ = -1e9;
   boost::asio::steady_timer tick_timer_;
   TokenBucket client_events_;
   std::uint64_t events_suppressed_ = 0;
