@@ -98,6 +98,7 @@ PerceptionConfig parsePerceptionConfig(const nlohmann::json& j) {
     if (seed != std::floor(seed)) fail(l.pathOf("seed"), "must be a whole number");
     c.lidar_seed = static_cast<std::uint64_t>(seed);
   }
+  root.finish();
   return c;
 }
 

@@ -191,6 +191,7 @@ ServerConfig parseServerConfig(const nlohmann::json& j, const std::string& base_
   if (c.network_realtime_priority > 0 && c.network_realtime_priority >= c.realtime_priority) {
     fail(r.pathOf("network_realtime_priority"), "must be below realtime_priority (the control loop comes first)");
   }
+  r.finish();
   return c;
 }
 

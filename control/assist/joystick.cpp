@@ -61,6 +61,7 @@ JoystickConfig parseJoystickConfig(const nlohmann::json& j, const std::string& p
   c.release_track_scale = r.positive("release_track_scale");
   c.manual_ramp_s = r.positive("manual_ramp_s");
   c.manual_release_s = r.nonNegative("manual_release_s");
+  r.finish();
   return c;
 }
 

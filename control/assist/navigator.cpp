@@ -102,6 +102,7 @@ NavigatorConfig parseNavigatorConfig(const nlohmann::json& j) {
   c.goal_integral_limit = r.nonNegative("goal_integral_limit");
   c.goal_integral_deadzone = r.nonNegative("goal_integral_deadzone");
   c.joystick = parseJoystickConfig(r.at("joystick"), r.pathOf("joystick"));
+  r.finish();
   return c;
 }
 

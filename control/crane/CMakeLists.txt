@@ -12,6 +12,7 @@ target_link_libraries(crane_model PUBLIC Eigen3::Eigen nlohmann_json::nlohmann_j
 
 add_executable(crane_model_test
   test/kinematics_test.cpp
+  test/json_reader_test.cpp
   test/dynamics_test.cpp
   test/hydraulics_test.cpp
   test/inverse_kinematics_test.cpp

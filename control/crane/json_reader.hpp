@@ -3,11 +3,14 @@
 #pragma once
 
 #include <cmath>
+#include <cstdio>
+#include <cstdlib>
 #include <exception>
 #include <fstream>
 #include <set>
 #include <sstream>
 #include <string>
+#include <vector>
 
 #include <Eigen/Core>
 #include <nlohmann/json.hpp>
@@ -36,19 +39,41 @@ inline json readJsonFile(const std::string& path, const std::string& what) {
 
 // A read cursor over one JSON object that remembers its path, so that every error names
 // the field, and that refuses keys nobody reads (a typo is an error, not a default).
+//
+// Readers nest as the objects do: one opened while another is open on this thread is its
+// child, and at its end hands the keys nobody read up to it. The outermost one (the root)
+// must end with finish(), which throws the ConfigError naming the first unknown field of
+// the whole tree; no destructor throws. A root that ends without finish() and without an
+// exception in flight is a bug in the loader: it says so on stderr and aborts (every
+// loader's tests would).
 class Reader {
  public:
-  Reader(const json& j, std::string path) : j_(j), path_(std::move(path)) {
+  Reader(const json& j, std::string path) : j_(j), path_(std::move(path)), parent_(open_) {
     if (!j_.is_object()) fail(path_, "must be an object");
+    open_ = this;
   }
-  ~Reader() noexcept(false) {
-    if (std::uncaught_exceptions() > 0) return;
-    for (const auto& [key, value] : j_.items()) {
-      if (!seen_.count(key)) fail(path_ + "." + key, "unknown field");
+  ~Reader() {
+    open_ = parent_;
+    if (finished_) return;
+    if (parent_) {  // hand up what its own children found, then its own unread keys
+      parent_->unknown_.insert(parent_->unknown_.end(), unknown_.begin(), unknown_.end());
+      collectUnknown(parent_->unknown_);
+      return;
     }
+    if (std::uncaught_exceptions() > 0) return;
+    std::fprintf(stderr, "config::Reader for %s ended without finish() (a bug in its loader)\n", path_.c_str());
+    std::abort();
   }
   Reader(const Reader&) = delete;
   Reader& operator=(const Reader&) = delete;
+
+  // Ends the reading of this object and of every one read inside it: throws ConfigError
+  // for the first key nobody read.
+  void finish() {
+    finished_ = true;
+    collectUnknown(unknown_);
+    if (!unknown_.empty()) fail(unknown_.front(), "unknown field");
+  }
 
   std::string pathOf(const std::string& key) const { return path_ + "." + key; }
 
@@ -104,9 +129,19 @@ class Reader {
   }
 
  private:
+  void collectUnknown(std::vector<std::string>& into) const {
+    for (const auto& [key, value] : j_.items()) {
+      if (!seen_.count(key)) into.push_back(path_ + "." + key);
+    }
+  }
+
   const json& j_;
   std::string path_;
   std::set<std::string> seen_;
+  Reader* parent_;                     // the reader open when this one opened, if any
+  std::vector<std::string> unknown_;   // unread keys handed up by children, in the order they ended
+  bool finished_ = false;
+  static inline thread_local Reader* open_ = nullptr;  // the innermost open reader on this thread
 };
 
 }  // namespace craneassist::config

@@ -275,6 +275,7 @@ CraneModel parseCraneModel(const nlohmann::json& j) {
       }
     }
   }
+  root.finish();
   return m;
 }
 

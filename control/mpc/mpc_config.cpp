@@ -69,6 +69,7 @@ MpcConfig parseMpcConfig(const nlohmann::json& j) {
       }
     }
   }
+  r.finish();
   return c;
 }
 

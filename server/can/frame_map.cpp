@@ -182,6 +182,7 @@ FrameMap parseFrameMap(const json& j, const std::string& path) {
     m.joystick_timeout_s = tr.positive("joystick_timeout_s");
     m.sensor_timeout_s = tr.positive("sensor_timeout_s");
   }
+  r.finish();
   return m;
 }
 

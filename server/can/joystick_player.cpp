@@ -43,6 +43,7 @@ JoystickScript parseJoystickScript(const json& j, const std::string& path) {
     }
     e.command.enable = r.boolean("enable");
     if (r.has("mode")) e.command.mode = r.boolean("mode");
+    r.finish();
     script.push_back(e);
   }
   return script;
