@@ -1,7 +1,12 @@
 # planning: reference splines, CMA-ES, PFRC-VP-STO, and the OMPL baseline it is measured
-# against. OMPL's headers stay in ompl_baseline.cpp.
-add_library(planning cubic_spline.cpp via_point_spline.cpp cmaes.cpp vpsto_planner.cpp)
-target_link_libraries(planning PUBLIC crane_model perception_field perception_scene nlohmann_json::nlohmann_json)
+# against. OMPL's headers stay in ompl_baseline.cpp. The reference spline is a library of
+# its own (Eigen and JSON only), so that control/mpc takes the spline without the planner.
+add_library(planning_spline cubic_spline.cpp)
+target_link_libraries(planning_spline PUBLIC Eigen3::Eigen nlohmann_json::nlohmann_json)
+target_include_directories(planning_spline PUBLIC ${CRANEASSIST_ROOT})
+
+add_library(planning via_point_spline.cpp cmaes.cpp vpsto_planner.cpp)
+target_link_libraries(planning PUBLIC planning_spline crane_model perception_field perception_scene nlohmann_json::nlohmann_json)
 
 add_library(planning_ompl ompl_baseline.cpp)
 target_link_libraries(planning_ompl PUBLIC planning)
