@@ -1,4 +1,5 @@
-add_library(craneassist_bench bench/bench_model.cpp bench/bench_edf.cpp bench/bench_plan.cpp bench/bench_mpc.cpp)
+add_library(craneassist_bench bench/bench_model.cpp bench/bench_edf.cpp bench/bench_plan.cpp bench/bench_mpc.cpp
+            bench/targets.cpp)
 target_link_libraries(craneassist_bench PUBLIC crane_model perception planning planning_ompl mpc crane_sim)
 target_include_directories(craneassist_bench PRIVATE ${DYNAMICEDT3D_INCLUDE_DIRS} ${OCTOMAP_INCLUDE_DIRS})
 target_link_libraries(craneassist_bench PRIVATE ${DYNAMICEDT3D_LIBRARIES} ${OCTOMAP_LIBRARIES})
@@ -22,8 +23,8 @@ target_link_libraries(craneassist PRIVATE craneassist_server craneassist_can cra
 install(TARGETS craneassist RUNTIME DESTINATION bin)
 
 add_executable(server_test test/server_config_test.cpp test/crane_backend_test.cpp test/net_test.cpp
-                           test/planner_worker_test.cpp test/authority_gate_test.cpp)
-target_link_libraries(server_test PRIVATE craneassist_server GTest::gtest_main)
+                           test/planner_worker_test.cpp test/authority_gate_test.cpp test/bench_targets_test.cpp)
+target_link_libraries(server_test PRIVATE craneassist_server craneassist_bench GTest::gtest_main)
 target_compile_definitions(server_test PRIVATE CRANEASSIST_SOURCE_DIR="${CRANEASSIST_ROOT}")
 gtest_discover_tests(server_test DISCOVERY_TIMEOUT 60)
 add_subdirectory(can)

@@ -18,6 +18,7 @@
 #include "server/bench/bench_mpc.hpp"
 #include "server/bench/bench_plan.hpp"
 #include "server/bench/bench_server.hpp"
+#include "server/bench/targets.hpp"
 #include "server/can/can_tools.hpp"
 #include "server/configuration.hpp"
 #include "server/coverage_command.hpp"
@@ -65,7 +66,23 @@ struct ServerBenchOptions {
   int realtime_priority = -1;  // -1: the config's
 };
 
-int runBenchCommand(const std::string& name, bool json, const std::string& crane_file,
+// `bench --check`: the figures with a target, met or not; 1 when a machine-independent
+// target is missed (a time on this machine is shown, never decides).
+int printCheck(const bench::Report& report, bool to_stderr) {
+  const std::vector<bench::CheckRow> rows = bench::check(report);
+  std::FILE* out = to_stderr ? stderr : stdout;
+  std::fprintf(out, "\n%-46s %14s  %-12s %s\n", "target", "value", "bound", "verdict");
+  for (const bench::CheckRow& r : rows) {
+    const char* op = r.target.op == bench::Target::Op::kAtMost ? "<=" : ">=";
+    std::fprintf(out, "%-46s %14.6g  %s %-9.6g %s%s\n", r.target.figure.c_str(), r.value, op, r.target.bound,
+                 r.met ? "met" : "MISSED", r.target.machine_independent ? "" : " (this machine; not checked)");
+  }
+  const bool ok = bench::machineIndependentTargetsMet(rows);
+  std::fprintf(out, "%s\n", ok ? "every machine-independent target met" : "a machine-independent target was missed");
+  return ok ? 0 : 1;
+}
+
+int runBenchCommand(const std::string& name, bool json, bool check, const std::string& crane_file,
                     const std::string& perception_file, const ServerBenchOptions& server_options) {
   const crane::CraneModel model = crane::loadCraneModel(crane_file);
   bench::Report report;
@@ -100,7 +117,7 @@ int runBenchCommand(const std::string& name, bool json, const std::string& crane
                                                                            : c.realtime_priority));
   }
   printReport(report, json);
-  return 0;
+  return check ? printCheck(report, json) : 0;
 }
 
 }  // namespace
@@ -131,6 +148,10 @@ int main(int argc, char** argv) {
                     "server: SCHED_FIFO priority of the control thread (0 off; default: the config's)")
       ->check(CLI::Range(0, 99));
   bench->add_flag("--json", bench_json, "Print one flat JSON object, figure name -> number");
+  bool bench_check = false;
+  bench->add_flag("--check", bench_check,
+                  "Compare the figures with their targets; exit 1 when a machine-independent one (a ratio against the "
+                  "peer in the same run, a success rate, a count) is missed");
   bench->add_option("--crane", crane_file, "Crane description")->check(CLI::ExistingFile);
   bench->add_option("--perception", perception_file, "Perception settings")->check(CLI::ExistingFile);
 
@@ -245,7 +266,7 @@ int main(int argc, char** argv) {
   const std::string command = app.get_subcommands().front()->get_name();
   try {
     if (*scenario) return runScenarioCommand(scenario_file, trace_file, plot_file);
-    if (*bench) return runBenchCommand(bench_name, bench_json, crane_file, perception_file, server_bench);
+    if (*bench) return runBenchCommand(bench_name, bench_json, bench_check, crane_file, perception_file, server_bench);
     if (*edf) return server::runEdfCommand(edf_command);
     if (*plan) return server::runPlanCommand(plan_command);
     if (*coverage) return server::runCoverageCommand(coverage_command);

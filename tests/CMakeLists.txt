@@ -164,6 +164,13 @@ add_test(NAME cli.can_sim_needs_script_or_keyboard
 set_tests_properties(cli.can_sim_needs_script_or_keyboard PROPERTIES
   PASS_REGULAR_EXPRESSION "give exactly one of --script FILE and --keyboard\nexit=2\n")
 
+# `bench plan --check`: the planner's machine-independent targets (success rate, ratio
+# against OMPL in the same run, clearance on the exact geometry) in every CI run; exit 1
+# when one is missed. 15-30 s on 2 vCPUs.
+add_test(NAME bench.plan_check COMMAND ${CLI} bench plan --check)
+set_tests_properties(bench.plan_check PROPERTIES RUN_SERIAL TRUE TIMEOUT 300
+  PASS_REGULAR_EXPRESSION "every machine-independent target met")
+
 # `craneassist serve` as a process: SIGTERM ends it cleanly, a broken config names the field,
 # a control rate that is not the MPC's step is refused naming both,
 # a CAN interface that cannot be opened names itself and the errno.
