@@ -117,9 +117,9 @@ target_link_libraries(observed_space_scenarios_test PRIVATE crane_sim GTest::gte
 target_compile_definitions(observed_space_scenarios_test PRIVATE CRANEASSIST_SOURCE_DIR="${CRANEASSIST_ROOT}")
 gtest_discover_tests(observed_space_scenarios_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE)
 
-# The WebSocket API against the simulated crane, through real sockets (tests/api_test.cpp).
+# The WebSocket API against the simulated crane, through real sockets (tests/api_session_test.cpp, tests/api_motion_test.cpp).
 # One at a time: each test runs the service's control loop in real time on the two cores.
-add_executable(api_test ws_test_client.cpp api_test.cpp)
+add_executable(api_test ws_test_client.cpp api_session_test.cpp api_motion_test.cpp)
 target_link_libraries(api_test PRIVATE craneassist_server GTest::gtest_main Boost::system Threads::Threads)
 target_compile_definitions(api_test PRIVATE CRANEASSIST_SOURCE_DIR="${CRANEASSIST_ROOT}")
 gtest_discover_tests(api_test DISCOVERY_TIMEOUT 60 PROPERTIES RUN_SERIAL TRUE TIMEOUT 300)
@@ -183,7 +183,7 @@ endforeach()
 
 # The security suite (README.md, "Security model"): one test per attack of the hostile-
 # network probe, through real sockets; attackers connect from their own 127.0.x.y.
-add_executable(security_test ws_test_client.cpp security_test.cpp)
+add_executable(security_test ws_test_client.cpp security_connections_test.cpp security_traffic_test.cpp)
 target_link_libraries(security_test PRIVATE craneassist_server GTest::gtest_main Boost::system Threads::Threads)
 target_compile_definitions(security_test PRIVATE CRANEASSIST_SOURCE_DIR="${CRANEASSIST_ROOT}"
                                                  CRANEASSIST_BINARY="$<TARGET_FILE:craneassist>")

@@ -1,5 +1,5 @@
 // The authority lease and the command gate on their own: no sockets, the service time
-// passed in (the attacks on them through real sockets are in tests/security_test.cpp).
+// passed in (the attacks on them through real sockets are in tests/security_*_test.cpp).
 #include <gtest/gtest.h>
 
 #include "control/crane/test/test_model.hpp"

@@ -1,6 +1,6 @@
 // The network's pure rules: what HTTP may serve (StaticFiles), who may hold a connection
 // (Admission), the token bucket. No sockets: the attacks themselves run in
-// tests/security_test.cpp.
+// tests/security_*_test.cpp.
 #include <gtest/gtest.h>
 
 #include <unistd.h>
