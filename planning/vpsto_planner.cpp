@@ -436,6 +436,15 @@ PlanResult planToConfiguration(const crane::CraneModel& m, const DistanceSource&
   return r;
 }
 
+PlannerOptions budgetBoundSearch(double budget_s) {
+  PlannerOptions o;
+  o.time_budget = budget_s;
+  o.restarts = 1000;
+  o.max_iterations = 100000;
+  o.stall_iterations = 1000000;
+  return o;
+}
+
 PlanResult planObserved(const crane::CraneModel& m, std::shared_ptr<const perception::DistanceFieldSnapshot> snapshot,
                         const crane::JointVectorD& start, const crane::GripperPose& goal, const PlannerOptions& o) {
   PlanResult seen = planToPose(m, SnapshotDistance(snapshot), start, goal, o);

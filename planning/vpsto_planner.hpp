@@ -53,6 +53,10 @@ struct PlannerOptions {
   const std::atomic<bool>* cancel = nullptr;
 };
 
+// Options under which the search neither converges nor stalls out, so that it runs out
+// `budget_s`: for measuring what ends a plan early (a cancellation), not for planning.
+PlannerOptions budgetBoundSearch(double budget_s);
+
 struct PlanResult {
   bool ok = false;
   PlanError error = PlanError::kNone;

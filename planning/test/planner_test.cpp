@@ -115,22 +115,12 @@ TEST(Planner, GoalBehindAWallIsReachedOverItCollisionFreeOnTheExactGeometry) {
   EXPECT_NEAR(g.z, 1.2, 1e-3);
 }
 
-// Options under which the search would run out a 30 s budget.
-PlannerOptions neverEndingSearch() {
-  PlannerOptions o;
-  o.time_budget = 30.0;
-  o.restarts = 1000;
-  o.max_iterations = 100000;
-  o.stall_iterations = 1000000;
-  return o;
-}
-
 TEST(Planner, ARaisedCancelEndsThePlanWithCancelled) {
   const crane::CraneModel& m = defaultCrane();
   perception::Scene scene;
   scene.boxes.push_back({{4.8, 2.6, 1.4}, {0.5, 2.4, 2.8}, 0.55, 0.0});
   const SnapshotDistance field(perception::sceneSnapshot(scene, defaultGrid(), 3.0, 0));
-  PlannerOptions options = neverEndingSearch();
+  PlannerOptions options = budgetBoundSearch(30.0);
   std::atomic<bool> cancel{false};
   options.cancel = &cancel;
   std::chrono::steady_clock::time_point raised;

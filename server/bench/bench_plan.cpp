@@ -88,11 +88,7 @@ double stopAtCornersDuration(const crane::CraneModel& m, const CubicSpline& path
 // planner's return (the planner thread is free again then).
 double cancellationMs(const crane::CraneModel& m, const DistanceSource& field, const crane::JointVectorD& start,
                       const crane::GripperPose& goal, int delay_ms) {
-  PlannerOptions o;
-  o.time_budget = 30.0;
-  o.restarts = 1000;
-  o.max_iterations = 100000;
-  o.stall_iterations = 1000000;
+  PlannerOptions o = budgetBoundSearch(30.0);
   std::atomic<bool> cancel{false};
   o.cancel = &cancel;
   std::chrono::steady_clock::time_point raised;

@@ -14,16 +14,6 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
-// The search would otherwise run out a 30 s budget.
-planning::PlannerOptions neverEndingSearch() {
-  planning::PlannerOptions o;
-  o.time_budget = 30.0;
-  o.restarts = 1000;
-  o.max_iterations = 100000;
-  o.stall_iterations = 1000000;
-  return o;
-}
-
 assist::PlanRequest requestTo(std::uint64_t id, const crane::GripperPose& goal) {
   assist::PlanRequest r;
   r.id = id;
@@ -49,7 +39,7 @@ class Worker : public ::testing::Test {
 };
 
 TEST_F(Worker, ACancelEndsTheRunningPlanWithoutAnAnswer) {
-  PlannerWorker w(crane::test::defaultCrane(), neverEndingSearch(), [&] { return field_; });
+  PlannerWorker w(crane::test::defaultCrane(), planning::budgetBoundSearch(30.0), [&] { return field_; });
   w.start();
   w.request(requestTo(1, {5.0, 3.0, 1.5, 0.0}));
   std::this_thread::sleep_for(std::chrono::milliseconds(300));
@@ -66,7 +56,7 @@ TEST_F(Worker, ACancelEndsTheRunningPlanWithoutAnAnswer) {
 }
 
 TEST_F(Worker, ANewerRequestCancelsTheRunningOneAndIsAnswered) {
-  planning::PlannerOptions o = neverEndingSearch();
+  planning::PlannerOptions o = planning::budgetBoundSearch(30.0);
   PlannerWorker w(crane::test::defaultCrane(), o, [&] { return field_; });
   w.start();
   w.request(requestTo(1, {5.0, 3.0, 1.5, 0.0}));
