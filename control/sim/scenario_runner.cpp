@@ -13,6 +13,7 @@
 #include "control/crane/dynamics.hpp"
 #include "control/crane/hydraulics.hpp"
 #include "control/crane/inverse_kinematics.hpp"
+#include "control/sim/closed_loops.hpp"
 #include "control/sim/plant.hpp"
 #include "control/sim/svg_plot.hpp"
 #include "perception/perception_pipeline.hpp"
@@ -31,10 +32,12 @@ namespace fs = std::filesystem;
 
 namespace {
 
+using loops::BlindGoalRun;
+using loops::NavigatedRun;
+using loops::kMappingTime;
+
 constexpr double kSettledBand = 0.02;     // rad, DESIGN.md's "at rest" band
 
-constexpr double kMappingTime = 1.0;      // s of mapping before the first global plan (DESIGN.md)
-constexpr double kTrackingGain = 1.0;     // 1/s, position feedback on top of the reference velocity
 // Simulated time runs faster than the wall clock, and the wall clock differs between
 // machines: unless RunOptions::wall_clock_budgets, the MPC and the planner are bounded by
 // their iteration limits here, not by wall-clock budgets (solve times are still reported
@@ -46,41 +49,6 @@ void refuseUnsupported(const Scenario& s) {
   if (s.has_operator && !s.mpc) {
     throw ScenarioError("scenario.operator: the joystick modes need the assist (controller.mpc: true)");
   }
-}
-
-assist::Mode toMode(OperatorMode m) {
-  switch (m) {
-    case OperatorMode::Manual: return assist::Mode::kManual;
-    case OperatorMode::Assist: return assist::Mode::kAssist;
-    case OperatorMode::Tip: return assist::Mode::kTip;
-    case OperatorMode::Auto: return assist::Mode::kAuto;
-  }
-  return assist::Mode::kAuto;
-}
-
-// The operator's side at time t: each timeline entry's fields hold from its time on, the
-// ones it leaves out carry over (before the first: auto, sticks neutral, enable released).
-struct OperatorSide {
-  assist::Mode mode = assist::Mode::kAuto;
-  ActuatedVectorD axes = ActuatedVectorD::Zero();
-  bool enable = false;
-  bool heartbeat = true, joystick = true, joint_feedback = true;  // the watched inputs arrive
-};
-
-OperatorSide operatorAt(const Scenario& s, double t) {
-  OperatorSide o;
-  for (const OperatorEntry& e : s.operator_timeline) {
-    if (e.t > t + 1e-9) break;
-    if (e.mode) o.mode = toMode(*e.mode);
-    if (e.axes) {
-      for (int j = 0; j < kActuated; ++j) o.axes[j] = (*e.axes)[j];
-    }
-    if (e.enable) o.enable = *e.enable;
-    if (e.heartbeat) o.heartbeat = *e.heartbeat;
-    if (e.joystick) o.joystick = *e.joystick;
-    if (e.joint_feedback) o.joint_feedback = *e.joint_feedback;
-  }
-  return o;
 }
 
 // The watchdogs' limits: server.json's "watchdogs" beside crane.json, as the service
@@ -168,195 +136,6 @@ std::array<double, kLinks> clearances(const CraneModel& m, const perception::Sce
   for (int link = 0; link < kLinks; ++link) out[link] = c[link].value;
   return out;
 }
-
-// Auto mode without the MPC: the simulated LiDARs map the scene at 10 Hz, the first second
-// only maps, then PFRC-VP-STO plans to the goal on the distance field and the actuators
-// track the reference blindly (reference velocity plus position feedback, through the
-// nominal valve map).
-class BlindGoalRun {
- public:
-  BlindGoalRun(const CraneModel& m, const perception::PerceptionConfig& config, const Scenario& s,
-               double planner_budget_s)
-      : m_(m), pipeline_(m, config), lidars_(perception::simulatedLidars(m, config)),
-        goal_{(*s.goal_ee)[0], (*s.goal_ee)[1], (*s.goal_ee)[2], (*s.goal_ee)[3]}, ground_z_(s.scene.ground_z),
-        planner_budget_s_(planner_budget_s) {}
-
-  // One control period: a scan, then the command for the next period.
-  ActuatedVectorD tick(const perception::Scene& scene, const JointVectorD& q_true, const JointMeasurement& y) {
-    pipeline_.process(perception::scanAll(lidars_, scene, q_true, y.time), y.q);
-    if (!planned_ && y.time >= kMappingTime - 1e-9) plan(y);
-    if (!plan_.ok) return ActuatedVectorD::Zero();
-    const planning::SplineSample d = plan_.reference.evaluate(y.time - plan_start_);
-    return d.velocity + kTrackingGain * (d.position - y.q.head<kActuated>());
-  }
-
-  bool failed() const { return planned_ && !plan_.ok; }
-  const planning::PlanResult& plan() const { return plan_; }
-  const GripperPose& goal() const { return goal_; }
-
- private:
-  void plan(const JointMeasurement& y) {
-    planned_ = true;
-    planning::PlannerOptions options;
-    options.ground_z = ground_z_;
-    options.time_budget = planner_budget_s_;
-    plan_ = planning::planToPose(m_, planning::SnapshotDistance(pipeline_.snapshot()), y.q, goal_, options);
-    plan_start_ = y.time;
-  }
-
-  const CraneModel& m_;
-  perception::PerceptionPipeline pipeline_;
-  std::vector<perception::SimulatedLidar> lidars_;
-  GripperPose goal_;
-  double ground_z_;
-  double planner_budget_s_;
-  bool planned_ = false;
-  planning::PlanResult plan_;
-  double plan_start_ = 0;
-};
-
-// The whole pipeline with the MPC: the simulated LiDARs map the scene at 10 Hz, the
-// navigator runs one cycle per period on the latest field (holding still, damping the
-// sway, when there is no goal); after 1 s of mapping the goal is handed over, and every
-// plan the navigator asks for (the first and the re-plans) is made at once on the field of
-// that moment. Planning therefore takes no simulated time here (in the server it runs on
-// its own thread while the navigator holds).
-class NavigatedRun {
- public:
-  NavigatedRun(const CraneModel& m, const perception::PerceptionConfig& config, const mpc::MpcConfig& mpc_config,
-               const assist::NavigatorConfig& nav_config, const assist::SupervisorConfig& limits, const Scenario& s,
-               double planner_budget_s)
-      : m_(m), pipeline_(m, config), lidars_(perception::simulatedLidars(m, config)),
-        navigator_(m, mpc_config, nav_config), supervisor_(limits), ground_z_(s.scene.ground_z),
-        planner_budget_s_(planner_budget_s), scenario_(s) {
-    if (s.goal_ee) goal_ = GripperPose{(*s.goal_ee)[0], (*s.goal_ee)[1], (*s.goal_ee)[2], (*s.goal_ee)[3]};
-    // With an operator timeline the operator holds the enable button (or not) for auto.
-    navigator_.setEnableRequired(limits.enable_required);
-  }
-
-  // One control cycle at the reading's time: the command for the plant, or nothing when
-  // the supervisor puts the valves to neutral.
-  std::optional<ActuatedVectorD> tick(const perception::Scene& scene, const JointVectorD& q_true,
-                                      const JointMeasurement& reading) {
-    const double now = reading.time;
-    const OperatorSide op = operatorAt(scenario_, now);
-    // The watched inputs: each arrives (its stamp is now) unless the timeline holds it off;
-    // without joint readings the loop works on the last one, as the service does.
-    if (op.heartbeat) heartbeat_ = now;
-    if (op.joystick) joystick_ = now;
-    if (op.joint_feedback) joints_ = now;
-    if (op.joint_feedback || !last_reading_) last_reading_ = reading;
-    const JointMeasurement& y = *last_reading_;
-    pipeline_.process(perception::scanAll(lidars_, scene, q_true, now), y.q);
-    if (op.mode != navigator_.mode()) {
-      navigator_.setMode(op.mode);
-      supervisor_.setOperatorGoal(false);
-      goal_given_ = false;  // a mode change drops the goal; auto again takes it anew
-    }
-    if (goal_ && !goal_given_ && now >= kMappingTime - 1e-9 && op.mode == assist::Mode::kAuto) {
-      goal_given_ = navigator_.setGoal(*goal_);
-      supervisor_.setOperatorGoal(goal_given_);  // the scenario's goal stands for an operator's
-    }
-    const std::vector<OperatorEntry>& timeline = scenario_.operator_timeline;
-    for (; next_entry_ < timeline.size() && timeline[next_entry_].t <= now + 1e-9; ++next_entry_) {
-      if (timeline[next_entry_].resume && navigator_.resume()) {
-        supervisor_.setOperatorGoal(navigator_.mode() == assist::Mode::kAuto);
-      }
-    }
-    assist::SupervisorInput watch;
-    watch.now = now;
-    watch.heartbeat = heartbeat_;
-    watch.joints = joints_;
-    watch.joystick = joystick_;
-    watch.joystick_valid = true;
-    watch.mode = navigator_.mode();
-    watch.state = navigator_.state();
-    const assist::SupervisorVerdict verdict = supervisor_.check(watch);
-    if (verdict.stop) navigator_.requestStop(verdict.stop->code, verdict.stop->detail);
-    assist::CycleInput in;
-    in.time = now;
-    in.q = y.q;
-    in.qd = y.qd;
-    in.field = pipeline_.snapshot();
-    in.op.present = verdict.joystick_present;
-    if (in.op.present) {
-      in.op.axes = op.axes;
-      in.op.enable = op.enable;
-    }
-    last_ = navigator_.cycle(in);
-    if (last_.plan_request) {
-      planning::PlannerOptions options;
-      options.ground_z = ground_z_;
-      options.time_budget = planner_budget_s_;
-      plan_ = planning::planObserved(m_, pipeline_.snapshot(), last_.plan_request->start, last_.plan_request->goal,
-                                     options);
-      ++plans_;
-      assist::PlanAnswer a;
-      a.id = last_.plan_request->id;
-      a.ok = plan_.ok;
-      a.provisional = plan_.provisional;
-      if (plan_.ok) {
-        a.reference = std::make_shared<planning::CubicSpline>(plan_.reference);
-        have_plan_ = true;
-        plan_goal_ = plan_.goal;
-      }
-      a.error_code = assist::stopCodeOf(plan_.error);
-      a.error_message = plan_.message;
-      if (plan_.error == planning::PlanError::kNoCollisionFreePath) a.goal_joints = plan_.goal;
-      navigator_.planAnswer(a);
-    }
-    const mpc::MpcSolution& sol = last_.status.mpc;
-    if (last_.status.solved) {  // manual mode while the operator drives solves nothing
-      solve_ms_.push_back(sol.solve_ms);
-      cpu_ms_.push_back(sol.cpu_ms);
-      preemptions_.push_back(sol.preemptions);
-      iterations_ += sol.iterations;
-      if (sol.status == mpc::SolveStatus::kBudget) ++budget_stops_;
-      if (!sol.usable) ++failures_;
-    }
-    if (!verdict.feedback_fresh) {
-      navigator_.commandOverridden();
-      return std::nullopt;
-    }
-    return last_.command;
-  }
-
-  const assist::CycleOutput& last() const { return last_; }
-  std::shared_ptr<const perception::DistanceFieldSnapshot> field() const { return pipeline_.snapshot(); }
-  const std::optional<GripperPose>& goal() const { return goal_; }
-  bool havePlan() const { return have_plan_; }
-  const JointVectorD& planGoal() const { return plan_goal_; }
-  const std::vector<double>& solveTimes() const { return solve_ms_; }
-  const std::vector<double>& cpuTimes() const { return cpu_ms_; }
-  const std::vector<long>& preemptions() const { return preemptions_; }
-  long iterations() const { return iterations_; }
-  int budgetStops() const { return budget_stops_; }
-  int failures() const { return failures_; }
-  int plans() const { return plans_; }
-
- private:
-  const CraneModel& m_;
-  perception::PerceptionPipeline pipeline_;
-  std::vector<perception::SimulatedLidar> lidars_;
-  assist::Navigator navigator_;
-  assist::Supervisor supervisor_;
-  double ground_z_;
-  double planner_budget_s_;
-  const Scenario& scenario_;
-  double heartbeat_ = -1, joystick_ = -1, joints_ = -1;  // stamps of the watched inputs
-  std::optional<JointMeasurement> last_reading_;
-  std::size_t next_entry_ = 0;  // the first timeline entry whose resume is still ahead
-  std::optional<GripperPose> goal_;
-  bool goal_given_ = false;
-  assist::CycleOutput last_;
-  planning::PlanResult plan_;
-  bool have_plan_ = false;
-  JointVectorD plan_goal_ = JointVectorD::Zero();
-  std::vector<double> solve_ms_, cpu_ms_;
-  std::vector<long> preemptions_;
-  long iterations_ = 0;
-  int budget_stops_ = 0, failures_ = 0, plans_ = 0;
-};
 
 class TraceWriter {
  public:
