@@ -20,7 +20,8 @@ target_include_directories(protocol PUBLIC ${CRANEASSIST_ROOT})
 install(DIRECTORY schema/ DESTINATION share/craneassist/protocol/schema)
 
 # Tests: GoogleTest beside the module, and the cross-check with ajv (protocol/test/ajv).
-add_executable(protocol_test test/protocol_test.cpp test/schema_validator_test.cpp test/examples.cpp)
+add_executable(protocol_test test/protocol_test.cpp test/server_messages_test.cpp test/schema_validator_test.cpp
+                             test/examples.cpp)
 target_link_libraries(protocol_test PRIVATE protocol GTest::gtest_main)
 target_compile_definitions(protocol_test PRIVATE CRANEASSIST_SOURCE_DIR="${CRANEASSIST_ROOT}")
 gtest_discover_tests(protocol_test TEST_PREFIX "protocol." DISCOVERY_TIMEOUT 60)
