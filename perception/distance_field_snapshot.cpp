@@ -199,4 +199,21 @@ void DistanceFieldSnapshot::distances(const Eigen::Vector3d* points, int n, doub
   }
 }
 
+void DistanceFieldSnapshot::distances(Field which, const Eigen::Vector3d* points, int n, double* out,
+                                      Eigen::Vector3d* gradients) const {
+  if (which == Field::kEffective) return distances(points, n, out, gradients);
+  if (which == Field::kUnobserved && !unobserved_) {
+    for (int i = 0; i < n; ++i) {
+      out[i] = max_distance_;
+      if (gradients) gradients[i].setZero();
+    }
+    return;
+  }
+  const float* field = which == Field::kOccupied ? distances_.get() : unobserved_.get();
+  for (int i = 0; i < n; ++i) {
+    out[i] = gradients ? sample<true>(field, stencil(points[i]), &gradients[i])
+                       : sample<false>(field, stencil(points[i]), nullptr);
+  }
+}
+
 }  // namespace craneassist::perception

@@ -115,6 +115,16 @@ class DistanceFieldSnapshot {
   void distances(const Eigen::Vector3d* points, int n, double* out,
                  Eigen::Vector3d* gradients) const;
 
+  // Which of the snapshot's fields a batched query reads. Without the unobserved field
+  // all three are the occupied one; kUnobserved is then the field's cap everywhere
+  // (nothing unobserved), so a consumer with a term of its own for unobserved space
+  // (the MPC) reads kOccupied and kUnobserved apart.
+  enum class Field { kEffective, kOccupied, kUnobserved };
+  void distances(Field field, const Eigen::Vector3d* points, int n, double* out,
+                 Eigen::Vector3d* gradients) const;
+  // m, the unobserved field's saturation (0 without it).
+  double unobservedMaxDistance() const { return unobserved_max_; }
+
   // Wall time of the constructor's copy, ms.
   double copyMilliseconds() const { return copy_ms_; }
 

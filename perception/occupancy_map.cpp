@@ -99,18 +99,25 @@ void OccupancyMap::expireSweeps() {
 void OccupancyMap::sweep(const std::vector<SweptSphere>& crane) {
   const auto later = [](const auto& a, const auto& b) { return a.first > b.first; };
   const auto until = static_cast<float>(now_ + config_.swept_free_s);
+  std::size_t granted_unobserved = 0;
   for (const SweptSphere& sphere : crane) {
     const Eigen::Vector3d r = Eigen::Vector3d::Constant(sphere.radius);
     const Eigen::Vector3i lo = grid_.cellOf(sphere.center - r).cwiseMax(0);
     const Eigen::Vector3i hi = grid_.cellOf(sphere.center + r).cwiseMin(grid_.size - Eigen::Vector3i::Ones());
     const double r2 = sphere.radius * sphere.radius;
+    const double g = std::min(sphere.grant_radius, sphere.radius);
+    const double g2 = g > 0 ? g * g : -1.0;
     for (int z = lo.z(); z <= hi.z(); ++z) {
       for (int y = lo.y(); y <= hi.y(); ++y) {
         for (int x = lo.x(); x <= hi.x(); ++x) {
           const Eigen::Vector3i cell(x, y, z);
-          if ((grid_.centerOf(cell) - sphere.center).squaredNorm() > r2) continue;
+          const double d2 = (grid_.centerOf(cell) - sphere.center).squaredNorm();
+          if (d2 > r2) continue;
           const std::int64_t index = grid_.index(cell);
           const bool pending = swept_until_[index] > now_;
+          // Beyond the grant radius only what is known free already is kept so.
+          if (!pending && d2 > g2 && cells_[index].seen == 0) continue;
+          if (!pending && cells_[index].unobserved != 0) ++granted_unobserved;
           swept_until_[index] = until;
           if (!pending) {
             expiry_heap_.emplace_back(until, index);
@@ -121,6 +128,9 @@ void OccupancyMap::sweep(const std::vector<SweptSphere>& crane) {
       }
     }
   }
+  if (crane.empty()) return;
+  (swept_before_ ? unvouched_grants_ : first_sweep_grants_) += granted_unobserved;
+  swept_before_ = true;
 }
 
 std::vector<std::int64_t> OccupancyMap::initialObstacles() const {

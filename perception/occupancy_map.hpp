@@ -66,10 +66,16 @@ struct ReachRegion {
   double column_radius = 0, column_top_z = -1e9;  // m
 };
 
-// A ball of the crane's collision model (world frame).
+// A ball of the crane's collision model (world frame), as the sweep uses it: a cell whose
+// centre lies within `radius` keeps the known-free state it has (its expiry is renewed);
+// a cell that is not yet known free becomes so only within `grant_radius`. A sphere that
+// keeps `radius - grant_radius` off unobserved space thus vouches for nothing new: the
+// crane cannot creep into space no sensor has seen by standing against it
+// (perception/README.md, "Unknown space").
 struct SweptSphere {
   Eigen::Vector3d center;
   double radius = 0;
+  double grant_radius = 0;
 };
 
 class OccupancyMap {
@@ -106,6 +112,12 @@ class OccupancyMap {
   bool isObserved(std::int64_t index) const { return cells_[index].seen != 0; }
   // Cells swept by the crane and still known free at the last insert.
   std::size_t sweptCount() const;
+  // Cells a sweep turned known free while no sensor had observed them and no earlier
+  // sweep held them, since construction, and of them those granted by the first sweep
+  // (the crane standing where it is at start). Any beyond the first sweep's is a link
+  // that went into unobserved space deeper than radius - grant_radius.
+  std::size_t unvouchedGrants() const { return unvouched_grants_; }
+  std::size_t firstSweepGrants() const { return first_sweep_grants_; }
 
   const std::vector<OccupancyChange>& lastChanges() const { return changes_; }
   CellState state(const Eigen::Vector3d& point) const;
@@ -153,6 +165,8 @@ class OccupancyMap {
   // kNotKnownFree only (false, empty otherwise).
   bool tracks_known_free_ = false;
   std::vector<float> swept_until_;             // known free by sweeping until this time
+  std::size_t unvouched_grants_ = 0, first_sweep_grants_ = 0;
+  bool swept_before_ = false;
   std::vector<std::pair<float, std::int64_t>> expiry_heap_;  // (time, cell), a min-heap: one entry per swept cell
   std::vector<OccupancyChange> unobserved_changes_;
   double now_ = 0;

@@ -74,6 +74,13 @@ PerceptionConfig parsePerceptionConfig(const nlohmann::json& j) {
     c.reach_margin = u.nonNegative("reach_margin");
     c.swept_free_s = u.nonNegative("swept_free_s");
     c.margin_relief = u.nonNegative("margin_relief");
+    if (u.has("sweep_grant")) {
+      const std::string grant = u.string("sweep_grant");
+      if (grant == "padded") c.sweep_grant = PerceptionConfig::SweepGrant::kPadded;
+      else if (grant == "inset") c.sweep_grant = PerceptionConfig::SweepGrant::kInset;
+      else fail(u.pathOf("sweep_grant"), "must be \"padded\" or \"inset\", got \"" + grant + "\"");
+    }
+    if (u.has("sweep_inset")) c.sweep_inset = u.nonNegative("sweep_inset");
     c.unknown_max_distance = u.positive("max_distance");
   }
   {

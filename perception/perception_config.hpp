@@ -30,6 +30,16 @@ struct PerceptionConfig {
   double reach_margin = 0.5;    // m beyond the crane's reach for kOccupiedWithinReach and kNotKnownFree
   double swept_free_s = 60.0;   // kNotKnownFree: space the crane's spheres swept stays known free this long
   double margin_relief = 0.1;   // kNotKnownFree: m by which not-known-free space may be approached closer than occupied
+  // kNotKnownFree: what the crane's sweep vouches for (perception/README.md, "Unknown space").
+  //   kPadded: every cell within a collision sphere padded by the self-filter's inflation,
+  //     at the measured joints. A sphere pressing on unobserved space thus vouches for the
+  //     band ahead of it, and a link can creep into space no sensor has seen (issue 14).
+  //   kInset: the padded sphere is kept known free where it is so already; a cell becomes
+  //     known free anew only `sweep_inset` inside a sphere. The first step grants the
+  //     padded sphere (the crane stands where it is).
+  enum class SweepGrant { kPadded, kInset };
+  SweepGrant sweep_grant = SweepGrant::kInset;
+  double sweep_inset = 0.05;  // m, kInset
   // kNotKnownFree: m, the not-known-free field saturates here (at most max_distance). Its
   // consumers act within a metre of it (the MPC's margin, the planner's clearance, the
   // gate's slow-down band); a short cap keeps the field's update to the band where

@@ -114,13 +114,22 @@ PerceptionStepStats PerceptionPipeline::process(std::span<const PointCloud> scan
   auto t = std::chrono::steady_clock::now();
   swept_.clear();
   if (unobserved_field_) {
+    // Kept: the sphere padded by the self-filter's inflation (no sensor can see into that
+    // band, its points count as the crane's). Granted anew (kInset): the sphere less the
+    // inset, except at the first step, where the crane stands where it is and the whole
+    // padded sphere is its own. kPadded grants the padded sphere at every step
+    // (perception/README.md, "Unknown space").
+    const bool first = !swept_once_;
+    const bool padded = config_.sweep_grant == PerceptionConfig::SweepGrant::kPadded;
     const crane::SphereSet<double> spheres = crane::collisionSpheres(model_, q_measured);
     for (int link = 0; link < crane::kLinks; ++link) {
-      // Padded by the self-filter's inflation: no sensor can see into that band (its points
-      // count as the crane's), so it is the crane's own while the crane stands there.
-      for (int k = 0; k < spheres.count[link]; ++k)
-        swept_.push_back({spheres.center[link][k], spheres.radius[link][k] + config_.self_filter_inflation});
+      for (int k = 0; k < spheres.count[link]; ++k) {
+        const double r = spheres.radius[link][k];
+        const double keep = r + config_.self_filter_inflation;
+        swept_.push_back({spheres.center[link][k], keep, first || padded ? keep : r - config_.sweep_inset});
+      }
     }
+    swept_once_ = true;
   }
   const std::vector<OccupancyChange>& changes = occupancy_.insert(filtered, swept_, stamp);
   stats.insert_ms = msSince(t);

@@ -85,6 +85,7 @@ class PerceptionPipeline {
   DistanceField field_;
   std::unique_ptr<DistanceField> unobserved_field_;
   std::vector<SweptSphere> swept_;
+  bool swept_once_ = false;
   std::shared_ptr<SnapshotBufferPool> buffers_;
   std::uint64_t version_ = 0;
   std::atomic<std::shared_ptr<const DistanceFieldSnapshot>> published_;

@@ -17,6 +17,8 @@
 #include <string>
 #include <vector>
 
+#include <unistd.h>
+
 #include <nlohmann/json.hpp>
 
 #include "control/sim/scenario_file.hpp"
@@ -89,6 +91,56 @@ TEST_P(ObservedSpaceScenario, EndsAsItsReadmeRowSaysWithoutContactAndNeverInUnob
 }
 
 INSTANTIATE_TEST_SUITE_P(Readme, ObservedSpaceScenario, testing::ValuesIn(readmeRows()), nameOf);
+
+// The shipped configuration's copy of deploy/config with the observed-space settings that
+// close the creep (perception.json sweep_grant "inset", relief 0.05; mpc.json's unobserved
+// barrier on): what perception/README.md ("Unknown space") measures for it.
+std::string strictConfigDir() {
+  const std::filesystem::path src = std::string(CRANEASSIST_SOURCE_DIR) + "/deploy/config";
+  const std::filesystem::path dir =
+      std::filesystem::temp_directory_path() / ("craneassist_strict_observed_config_" + std::to_string(::getpid()));
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir);
+  for (const auto& e : std::filesystem::directory_iterator(src)) std::filesystem::copy(e.path(), dir / e.path().filename());
+  const auto edit = [&](const std::string& file, const auto& change) {
+    std::ifstream in(dir / file);
+    nlohmann::json j = nlohmann::json::parse(in);
+    change(j);
+    std::ofstream(dir / file) << j.dump(2);
+  };
+  edit("perception.json", [](nlohmann::json& j) {
+    j["unknown"]["sweep_grant"] = "inset";
+    j["unknown"]["margin_relief"] = 0.05;
+  });
+  edit("mpc.json", [](nlohmann::json& j) {
+    j["collision"]["unobserved"] = {{"enabled", true}, {"margin", 0.05}, {"slope_at_contact", 100.0}};
+  });
+  return dir.string();
+}
+
+// Issue 14's creep, measured: with the shipped padded sweep the crane vouches for cells no
+// sensor has seen (the band ahead of a sphere pressing on unobserved space); with the inset
+// sweep and the MPC's unobserved barrier it vouches for none, and touches nothing.
+TEST(ObservedSpaceCreep, ThePaddedSweepVouchesForUnseenSpaceTheInsetSweepWithTheBarrierForNone) {
+  const std::string file = kDir + "observed_trunk_at_crown_height.json";
+  RunOptions options;
+  options.scenario_file = file;
+  const ScenarioResult shipped = runScenario(loadScenarioFile(file), options);
+  ASSERT_TRUE(shipped.unvouched_swept_cells);
+  EXPECT_GT(*shipped.unvouched_swept_cells, 0u) << "the shipped padded sweep no longer creeps: update the READMEs";
+  options.config_dir = strictConfigDir();
+  const ScenarioResult strict = runScenario(loadScenarioFile(file), options);
+  const std::string json = toJson(strict).dump();
+  ASSERT_TRUE(strict.unvouched_swept_cells);
+  EXPECT_EQ(*strict.unvouched_swept_cells, 0u) << json;
+  EXPECT_FALSE(strict.collided) << json;
+  ASSERT_TRUE(strict.min_unobserved_clearance);
+  EXPECT_GT(*strict.min_unobserved_clearance, -0.05) << json;
+  // Not asserted: how the run ends. It stands at its start until the end without a stop
+  // reason (perception/README.md: a silent hold, one of the reasons the mode is not shipped).
+  std::printf("padded sweep: %zu cells vouched for by the crane alone; inset sweep with the barrier: %zu\n",
+              *shipped.unvouched_swept_cells, *strict.unvouched_swept_cells);
+}
 
 TEST(ObservedSpaceScenarios, EveryShippedFileHasARowAndEveryKindIsThereInAutoAndAJoystickMode) {
   std::vector<std::string> files;

@@ -36,6 +36,14 @@ MpcConfig parseMpcConfig(const nlohmann::json& j) {
     // (mu * eps) is then k whatever the margin.
     c.barrier_weight = b.positive("slope_at_contact") / c.margin;
     c.softmin_sharpness = b.positive("softmin_sharpness");
+    if (b.has("unobserved")) {
+      Reader u(b.at("unobserved"), b.pathOf("unobserved"));
+      c.unobserved.enabled = u.boolean("enabled");
+      c.unobserved.margin = u.positive("margin");
+      c.unobserved.weight = u.positive("slope_at_contact") / c.unobserved.margin;
+    } else {
+      c.unobserved.enabled = false;  // unobserved space then enters through the effective distance
+    }
   }
   c.progress_rate_max = r.positive("progress_rate_max");
   if (c.progress_rate_max < 1) config::fail(r.pathOf("progress_rate_max"), "must be >= 1 (1 follows the plan's timing)");

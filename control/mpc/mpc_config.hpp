@@ -35,6 +35,17 @@ struct IpoptSettings {
   std::map<std::string, std::variant<double, int, std::string>> extra;
 };
 
+// Observed space (DESIGN.md): a barrier of its own on the distance to unobserved space,
+// beside the paper's barrier on occupied space, when the field carries it. Steeper and
+// with a smaller margin than the occupied one: a sphere may come close to space no sensor
+// has seen, but must not enter it, since the crane's sweep vouches only for space inside
+// its spheres (perception/README.md, "Unknown space").
+struct UnobservedBarrier {
+  bool enabled = true;
+  double margin = 0.05;   // m, eps_u
+  double weight = 2000;   // mu_u, 1/m (slope at contact / margin)
+};
+
 struct MpcConfig {
   int steps = 40;             // N
   double step = 0.1;          // Ts, s
@@ -42,6 +53,7 @@ struct MpcConfig {
   double margin = 0.2;        // eps of the collision barrier, m
   double barrier_weight = 50; // mu, 1/m (mu = 10 / eps in the paper)
   double softmin_sharpness = 50;  // beta of the soft-min over a link's spheres, 1/m
+  UnobservedBarrier unobserved;
   double progress_rate_max = 1.5;  // upper bound of taudot (its lower bound is 0)
   double budget_ms = 70;      // wall-clock budget of one solve, overshoot included
   IpoptSettings ipopt;

@@ -144,6 +144,52 @@ std::array<double, kLinks> OcpEvaluator::linkDistances(const JointVectorD& q) co
   return out;
 }
 
+bool OcpEvaluator::unobservedTerm() const {
+  return data_.collision && data_.field && config_.unobserved.enabled && data_.field->tracksObservedSpace();
+}
+
+double OcpEvaluator::softMinDistance(const SphereSet<double>& spheres, int link, Source source,
+                                     SphereWeights& sw) const {
+  using Field = perception::DistanceFieldSnapshot::Field;
+  const Field field = source == Source::kOccupied     ? Field::kOccupied
+                      : source == Source::kUnobserved ? Field::kUnobserved
+                                                      : Field::kEffective;
+  std::array<double, kMaxSpheresPerLink> d;
+  std::array<Eigen::Vector3d, kMaxSpheresPerLink> grad;
+  data_.field->distances(field, spheres.center[link].data(), spheres.count[link], d.data(), grad.data());
+  // sd = soft-min over the spheres: m - ln(sum_j exp(-beta (s_j - m))) / beta, m the hard
+  // minimum; never above it, smooth, and the spheres' weights are its gradient.
+  const int n = spheres.count[link];
+  double m = std::numeric_limits<double>::infinity();
+  for (int j = 0; j < n; ++j) m = std::min(m, d[j] - spheres.radius[link][j]);
+  const double beta = config_.softmin_sharpness;
+  double sum = 0;
+  for (int j = 0; j < n; ++j) {
+    d[j] = std::exp(-beta * (d[j] - spheres.radius[link][j] - m));  // now the weight, unnormalised
+    sum += d[j];
+  }
+  sw.count = 0;
+  for (int j = 0; j < n; ++j) {
+    const double weight = d[j] / sum;
+    if (weight < 1e-6) continue;
+    sw.index[sw.count] = j;
+    sw.weight[sw.count] = weight;
+    sw.gradient[sw.count] = grad[j];
+    ++sw.count;
+  }
+  return m - std::log(sum) / beta;
+}
+
+JointVectorD OcpEvaluator::softMinGradient(const JointVectorD& q, int link, const SphereWeights& sw) const {
+  JointVectorD g = JointVectorD::Zero();
+  for (int i = 0; i < sw.count; ++i) {
+    const SphereAnchor a = sphereAnchor(model_, link, sw.index[i]);
+    const Eigen::Matrix<double, 6, kJoints> J = pointJacobian(model_, q, a.body, a.point);
+    g += sw.weight[i] * (J.topRows<3>().transpose() * sw.gradient[i]);
+  }
+  return g;
+}
+
 void OcpEvaluator::evaluateValues(const double* w) {
   if (values_valid_ && sameAs(w, values_at_)) return;
   const auto t0 = std::chrono::steady_clock::now();
@@ -151,6 +197,9 @@ void OcpEvaluator::evaluateValues(const double* w) {
   const double track_w = wt.track * data_.track_scale;
   const double ts = config_.step;
   const bool collision = data_.collision && data_.field;
+  const bool unobserved = unobservedTerm();
+  // With a barrier of its own for unobserved space, the paper's barrier reads occupied space.
+  const Source occupied_source = unobserved ? Source::kOccupied : Source::kEffective;
   rate_cost_ = 0;
   for (int k = 0; k <= n_steps_; ++k) {
     StageTerms& st = stages_[k];
@@ -170,37 +219,17 @@ void OcpEvaluator::evaluateValues(const double* w) {
               wt.vel * x.segment<kActuated>(kQdA).squaredNorm() + wt.accl * x.segment<kActuated>(kQddA).squaredNorm();
     st.pump_flow = pumpFlowSmooth<double>(model_, x.segment<kActuated>(kQa), x.segment<kActuated>(kQdA));
     st.sd.fill(std::numeric_limits<double>::infinity());
+    st.sd_unobserved.fill(std::numeric_limits<double>::infinity());
     if (collision) {
-      const JointVectorD q = x.head<kJoints>();
-      const SphereSet<double> spheres = collisionSpheres(model_, q);
-      std::array<double, kMaxSpheresPerLink> d;
-      std::array<Eigen::Vector3d, kMaxSpheresPerLink> grad;
+      const SphereSet<double> spheres = collisionSpheres(model_, x.head<kJoints>().eval());
       for (int link = 0; link < kLinks; ++link) {
-        data_.field->distances(spheres.center[link].data(), spheres.count[link], d.data(), grad.data());
-        // sd = soft-min over the spheres: m - ln(sum_j exp(-beta (s_j - m))) / beta, m the
-        // hard minimum; never above it, smooth, and the spheres' weights are its gradient.
-        const int n = spheres.count[link];
-        double m = std::numeric_limits<double>::infinity();
-        for (int j = 0; j < n; ++j) m = std::min(m, d[j] - spheres.radius[link][j]);
-        const double beta = config_.softmin_sharpness;
-        double sum = 0;
-        for (int j = 0; j < n; ++j) {
-          d[j] = std::exp(-beta * (d[j] - spheres.radius[link][j] - m));  // now the weight, unnormalised
-          sum += d[j];
-        }
-        st.sd[link] = m - std::log(sum) / beta;
-        SphereWeights& sw = st.weights[link];
-        sw.count = 0;
-        for (int j = 0; j < n; ++j) {
-          const double weight = d[j] / sum;
-          if (weight < 1e-6) continue;
-          sw.index[sw.count] = j;
-          sw.weight[sw.count] = weight;
-          sw.gradient[sw.count] = grad[j];
-          ++sw.count;
-        }
+        st.sd[link] = softMinDistance(spheres, link, occupied_source, st.weights[link]);
         const double violation = st.sd[link] - config_.margin;
         if (violation < 0) st.cost += 0.5 * config_.barrier_weight * violation * violation;
+        if (!unobserved) continue;
+        st.sd_unobserved[link] = softMinDistance(spheres, link, Source::kUnobserved, st.weights_unobserved[link]);
+        const double v = st.sd_unobserved[link] - config_.unobserved.margin;
+        if (v < 0) st.cost += 0.5 * config_.unobserved.weight * v * v;
       }
     }
   }
@@ -232,15 +261,11 @@ void OcpEvaluator::evaluateDerivatives(const double* w) {
       qda[j] = Pump(x[kQdA + j], 2 * kActuated, kActuated + j);
     }
     st.pump_gradient = pumpFlowSmooth<Pump>(model_, qa, qda).derivatives().transpose();
+    const JointVectorD q = x.head<kJoints>();
     for (int link = 0; link < kLinks; ++link) {
-      if (!(st.sd[link] < config_.margin)) continue;
-      const JointVectorD q = x.head<kJoints>();
-      const SphereWeights& sw = st.weights[link];
-      st.sd_gradient[link].setZero();
-      for (int i = 0; i < sw.count; ++i) {
-        const SphereAnchor a = sphereAnchor(model_, link, sw.index[i]);
-        const Eigen::Matrix<double, 6, kJoints> J = pointJacobian(model_, q, a.body, a.point);
-        st.sd_gradient[link] += sw.weight[i] * (J.topRows<3>().transpose() * sw.gradient[i]);
+      if (st.sd[link] < config_.margin) st.sd_gradient[link] = softMinGradient(q, link, st.weights[link]);
+      if (st.sd_unobserved[link] < config_.unobserved.margin) {
+        st.sd_unobserved_gradient[link] = softMinGradient(q, link, st.weights_unobserved[link]);
       }
     }
   }
@@ -285,6 +310,13 @@ void OcpEvaluator::gradient(const double* w, double* grad) {
       const double violation = st.sd[link] - config_.margin;
       if (!(violation < 0)) continue;
       for (int j = 0; j < kJoints; ++j) grad[s + j] += config_.barrier_weight * violation * st.sd_gradient[link][j];
+    }
+    for (int link = 0; link < kLinks; ++link) {
+      const double violation = st.sd_unobserved[link] - config_.unobserved.margin;
+      if (!(violation < 0)) continue;
+      for (int j = 0; j < kJoints; ++j) {
+        grad[s + j] += config_.unobserved.weight * violation * st.sd_unobserved_gradient[link][j];
+      }
     }
   }
 }
@@ -369,6 +401,11 @@ void OcpEvaluator::hessianValues(const double* w, double factor, double* v) {
     for (int link = 0; link < kLinks; ++link) {
       if (!(st.sd[link] < config_.margin)) continue;
       H.topLeftCorner<kJoints, kJoints>() += config_.barrier_weight * st.sd_gradient[link] * st.sd_gradient[link].transpose();
+    }
+    for (int link = 0; link < kLinks; ++link) {
+      if (!(st.sd_unobserved[link] < config_.unobserved.margin)) continue;
+      const JointVectorD& g = st.sd_unobserved_gradient[link];
+      H.topLeftCorner<kJoints, kJoints>() += config_.unobserved.weight * g * g.transpose();
     }
     for (int a = 0; a < 8; ++a) {
       for (int b = 0; b <= a; ++b) v[e++] = factor * H(a, b);

@@ -15,11 +15,15 @@
 // velocities within the valve's range, 0 <= taudot <= taudot_max.
 // Objective, stages k = 1..N on the state and k = 0..N-1 on the inputs:
 //   w_track |q_A - q_A,d(tau)|^2 + w_damp |qd_P|^2 + w_vel |qd_A|^2 + w_accl |qdd_A|^2
-//   + w_prog (taudot - 1)^2 + w_input |u - qd_A|^2 + sum_links B(sd_i(q)),
+//   + w_prog (taudot - 1)^2 + w_input |u - qd_A|^2 + sum_links B(sd_i(q)) [+ B_u(su_i(q))],
 // B(s) = mu/2 (s - eps)^2 for s < eps, else 0: a quadratic barrier with margin eps, as the
 // paper follows Gaertner et al. 2021. With mu = 10/eps its slope at
 // contact, mu eps, is 10 whatever the margin. It is finite everywhere, so the NLP always
 // has a solution, also from inside an obstacle.
+// Where the field knows what has been seen (policy not_known_free) and mpc.json asks for
+// it, sd_i reads the occupied field alone and su_i, the same soft-min on the distance to
+// unobserved space, carries a barrier of its own: B_u(s) = mu_u/2 (s - eps_u)^2, with a
+// smaller margin and a steeper slope (MpcConfig::unobserved).
 // sd_i = min over link i's spheres of EDF(centre) - radius (the paper's conservative
 // choice), taken as a soft-min (log-sum-exp with sharpness beta, never above the hard
 // minimum and at most ln(n)/beta below it) so that the closest sphere can change without
@@ -130,12 +134,23 @@ class OcpEvaluator {
     crane::ActuatedVectorD reference_rate = crane::ActuatedVectorD::Zero();
     std::array<double, crane::kLinks> sd{};
     std::array<SphereWeights, crane::kLinks> weights;  // the soft-min's spheres and weights
+    std::array<double, crane::kLinks> sd_unobserved{};  // the same on the unobserved field
+    std::array<SphereWeights, crane::kLinks> weights_unobserved;
     // Derivatives.
     Eigen::Matrix<double, kNx, kNx> A;
     Eigen::Matrix<double, kNx, kNu> B;
     Eigen::Matrix<double, 1, 2 * crane::kActuated> pump_gradient;
     std::array<crane::JointVectorD, crane::kLinks> sd_gradient;  // d sd / d q, active links only
+    std::array<crane::JointVectorD, crane::kLinks> sd_unobserved_gradient;  // likewise
   };
+  // Whether this instance has the unobserved barrier of its own (and the paper's barrier
+  // then reads the occupied field alone).
+  bool unobservedTerm() const;
+  // sd = soft-min over `link`'s spheres of field(centre) - radius, and its spheres' weights.
+  // Which of the snapshot's fields a soft-min reads.
+  enum class Source { kEffective, kOccupied, kUnobserved };
+  double softMinDistance(const crane::SphereSet<double>& spheres, int link, Source source, SphereWeights& weights) const;
+  crane::JointVectorD softMinGradient(const crane::JointVectorD& q, int link, const SphereWeights& weights) const;
 
   void evaluateValues(const double* w);
   void evaluateDerivatives(const double* w);

@@ -212,6 +212,7 @@ class NavigatedRun {
 
   const assist::CycleOutput& last() const { return last_; }
   std::shared_ptr<const perception::DistanceFieldSnapshot> field() const { return pipeline_.snapshot(); }
+  const perception::PerceptionPipeline& pipeline() const { return pipeline_; }
   const std::optional<GripperPose>& goal() const { return goal_; }
   bool havePlan() const { return have_plan_; }
   const JointVectorD& planGoal() const { return plan_goal_; }

@@ -219,7 +219,9 @@ ScenarioResult runScenario(const Scenario& s, const RunOptions& options) {
   double control_period = 0, reached_tolerance = 0;  // s, m: from mpc.json and navigator.json below
   const double planner_budget_s = options.wall_clock_budgets ? planning::PlannerOptions{}.time_budget : kUncutPlannerBudgetS;
   {
-    const fs::path config_dir = fs::path(resolveScenarioPath(s.crane_path, options.scenario_file)).parent_path();
+    const fs::path config_dir = !options.config_dir.empty()
+                                    ? fs::path(options.config_dir)
+                                    : fs::path(resolveScenarioPath(s.crane_path, options.scenario_file)).parent_path();
     perception::PerceptionConfig perception_config = perception::loadPerceptionConfig((config_dir / "perception.json").string());
     if (s.unknown_policy) perception_config.unknown_policy = *s.unknown_policy;
     // The control period is the MPC's step and "reached" the navigator's tolerance, as in
@@ -348,6 +350,9 @@ ScenarioResult runScenario(const Scenario& s, const RunOptions& options) {
   r.outcome = r.collided ? "collided" : "timeout";
   if (nav_run) {
     const assist::NavigatorStatus& st = nav_run->last().status;
+    if (nav_run->pipeline().occupancy().tracksKnownFree()) {
+      r.unvouched_swept_cells = nav_run->pipeline().occupancy().unvouchedGrants();
+    }
     if (st.stop_reason) r.stop_reason = StopReason{assist::toString(st.stop_reason->code), st.stop_reason->text};
     if (!r.collided) {
       if (st.stop_reason && (st.state == assist::NavigatorState::kStopped || st.state == assist::NavigatorState::kStopping)) {
@@ -404,6 +409,7 @@ nlohmann::ordered_json toJson(const ScenarioResult& r) {
   j["final_tip_error"] = opt(r.final_tip_error);
   j["min_clearance"] = {{"boom", r.min_clearance[0]}, {"arm", r.min_clearance[1]}, {"gripper", r.min_clearance[2]}};
   j["min_unobserved_clearance"] = r.min_unobserved_clearance ? nlohmann::ordered_json(*r.min_unobserved_clearance) : nullptr;
+  j["unvouched_swept_cells"] = r.unvouched_swept_cells ? nlohmann::ordered_json(*r.unvouched_swept_cells) : nullptr;
   j["sway"] = {{"max_amplitude", r.sway_max_amplitude}, {"settling_time", opt(r.sway_settling_time)}};
   j["pump_flow"] = {{"max_ratio", r.pump_flow_max_ratio}};
   if (r.mpc) {

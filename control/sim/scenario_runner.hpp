@@ -64,6 +64,11 @@ struct ScenarioResult {
   // navigator steered by, over every control period (policy not_known_free only; a sphere
   // touching that space reads 0, one inside it less).
   std::optional<double> min_unobserved_clearance;
+  // Cells the crane's sweep made known free while no sensor had observed them, after the
+  // first perception step (policy not_known_free only): each is a link that went into
+  // unobserved space deeper than the sweep's inset (perception.json), so 0 means that the
+  // map's known-free space grew by what sensors saw and nothing else.
+  std::optional<std::size_t> unvouched_swept_cells;
   double sway_max_amplitude = 0;         // rad, largest deviation of a sway angle from rest
   std::optional<double> sway_settling_time;  // s after the last disturbance; empty if never settled
   double pump_flow_max_ratio = 0;        // actual flow / Q_max
@@ -82,6 +87,9 @@ struct RunOptions {
   // the same way on any machine and under any load (what the tests check). true: they
   // are cut by the service's wall-clock budgets, as on the crane (what `bench mpc` times).
   bool wall_clock_budgets = false;
+  // Where perception.json, mpc.json, navigator.json and server.json are read from; empty:
+  // the folder of the scenario's crane file (deploy/config/ for the shipped scenarios).
+  std::string config_dir;
 };
 
 // Resolves a path from a scenario file: as given if absolute or present relative to the

@@ -353,7 +353,7 @@ TEST(ObservedSpace, SpaceTheCraneSweptIsKnownFreeForSweptFreeSecondsAndAnObstacl
   const GridSpec g = smallGrid(c);
   OccupancyMap map(c, g, ReachRegion{100.0, 100.0});
   const Eigen::Vector3d ball(2.05, 0.05, 1.05), other(1.05, -1.05, 0.55);
-  const std::vector<SweptSphere> at_ball = {{ball, 0.3}}, at_other = {{other, 0.3}};
+  const std::vector<SweptSphere> at_ball = {{ball, 0.3, 0.3}}, at_other = {{other, 0.3, 0.3}};
   const PointCloud nothing = cloudFrom({0.05, 0.05, 1.05}, {}, 0.0);
   map.insert(nothing, at_ball, 0.0);
   EXPECT_FALSE(map.isNotKnownFree(indexOf(g, ball)));
@@ -371,6 +371,37 @@ TEST(ObservedSpace, SpaceTheCraneSweptIsKnownFreeForSweptFreeSecondsAndAnObstacl
   EXPECT_TRUE(map.isNotKnownFree(indexOf(g, other)));
   for (int k = 0; k < 3; ++k) map.insert(cloudFrom({0.05, -1.05, 0.55}, {other}, 62.1 + k), at_other, 62.1 + k);
   EXPECT_TRUE(map.isNotKnownFree(indexOf(g, other))) << "sweeping does not clear what is occupied";
+}
+
+// The creep that a padded sweep allowed: a sphere pressing on unobserved space vouched for
+// the band ahead of it, scan after scan. Now only the first sweep grants the padded
+// sphere; later ones keep what is known free and grant only within grant_radius.
+TEST(ObservedSpace, ASphereStandingAgainstUnobservedSpaceDoesNotExtendWhatIsKnownFree) {
+  using namespace observed;
+  const PerceptionConfig c = smallConfig();
+  const GridSpec g = smallGrid(c);
+  OccupancyMap map(c, g, ReachRegion{100.0, 100.0});
+  const Eigen::Vector3d start(2.05, 0.05, 1.05), x(0.1, 0, 0);
+  const PointCloud nothing = cloudFrom({0.05, 0.05, 1.05}, {}, 0.0);
+  const auto at = [&](const Eigen::Vector3d& centre, double grant) {
+    return std::vector<SweptSphere>{{centre, 0.31, grant}};
+  };
+  map.insert(nothing, at(start, 0.31), 0.0);  // the first sweep: the whole padded sphere
+  EXPECT_GT(map.firstSweepGrants(), 0u);
+  EXPECT_FALSE(map.isNotKnownFree(indexOf(g, start + 3 * x)));
+  EXPECT_TRUE(map.isNotKnownFree(indexOf(g, start + 4 * x)));
+  // Standing there, and one cell on: the padded sphere reaches the unobserved cell 0.4 m
+  // out, the grant radius (0.21) does not; nothing new is vouched for.
+  map.insert(nothing, at(start, 0.21), 0.1);
+  map.insert(nothing, at(start + x, 0.21), 0.2);
+  EXPECT_TRUE(map.isNotKnownFree(indexOf(g, start + 4 * x))) << "the padded band ahead stays unobserved";
+  EXPECT_FALSE(map.isNotKnownFree(indexOf(g, start + 3 * x))) << "kept while the crane covers it";
+  EXPECT_EQ(map.unvouchedGrants(), 0u);
+  // A sphere that goes deeper than radius - grant_radius into unobserved space does
+  // grant it, and the map counts it: the honest measure of a link entering unseen space.
+  map.insert(nothing, at(start + 2 * x, 0.21), 0.3);
+  EXPECT_FALSE(map.isNotKnownFree(indexOf(g, start + 4 * x)));
+  EXPECT_GT(map.unvouchedGrants(), 0u);
 }
 
 TEST(ObservedSpace, ASurfaceFlickeringBetweenHitAndMissNeverTouchesTheUnobservedField) {

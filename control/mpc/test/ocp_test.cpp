@@ -9,6 +9,8 @@
 #include "control/crane/collision_spheres.hpp"
 #include "control/crane/kinematics.hpp"
 #include "control/mpc/test/mpc_test_support.hpp"
+#include "perception/distance_field.hpp"
+#include "perception/distance_field_snapshot.hpp"
 
 namespace craneassist::mpc {
 namespace {
@@ -39,11 +41,22 @@ std::shared_ptr<const planning::CubicSpline> lineSpline(const ActuatedVectorD& q
 
 // A point of the OCP with the gripper 0.25 m beside a box (barrier active), the crane
 // moving, sway non-zero: every term of the objective and every constraint contributes.
+// With `unobserved`, the field also knows what has been seen: unobserved space is a box on
+// the gripper's other side, so both barriers act.
+MpcConfig withUnobservedBarrier(bool on) {
+  MpcConfig c = shortHorizon();
+  c.unobserved.enabled = on;
+  c.unobserved.margin = 0.3;  // wide, so the barrier is active at the test point
+  c.unobserved.weight = 30 / 0.3;
+  return c;
+}
+
 struct Fixture {
-  OcpEvaluator ocp{defaultCrane(), shortHorizon()};
+  OcpEvaluator ocp;
   std::vector<double> w;
 
-  Fixture() {
+  explicit Fixture(bool unobserved = false, bool barrier_on = true)
+      : ocp(defaultCrane(), unobserved ? withUnobservedBarrier(barrier_on) : shortHorizon()) {
     const CraneModel& m = defaultCrane();
     JointVectorD q;
     q << 0.2, 0.5, -1.4, 0.6, 0.3, 0.05, -0.04;
@@ -60,6 +73,17 @@ struct Fixture {
     q1 += ActuatedVectorD(0.4, 0.1, 0.2, 0.3, 0.5);
     d.reference.spline = lineSpline(q.head<kActuated>(), q1);
     d.field = fieldOf(scene);
+    if (unobserved) {
+      perception::Scene unseen;
+      unseen.ground_z = -5;
+      unseen.boxes.push_back({tcp + Eigen::Vector3d(0.0, -0.8, 0.0), Eigen::Vector3d(0.5, 0.5, 0.5), 0.0, 0.0});
+      perception::DistanceField occupied(mpc::test::testGrid(), 3.0), unobserved_field(mpc::test::testGrid(), 1.0);
+      for (std::int64_t i : perception::rasterizeScene(scene, mpc::test::testGrid(), 0.0)) occupied.setOccupiedIndex(i, true);
+      for (std::int64_t i : perception::rasterizeScene(unseen, mpc::test::testGrid(), 0.0)) unobserved_field.setOccupiedIndex(i, true);
+      occupied.update();
+      unobserved_field.update();
+      d.field = std::make_shared<const perception::DistanceFieldSnapshot>(occupied, &unobserved_field, 0.05, 1, 0.0);
+    }
     ocp.setData(d);
     // A trajectory with small random perturbations around the rollout.
     std::mt19937 rng(3);
@@ -103,6 +127,24 @@ TEST(Ocp, GradientMatchesCentralDifferences) {
     ++checked;
   }
   EXPECT_EQ(checked, f.ocp.variables() - OcpEvaluator::stage(1));
+}
+
+// The unobserved barrier (MpcConfig::unobserved): it adds to the objective where the field
+// knows unobserved space nearby, and its gradient is exact.
+TEST(Ocp, UnobservedBarrierActsAndItsGradientMatchesCentralDifferences) {
+  Fixture with(true, true), without(true, false);
+  EXPECT_GT(with.ocp.objective(with.w.data()), without.ocp.objective(without.w.data()) + 1e-6)
+      << "the unobserved barrier is not active at the test point";
+  std::vector<double> g(with.ocp.variables());
+  with.ocp.gradient(with.w.data(), g.data());
+  const double h = 1e-6;
+  for (int i = OcpEvaluator::stage(1); i < with.ocp.variables(); ++i) {
+    std::vector<double> wp = with.w, wm = with.w;
+    wp[i] += h;
+    wm[i] -= h;
+    const double fd = (with.ocp.objective(wp.data()) - with.ocp.objective(wm.data())) / (2 * h);
+    EXPECT_NEAR(g[i], fd, 1e-4 * (1 + std::abs(fd))) << "variable " << i;
+  }
 }
 
 TEST(Ocp, ConstraintJacobianMatchesCentralDifferences) {
