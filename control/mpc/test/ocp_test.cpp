@@ -110,8 +110,8 @@ TEST(Ocp, BarrierIsActiveAtTheTestPoint) {
   EXPECT_GT(d[kGripperLink], 0.0);
 }
 
-TEST(Ocp, GradientMatchesCentralDifferences) {
-  Fixture f;
+// The objective's gradient against central differences over every free variable.
+void expectGradientMatchesDifferences(Fixture& f) {
   std::vector<double> g(f.ocp.variables());
   f.ocp.gradient(f.w.data(), g.data());
   const double h = 1e-6;
@@ -129,22 +129,18 @@ TEST(Ocp, GradientMatchesCentralDifferences) {
   EXPECT_EQ(checked, f.ocp.variables() - OcpEvaluator::stage(1));
 }
 
+TEST(Ocp, GradientMatchesCentralDifferences) {
+  Fixture f;
+  expectGradientMatchesDifferences(f);
+}
+
 // The unobserved barrier (MpcConfig::unobserved): it adds to the objective where the field
 // knows unobserved space nearby, and its gradient is exact.
 TEST(Ocp, UnobservedBarrierActsAndItsGradientMatchesCentralDifferences) {
   Fixture with(true, true), without(true, false);
   EXPECT_GT(with.ocp.objective(with.w.data()), without.ocp.objective(without.w.data()) + 1e-6)
       << "the unobserved barrier is not active at the test point";
-  std::vector<double> g(with.ocp.variables());
-  with.ocp.gradient(with.w.data(), g.data());
-  const double h = 1e-6;
-  for (int i = OcpEvaluator::stage(1); i < with.ocp.variables(); ++i) {
-    std::vector<double> wp = with.w, wm = with.w;
-    wp[i] += h;
-    wm[i] -= h;
-    const double fd = (with.ocp.objective(wp.data()) - with.ocp.objective(wm.data())) / (2 * h);
-    EXPECT_NEAR(g[i], fd, 1e-4 * (1 + std::abs(fd))) << "variable " << i;
-  }
+  expectGradientMatchesDifferences(with);
 }
 
 TEST(Ocp, ConstraintJacobianMatchesCentralDifferences) {
