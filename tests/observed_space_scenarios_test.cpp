@@ -136,8 +136,8 @@ TEST(ObservedSpaceCreep, ThePaddedSweepVouchesForUnseenSpaceTheInsetSweepWithThe
   EXPECT_FALSE(strict.collided) << json;
   ASSERT_TRUE(strict.min_unobserved_clearance);
   EXPECT_GT(*strict.min_unobserved_clearance, -0.05) << json;
-  // Not asserted: how the run ends. It stands at its start until the end without a stop
-  // reason (perception/README.md: a silent hold, one of the reasons the mode is not shipped).
+  // Not asserted: how the run ends. It stands at its start while the navigator looks again
+  // (perception/README.md: one of the reasons the mode is not shipped).
   std::printf("padded sweep: %zu cells vouched for by the crane alone; inset sweep with the barrier: %zu\n",
               *shipped.unvouched_swept_cells, *strict.unvouched_swept_cells);
 }
