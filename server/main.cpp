@@ -33,12 +33,14 @@ namespace {
 
 using namespace craneassist;
 
-int runScenarioCommand(const std::string& file, const std::string& trace, const std::string& plot) {
+int runScenarioCommand(const std::string& file, const std::string& trace, const std::string& plot,
+                       const std::string& config_dir) {
   const sim::Scenario scenario = sim::loadScenarioFile(file);
   sim::RunOptions options;
   options.scenario_file = file;
   options.trace_csv = trace;
   options.plot_svg = plot;
+  options.config_dir = config_dir;
   std::fprintf(stderr, "craneassist scenario: running '%s' (%.1f s simulated)\n", scenario.name.c_str(),
                scenario.duration);
   const sim::ScenarioResult result = sim::runScenario(scenario, options);
@@ -143,6 +145,11 @@ int main(int argc, char** argv) {
   scenario->add_option("--trace", trace_file, "Write a CSV of time, q, qd, valve commands and forces");
   std::string plot_file;
   scenario->add_option("--plot", plot_file, "Draw sway angles and per-link clearance over time (SVG)");
+  std::string scenario_config_dir;
+  scenario->add_option("--config-dir", scenario_config_dir,
+                       "Read perception.json, mpc.json, navigator.json and server.json from this folder "
+                       "(default: the scenario's crane file's folder)")
+      ->check(CLI::ExistingDirectory);
 
   std::string bench_name = "all", crane_file = server::findDataFile("config/crane.json");
   std::string perception_file = server::findDataFile("config/perception.json");
@@ -307,7 +314,7 @@ int main(int argc, char** argv) {
   }
   const std::string command = app.get_subcommands().front()->get_name();
   try {
-    if (*scenario) return runScenarioCommand(scenario_file, trace_file, plot_file);
+    if (*scenario) return runScenarioCommand(scenario_file, trace_file, plot_file, scenario_config_dir);
     if (*bench) return runBenchCommand(bench_name, bench_json, bench_check, crane_file, perception_file, server_bench);
     if (*edf) return server::runEdfCommand(edf_command);
     if (*plan) return server::runPlanCommand(plan_command);

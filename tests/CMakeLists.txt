@@ -91,6 +91,13 @@ add_test(NAME cli.scenario_plot_svg
          COMMAND sh -c "$<TARGET_FILE:craneassist> scenario ${SCENARIOS}/sway_free_single_pull_mpc_off.json --plot ${CMAKE_CURRENT_BINARY_DIR}/single.svg > /dev/null && grep -c '<polyline' ${CMAKE_CURRENT_BINARY_DIR}/single.svg")
 set_tests_properties(cli.scenario_plot_svg PROPERTIES PASS_REGULAR_EXPRESSION "(^|\n)5\n$")
 
+# --config-dir reads the run's configuration from another folder: one without an MPC file
+# is named.
+add_test(NAME cli.scenario_config_dir_missing_file_is_named
+         COMMAND ${CLI} scenario ${SCENARIOS}/sway_free_single_pull.json --config-dir ${CRANEASSIST_ROOT}/deploy/scenes)
+set_tests_properties(cli.scenario_config_dir_missing_file_is_named PROPERTIES
+                     PASS_REGULAR_EXPRESSION "deploy/scenes/perception.json")
+
 # The paper's experiments as shipped scenarios, judged on the true geometry.
 add_executable(paper_scenarios_test paper_scenarios_test.cpp)
 target_link_libraries(paper_scenarios_test PRIVATE crane_sim GTest::gtest_main)
