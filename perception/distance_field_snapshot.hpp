@@ -122,8 +122,6 @@ class DistanceFieldSnapshot {
   enum class Field { kEffective, kOccupied, kUnobserved };
   void distances(Field field, const Eigen::Vector3d* points, int n, double* out,
                  Eigen::Vector3d* gradients) const;
-  // m, the unobserved field's saturation (0 without it).
-  double unobservedMaxDistance() const { return unobserved_max_; }
 
   // Wall time of the constructor's copy, ms.
   double copyMilliseconds() const { return copy_ms_; }

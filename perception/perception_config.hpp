@@ -38,7 +38,7 @@ struct PerceptionConfig {
   //     known free anew only `sweep_inset` inside a sphere. The first step grants the
   //     padded sphere (the crane stands where it is).
   enum class SweepGrant { kPadded, kInset };
-  SweepGrant sweep_grant = SweepGrant::kInset;
+  SweepGrant sweep_grant = SweepGrant::kPadded;
   double sweep_inset = 0.05;  // m, kInset
   // kNotKnownFree: m, the not-known-free field saturates here (at most max_distance). Its
   // consumers act within a metre of it (the MPC's margin, the planner's clearance, the

@@ -41,7 +41,7 @@ struct IpoptSettings {
 // has seen, but must not enter it, since the crane's sweep vouches only for space inside
 // its spheres (perception/README.md, "Unknown space").
 struct UnobservedBarrier {
-  bool enabled = true;
+  bool enabled = false;    // off: unobserved space enters through the effective distance
   double margin = 0.05;   // m, eps_u
   double weight = 2000;   // mu_u, 1/m (slope at contact / margin)
 };

@@ -146,9 +146,9 @@ class OcpEvaluator {
   // Whether this instance has the unobserved barrier of its own (and the paper's barrier
   // then reads the occupied field alone).
   bool unobservedTerm() const;
-  // sd = soft-min over `link`'s spheres of field(centre) - radius, and its spheres' weights.
   // Which of the snapshot's fields a soft-min reads.
   enum class Source { kEffective, kOccupied, kUnobserved };
+  // sd = soft-min over `link`'s spheres of field(centre) - radius, and its spheres' weights.
   double softMinDistance(const crane::SphereSet<double>& spheres, int link, Source source, SphereWeights& weights) const;
   crane::JointVectorD softMinGradient(const crane::JointVectorD& q, int link, const SphereWeights& weights) const;
 

@@ -54,6 +54,18 @@ TEST(PerceptionConfig, DefaultFileLoadsAndABadValueIsNamed) {
   j = nlohmann::json::parse(std::ifstream(std::string(CRANEASSIST_SOURCE_DIR) + "/deploy/config/perception.json"));
   j["map"]["min"] = {-10.05, -10.0, -0.5};
   EXPECT_THROW(parsePerceptionConfig(j), crane::ConfigError);  // not aligned with OctoMap's voxels
+  // The sweep's grant: the shipped padded one, the inset one, nothing else.
+  j = nlohmann::json::parse(std::ifstream(std::string(CRANEASSIST_SOURCE_DIR) + "/deploy/config/perception.json"));
+  EXPECT_EQ(parsePerceptionConfig(j).sweep_grant, PerceptionConfig::SweepGrant::kPadded);
+  j["unknown"]["sweep_grant"] = "inset";
+  EXPECT_EQ(parsePerceptionConfig(j).sweep_grant, PerceptionConfig::SweepGrant::kInset);
+  j["unknown"]["sweep_grant"] = "wide";
+  try {
+    parsePerceptionConfig(j);
+    FAIL();
+  } catch (const crane::ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find("perception.unknown.sweep_grant"), std::string::npos) << e.what();
+  }
 }
 
 TEST(SelfFilter, NoCranePointReachesTheMapAtTheDefaultInflation) {

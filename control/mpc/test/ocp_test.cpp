@@ -2,7 +2,10 @@
 // layout and bounds.
 #include "control/mpc/ocp.hpp"
 
+#include <fstream>
 #include <random>
+
+#include <nlohmann/json.hpp>
 
 #include <gtest/gtest.h>
 
@@ -141,6 +144,27 @@ TEST(Ocp, UnobservedBarrierActsAndItsGradientMatchesCentralDifferences) {
   EXPECT_GT(with.ocp.objective(with.w.data()), without.ocp.objective(without.w.data()) + 1e-6)
       << "the unobserved barrier is not active at the test point";
   expectGradientMatchesDifferences(with);
+}
+
+// mpc.json's collision.unobserved: off as shipped, its weight from the slope at contact, a
+// misspelt field named.
+TEST(MpcConfigUnobserved, ShippedOffWeightFromTheSlopeAndAnUnknownFieldNamed) {
+  const std::string path = std::string(CRANEASSIST_SOURCE_DIR) + "/deploy/config/mpc.json";
+  nlohmann::json j = nlohmann::json::parse(std::ifstream(path));
+  EXPECT_FALSE(parseMpcConfig(j).unobserved.enabled);
+  j["collision"]["unobserved"] = {{"enabled", true}, {"margin", 0.05}, {"slope_at_contact", 100.0}};
+  const MpcConfig on = parseMpcConfig(j);
+  EXPECT_TRUE(on.unobserved.enabled);
+  EXPECT_DOUBLE_EQ(on.unobserved.weight, 2000.0);
+  j["collision"]["unobserved"]["slope"] = 1.0;
+  try {
+    parseMpcConfig(j);
+    FAIL();
+  } catch (const crane::ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find("unobserved.slope"), std::string::npos) << e.what();
+  }
+  j["collision"].erase("unobserved");
+  EXPECT_FALSE(parseMpcConfig(j).unobserved.enabled) << "without the block the barrier is off";
 }
 
 TEST(Ocp, ConstraintJacobianMatchesCentralDifferences) {
