@@ -38,6 +38,16 @@ crane::JointVectorD startPose() {
   return q;
 }
 
+// Parsing `j` fails with an error that names `field`.
+void expectErrorNaming(const nlohmann::json& j, const std::string& field) {
+  try {
+    parsePerceptionConfig(j);
+    ADD_FAILURE() << "no error for " << field;
+  } catch (const crane::ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find(field), std::string::npos) << e.what();
+  }
+}
+
 TEST(PerceptionConfig, DefaultFileLoadsAndABadValueIsNamed) {
   const PerceptionConfig c = defaultConfig();
   EXPECT_EQ(c.resolution, 0.1);
@@ -45,12 +55,7 @@ TEST(PerceptionConfig, DefaultFileLoadsAndABadValueIsNamed) {
   std::ifstream in(std::string(CRANEASSIST_SOURCE_DIR) + "/deploy/config/perception.json");
   nlohmann::json j = nlohmann::json::parse(in);
   j["unknown"]["policy"] = "optimistic";
-  try {
-    parsePerceptionConfig(j);
-    FAIL();
-  } catch (const crane::ConfigError& e) {
-    EXPECT_NE(std::string(e.what()).find("perception.unknown.policy"), std::string::npos) << e.what();
-  }
+  expectErrorNaming(j, "perception.unknown.policy");
   j = nlohmann::json::parse(std::ifstream(std::string(CRANEASSIST_SOURCE_DIR) + "/deploy/config/perception.json"));
   j["map"]["min"] = {-10.05, -10.0, -0.5};
   EXPECT_THROW(parsePerceptionConfig(j), crane::ConfigError);  // not aligned with OctoMap's voxels
@@ -60,12 +65,7 @@ TEST(PerceptionConfig, DefaultFileLoadsAndABadValueIsNamed) {
   j["unknown"]["sweep_grant"] = "inset";
   EXPECT_EQ(parsePerceptionConfig(j).sweep_grant, PerceptionConfig::SweepGrant::kInset);
   j["unknown"]["sweep_grant"] = "wide";
-  try {
-    parsePerceptionConfig(j);
-    FAIL();
-  } catch (const crane::ConfigError& e) {
-    EXPECT_NE(std::string(e.what()).find("perception.unknown.sweep_grant"), std::string::npos) << e.what();
-  }
+  expectErrorNaming(j, "perception.unknown.sweep_grant");
 }
 
 TEST(SelfFilter, NoCranePointReachesTheMapAtTheDefaultInflation) {
