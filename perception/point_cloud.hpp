@@ -23,6 +23,9 @@ struct PointCloud {
   std::vector<Eigen::Vector3f> free_ends;
   Eigen::Vector3d origin = Eigen::Vector3d::Zero();  // sensor position, world frame (rays start here)
   double stamp = 0;                                  // s, time of the scan
+  // s, when the last of the scan's data reached the service (its clock; a live sensor's
+  // last packet). 0: not from the network (the simulated sensors, a replay).
+  double received_at = 0;
 };
 
 }  // namespace craneassist::perception

@@ -3,8 +3,9 @@ add_library(craneassist_bench bench/bench_model.cpp bench/bench_edf.cpp bench/be
 target_link_libraries(craneassist_bench PUBLIC crane_model perception planning planning_ompl mpc crane_sim)
 target_include_directories(craneassist_bench PRIVATE ${DYNAMICEDT3D_INCLUDE_DIRS} ${OCTOMAP_INCLUDE_DIRS})
 target_link_libraries(craneassist_bench PRIVATE ${DYNAMICEDT3D_LIBRARIES} ${OCTOMAP_LIBRARIES})
-add_library(craneassist_bench_server bench/bench_server.cpp bench/valve_peer.cpp bench/wake_probe.cpp bench/bench_lidar.cpp)
-target_link_libraries(craneassist_bench_server PUBLIC craneassist_server craneassist_lidar_io)
+add_library(craneassist_bench_server bench/bench_server.cpp bench/valve_peer.cpp bench/wake_probe.cpp bench/bench_lidar.cpp
+            bench/bench_lidar_pipeline.cpp)
+target_link_libraries(craneassist_bench_server PUBLIC craneassist_server craneassist_lidar_io craneassist_machine)
 
 # The threads' runtime: the log, SCHED_FIFO, the I/O thread of its own (for the CAN and the
 # LiDAR sockets). Below the service and the LiDAR driver both.
@@ -35,3 +36,4 @@ target_compile_definitions(server_test PRIVATE CRANEASSIST_SOURCE_DIR="${CRANEAS
 gtest_discover_tests(server_test DISCOVERY_TIMEOUT 60)
 add_subdirectory(can)
 add_subdirectory(lidar)
+add_subdirectory(machine)

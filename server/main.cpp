@@ -18,6 +18,7 @@
 #include "server/bench/bench_mpc.hpp"
 #include "server/bench/bench_plan.hpp"
 #include "server/bench/bench_lidar.hpp"
+#include "server/bench/bench_lidar_pipeline.hpp"
 #include "server/lidar_commands.hpp"
 #include "server/bench/bench_server.hpp"
 #include "server/bench/targets.hpp"
@@ -113,6 +114,14 @@ int runBenchCommand(const std::string& name, bool json, bool check, const std::s
     std::fprintf(stderr, "craneassist bench: lidar (the Livox driver against the simulated device on loopback) ...\n");
     report.append(bench::benchLidar(std::min(server_options.seconds, 60.0), crane_file, perception_file,
                                     server::findDataFile("scenes/yard_tall_obstacle.json")));
+    server::ServeOptions serve_defaults;
+    serve_defaults.config_file = server::findDataFile("config/server.json");
+    const server::ServerConfig c = server::resolveServeConfig(serve_defaults);
+    report.append(bench::benchLidarToSnapshot(
+        std::min(server_options.seconds, 60.0), crane_file, perception_file,
+        (std::filesystem::path(crane_file).parent_path() / "can.json").string(),
+        server::findDataFile("scenes/yard_tall_obstacle.json"),
+        {.can = c.can_realtime_priority, .lidar = c.perception_realtime_priority, .perception = c.perception_realtime_priority}));
   }
   if (name == "server" || name == "all") {
     std::fprintf(stderr, "craneassist bench: server (%s, %d viewers + one operator on loopback) ...\n",

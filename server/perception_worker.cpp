@@ -5,6 +5,7 @@
 
 #include "perception/stopwatch.hpp"
 #include "protocol/messages.hpp"
+#include "server/clock.hpp"
 #include "server/log.hpp"
 #include "server/realtime.hpp"
 
@@ -48,6 +49,7 @@ void PerceptionWorker::loop() {
     const auto start = std::chrono::steady_clock::now();
     const perception::PerceptionStepStats step = pipeline_.process(*scans, fb.q);
     const double ms = perception::msSince(start);
+    const double published = serviceTime();
     // Frames are skipped while a step runs; one that takes several frame periods ages the
     // map towards map_stale, so it is worth a line.
     if (ms > kSlowStepFrames * 1000.0 * pipeline_.config().lidar_frame_period) {
@@ -61,10 +63,23 @@ void PerceptionWorker::loop() {
     }
     std::lock_guard lock(stats_mutex_);
     ++stats_.scans;
-    if (step_ms_.size() >= 100) step_ms_.erase(step_ms_.begin());
+    if (step_ms_.size() >= window_) step_ms_.erase(step_ms_.begin());
     step_ms_.push_back(ms);
     stats_.step_ms_p50 = perception::percentile(step_ms_, 0.5);
     stats_.step_ms_max = perception::percentile(step_ms_, 1.0);
+    bool live = false;
+    for (const perception::PointCloud& cloud : *scans) {
+      if (cloud.received_at <= 0) continue;
+      live = true;
+      if (delivery_ms_.size() >= window_) delivery_ms_.erase(delivery_ms_.begin());
+      delivery_ms_.push_back(1e3 * (published - cloud.received_at));
+      ++stats_.delivered;
+    }
+    if (live) {
+      stats_.delivery_ms_p50 = perception::percentile(delivery_ms_, 0.5);
+      stats_.delivery_ms_p95 = perception::percentile(delivery_ms_, 0.95);
+      stats_.delivery_ms_max = perception::percentile(delivery_ms_, 1.0);
+    }
   }
 }
 

@@ -4,6 +4,7 @@
 // `map` stream, at most map_preview_hz and only while someone subscribes.
 #pragma once
 
+#include <algorithm>
 #include <atomic>
 #include <memory>
 #include <mutex>
@@ -20,6 +21,11 @@ namespace craneassist::server {
 struct PerceptionStats {
   std::uint64_t scans = 0;
   double step_ms_p50 = 0, step_ms_max = 0;  // over the last 100 scans
+  // Live sensors only: from a frame's last packet to the published snapshot that holds it
+  // (queueing behind a running step included), over the last 100 such frames; 0 = none.
+  // (100: setStatsWindow.)
+  std::uint64_t delivered = 0;
+  double delivery_ms_p50 = 0, delivery_ms_p95 = 0, delivery_ms_max = 0;
 };
 
 // One `map` message, numbered: each build gets the next `seq` (from 1), so a reader tells
@@ -36,6 +42,8 @@ class PerceptionWorker {
   ~PerceptionWorker();
   // SCHED_FIFO priority of the thread (0: normal), taken at start().
   void setRealtimePriority(int priority) { realtime_priority_ = priority; }
+  // How many of the latest steps and deliveries the statistics span (100), before start().
+  void setStatsWindow(std::size_t n) { window_ = std::max<std::size_t>(n, 1); }
   void start();
   void stop();
 
@@ -64,6 +72,8 @@ class PerceptionWorker {
   mutable std::mutex stats_mutex_;
   PerceptionStats stats_;
   std::vector<double> step_ms_;
+  std::vector<double> delivery_ms_;
+  std::size_t window_ = 100;
 };
 
 }  // namespace craneassist::server

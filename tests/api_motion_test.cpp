@@ -147,49 +147,6 @@ TEST_F(Api, OperatorSilentMidMoveStopsTheCraneWithOperatorLinkLost) {
 
 // ---- 9. scene edits ----------------------------------------------------------------------------
 
-// Samples the sim's true joints on its own thread and keeps the smallest distance of any
-// collision sphere of the crane to a box (true geometry, not the map).
-class TrueClearanceMonitor {
- public:
-  TrueClearanceMonitor(server::SimBackend& sim, const perception::Box& box) : sim_(sim), box_(box) {
-    thread_ = std::thread([this] {
-      while (!stop_.load()) {
-        sample();
-        std::this_thread::sleep_for(std::chrono::milliseconds(10));
-      }
-    });
-  }
-  ~TrueClearanceMonitor() { stop(); }
-  void stop() {
-    if (thread_.joinable()) {
-      stop_.store(true);
-      thread_.join();
-    }
-  }
-  double minimum() const { return min_.load(); }
-  int samples() const { return samples_.load(); }
-
- private:
-  void sample() {
-    const crane::JointVectorD q = sim_.trueJoints();
-    const crane::SphereSet<double> s = crane::collisionSpheres(sim_.model(), q);
-    double d = std::numeric_limits<double>::infinity();
-    for (int link = 0; link < crane::kLinks; ++link) {
-      for (int k = 0; k < s.count[link]; ++k) {
-        d = std::min(d, perception::distanceToBox(box_, s.center[link][k]) - s.radius[link][k]);
-      }
-    }
-    if (d < min_.load()) min_.store(d);
-    ++samples_;
-  }
-  server::SimBackend& sim_;
-  perception::Box box_;
-  std::atomic<double> min_{std::numeric_limits<double>::infinity()};
-  std::atomic<int> samples_{0};
-  std::atomic<bool> stop_{false};
-  std::thread thread_;
-};
-
 TEST_F(Api, BoxAddedAcrossThePathIsNeverHitAndTheGoalIsReachedOrTheCraneStopsBlocked) {
   start();
   ASSERT_NE(service_->sim(), nullptr);
@@ -222,7 +179,7 @@ TEST_F(Api, BoxAddedAcrossThePathIsNeverHitAndTheGoalIsReachedOrTheCraneStopsBlo
   // The wall is in the map: its face is within a cell of an occupied one.
   const double occupied_after = service_->perception().field()->occupiedDistance(near_face);
   EXPECT_LT(occupied_after, 0.15) << "the wall does not seem to be in the map";
-  TrueClearanceMonitor monitor(*service_->sim(), box);
+  TrueClearanceMonitor monitor(service_->sim()->model(), [this] { return service_->sim()->trueJoints(); }, box);
 
   ASSERT_TRUE(op->send(msg::goal("g1", kGoalX, kGoalY, kGoalZ, 0)));
   const std::optional<json> a = op->ack("g1", 3.0);

@@ -168,6 +168,51 @@ inline std::array<double, 5> accelerationLimits(const std::string& crane_file) {
   return a;
 }
 
+// Samples the crane's true joints (the simulation's ground truth) on its own thread and
+// keeps the smallest distance of any collision sphere of the crane to a box (true
+// geometry, not the map).
+class TrueClearanceMonitor {
+ public:
+  TrueClearanceMonitor(const crane::CraneModel& model, std::function<crane::JointVectorD()> joints, const perception::Box& box)
+      : model_(model), joints_(std::move(joints)), box_(box) {
+    thread_ = std::thread([this] {
+      while (!stop_.load()) {
+        sample();
+        std::this_thread::sleep_for(std::chrono::milliseconds(10));
+      }
+    });
+  }
+  ~TrueClearanceMonitor() { stop(); }
+  void stop() {
+    if (thread_.joinable()) {
+      stop_.store(true);
+      thread_.join();
+    }
+  }
+  double minimum() const { return min_.load(); }
+  int samples() const { return samples_.load(); }
+
+ private:
+  void sample() {
+    const crane::SphereSet<double> s = crane::collisionSpheres(model_, joints_());
+    double d = std::numeric_limits<double>::infinity();
+    for (int link = 0; link < crane::kLinks; ++link) {
+      for (int k = 0; k < s.count[link]; ++k) {
+        d = std::min(d, perception::distanceToBox(box_, s.center[link][k]) - s.radius[link][k]);
+      }
+    }
+    if (d < min_.load()) min_.store(d);
+    ++samples_;
+  }
+  const crane::CraneModel& model_;
+  std::function<crane::JointVectorD()> joints_;
+  perception::Box box_;
+  std::atomic<double> min_{std::numeric_limits<double>::infinity()};
+  std::atomic<int> samples_{0};
+  std::atomic<bool> stop_{false};
+  std::thread thread_;
+};
+
 // ---- the fixture ------------------------------------------------------------------------
 
 class Api : public ::testing::Test {

@@ -66,6 +66,7 @@ std::optional<perception::PointCloud> toWorld(const LidarFrame& frame, const cra
   };
   perception::PointCloud cloud;
   cloud.stamp = frame.service_t0;
+  cloud.received_at = frame.closed_at;
   cloud.origin = position[0];
   cloud.points.reserve(frame.points.size());
   Eigen::Matrix3d R;

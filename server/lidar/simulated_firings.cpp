@@ -4,6 +4,12 @@ namespace craneassist::lidar {
 
 SimulatedFirings::SimulatedFirings(const crane::CraneModel& model, const perception::LidarMount& mount,
                                    perception::LidarConfig config, perception::Scene scene, JointsAt joints)
+    : SimulatedFirings(model, mount, std::move(config),
+                       [fixed = std::make_shared<const perception::Scene>(std::move(scene))] { return fixed; },
+                       std::move(joints)) {}
+
+SimulatedFirings::SimulatedFirings(const crane::CraneModel& model, const perception::LidarMount& mount,
+                                   perception::LidarConfig config, SceneSource scene, JointsAt joints)
     : model_(model), config_(std::move(config)), scene_(std::move(scene)), joints_(std::move(joints)) {
   config_.points_per_frame = 96;
   lidar_ = std::make_unique<perception::SimulatedLidar>(model_, mount, config_);
@@ -18,7 +24,8 @@ std::vector<livox::Point> SimulatedFirings::operator()(double t0, std::size_t co
     batch_ = count;
   }
   const crane::JointVectorD q = joints_(t0);
-  const perception::PointCloud cloud = lidar_->scan(scene_, q, t0);
+  const std::shared_ptr<const perception::Scene> scene = scene_();
+  const perception::PointCloud cloud = lidar_->scan(*scene, q, t0);
   const Eigen::Isometry3d to_sensor = lidar_->sensorPose(q).inverse();
   // The pattern's order within one packet (400 us at 240 kHz) is not kept by scan(): the
   // returns come first, then the no-returns. At 0.5 rad/s and 10 m that is 2 mm at most.

@@ -17,6 +17,8 @@
 namespace craneassist::lidar {
 
 using JointsAt = std::function<crane::JointVectorD(double device_t)>;
+// The scene as it stands now (a simulated yard where obstacles appear); never null.
+using SceneSource = std::function<std::shared_ptr<const perception::Scene>()>;
 
 class SimulatedFirings {
  public:
@@ -24,6 +26,9 @@ class SimulatedFirings {
   // (the device asks for a packet's worth at a time).
   SimulatedFirings(const crane::CraneModel& model, const perception::LidarMount& mount,
                    perception::LidarConfig config, perception::Scene scene, JointsAt joints);
+  // The same over a scene that changes: `scene` is asked once per packet.
+  SimulatedFirings(const crane::CraneModel& model, const perception::LidarMount& mount,
+                   perception::LidarConfig config, SceneSource scene, JointsAt joints);
   // `count` consecutive firings from device time t0 (the crane at its joints at t0); fewer
   // when rays ended below the minimum range.
   std::vector<livox::Point> operator()(double t0, std::size_t count);
@@ -31,7 +36,7 @@ class SimulatedFirings {
  private:
   crane::CraneModel model_;
   perception::LidarConfig config_;
-  perception::Scene scene_;
+  SceneSource scene_;
   JointsAt joints_;
   std::unique_ptr<perception::SimulatedLidar> lidar_;
   std::size_t batch_ = 0;
