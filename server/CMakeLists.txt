@@ -24,9 +24,10 @@ target_link_libraries(craneassist_server PUBLIC craneassist_runtime craneassist_
 target_compile_definitions(craneassist_server PRIVATE CRANEASSIST_VERSION="${PROJECT_VERSION}"
                                                       CRANEASSIST_SOURCE_DIR="${CRANEASSIST_ROOT}")
 
-add_executable(craneassist main.cpp cli_input.cpp edf_command.cpp plan_command.cpp coverage_command.cpp lidar_commands.cpp)
+add_executable(craneassist main.cpp cli_input.cpp edf_command.cpp plan_command.cpp coverage_command.cpp lidar_commands.cpp
+                           machine_sim_command.cpp)
 target_compile_definitions(craneassist PRIVATE CRANEASSIST_SOURCE_DIR="${CRANEASSIST_ROOT}")
-target_link_libraries(craneassist PRIVATE craneassist_server craneassist_can craneassist_lidar_io crane_sim perception planning craneassist_bench craneassist_bench_server CLI11::CLI11)
+target_link_libraries(craneassist PRIVATE craneassist_server craneassist_can craneassist_lidar_io craneassist_machine crane_sim perception planning craneassist_bench craneassist_bench_server CLI11::CLI11)
 install(TARGETS craneassist RUNTIME DESTINATION bin)
 
 add_executable(server_test test/server_config_test.cpp test/crane_backend_test.cpp test/crane_backend_lidar_test.cpp test/io_thread_test.cpp test/net_test.cpp

@@ -20,6 +20,7 @@
 #include "server/bench/bench_lidar.hpp"
 #include "server/bench/bench_lidar_pipeline.hpp"
 #include "server/lidar_commands.hpp"
+#include "server/machine_sim_command.hpp"
 #include "server/bench/bench_server.hpp"
 #include "server/bench/targets.hpp"
 #include "server/can/can_tools.hpp"
@@ -302,6 +303,22 @@ int main(int argc, char** argv) {
   lidar_sim->add_option("--seconds", lidar_sim_options.seconds, "stop after this long (default: until a signal)")
       ->check(CLI::Range(0.0, 1e6));
 
+  server::MachineSimOptions machine_sim_options;
+  machine_sim_options.config_file = server::findDataFile("config/server.json");
+  CLI::App* machine_sim = app.add_subcommand(
+      "machine-sim", "The simulated machine for the crane backend on a desk: the plant behind the frame map's valve frames, "
+                     "its joint sensors and joysticks (enable held) on the CAN interface, and a simulated Livox Avia for "
+                     "each backend.crane_io.lidars entry, following the crane (until --seconds or SIGINT/SIGTERM)");
+  machine_sim->add_option("--config", machine_sim_options.config_file, "server.json (default: the shipped one)")
+      ->check(CLI::ExistingFile);
+  machine_sim->add_option("--interface", machine_sim_options.interface, "CAN interface (default: the frame map's)");
+  machine_sim->add_option("--scene", machine_sim_options.scene_file, "the yard (default: the config's sim.scene)")
+      ->check(CLI::ExistingFile);
+  machine_sim->add_option("--first-address", machine_sim_options.first_address,
+                          "LiDARs named by broadcast code take this address and the next ones (default 127.0.0.2)");
+  machine_sim->add_option("--seconds", machine_sim_options.seconds, "stop after this long (default: until a signal)")
+      ->check(CLI::Range(0.0, 1e6));
+
   server::LidarDumpOptions lidar_dump_options;
   CLI::App* lidar_dump = app.add_subcommand(
       "lidar-dump", "Find a Livox device (SDK 1: Avia, Mid-40/70, Horizon, Tele), start it and print once a second what it "
@@ -336,6 +353,7 @@ int main(int argc, char** argv) {
     if (*can_dump) return can::runCanDumpCommand(can_dump_command);
     if (*can_sim) return can::runCanSimCommand(can_sim_command);
     if (*lidar_sim) return server::runLidarSimCommand(lidar_sim_options);
+    if (*machine_sim) return server::runMachineSimCommand(machine_sim_options);
     if (*lidar_dump) return server::runLidarDumpCommand(lidar_dump_options);
     if (*serve) {
       if (serve_port >= 0) serve_options.port = serve_port;

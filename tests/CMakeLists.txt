@@ -148,6 +148,18 @@ add_test(NAME cli.can_dump_unopenable_interface_exits_1
 set_tests_properties(cli.can_dump_unopenable_interface_exits_1 PROPERTIES
   PASS_REGULAR_EXPRESSION "craneassist can-dump: error: cannot open CAN interface \"nosuchcan0\": [^\n]+\nexit=1\n")
 
+# `machine-sim` (the simulated machine for the crane backend on a desk): the same for its bus.
+add_test(NAME cli.helpmachine-sim COMMAND ${CLI} machine-sim --help)
+set_tests_properties(cli.helpmachine-sim PROPERTIES PASS_REGULAR_EXPRESSION "--interface.*--scene.*--first-address")
+add_test(NAME cli.machine_sim_unopenable_interface_exits_1
+         COMMAND sh -c "\"$0\" machine-sim --interface nosuchcan0 --seconds 1; echo \"exit=$?\"" ${CLI})
+set_tests_properties(cli.machine_sim_unopenable_interface_exits_1 PROPERTIES
+  PASS_REGULAR_EXPRESSION "craneassist machine-sim: error: cannot open CAN interface \"nosuchcan0\": [^\n]+\nexit=1\n")
+add_test(NAME cli.machine_sim_bad_address_is_named
+         COMMAND sh -c "\"$0\" machine-sim --first-address 127.0.0.300 --seconds 1; echo \"exit=$?\"" ${CLI})
+set_tests_properties(cli.machine_sim_bad_address_is_named PROPERTIES
+  PASS_REGULAR_EXPRESSION "craneassist machine-sim: error: [^\n]*127.0.0.300[^\n]*\nexit=2\n")
+
 add_test(NAME cli.can_sim_unopenable_interface_exits_1
          COMMAND sh -c "\"$0\" can-sim --interface nosuchcan0 --script \"$1\"; echo \"exit=$?\"" ${CLI}
                  ${DATA}/can_sim_script.json)

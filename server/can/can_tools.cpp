@@ -62,8 +62,10 @@ void sendFrames(CanSocket& socket, const std::vector<can_frame>& frames, SendSta
   }
 }
 
-std::optional<CanSocket> openOrReport(const char* command, const std::string& name,
-                                      const std::vector<can_filter>& filters) {
+}  // namespace
+
+std::optional<CanSocket> openInterfaceOrReport(const char* command, const std::string& name,
+                                               const std::vector<can_filter>& filters) {
   try {
     return CanSocket::openInterface(name, filters);
   } catch (const std::runtime_error& e) {
@@ -75,8 +77,6 @@ std::optional<CanSocket> openOrReport(const char* command, const std::string& na
     return std::nullopt;
   }
 }
-
-}  // namespace
 
 // ---------------------------------------------------------------- signals and terminal
 
@@ -177,7 +177,7 @@ int runCanDumpCommand(const CanDumpCommand& command) {
   const FrameMap map = loadFrameMap(command.config_file);
   const std::string name = command.interface_name.empty() ? map.interface_name : command.interface_name;
   const std::vector<can_filter> filters = receiveFilters(map);
-  std::optional<CanSocket> socket = openOrReport("can-dump", name, filters);
+  std::optional<CanSocket> socket = openInterfaceOrReport("can-dump", name, filters);
   if (!socket) return 1;
   SignalStop stop;
   std::fprintf(stderr, "craneassist can-dump: reading %s (%zu receive filters from %s, and error frames); "
@@ -277,7 +277,7 @@ int runCanSimCommand(const CanSimCommand& command) {
                  "(%.3f s): a receiver will report joystick_lost between frames\n", 1.0 / command.rate_hz,
                  map.joystick_timeout_s);
   // receive nothing: the simulator only writes
-  std::optional<CanSocket> socket = openOrReport("can-sim", name, {});
+  std::optional<CanSocket> socket = openInterfaceOrReport("can-sim", name, {});
   if (!socket) return 1;
   SignalStop stop;
   SendStats stats;

@@ -9,8 +9,10 @@
 #include <array>
 #include <csignal>
 #include <functional>
+#include <optional>
 #include <ostream>
 #include <string>
+#include <vector>
 
 #include <termios.h>
 
@@ -19,6 +21,12 @@
 #include "server/can/joystick_player.hpp"
 
 namespace craneassist::can {
+
+// Opens `name` for a tool, or prints why not on stderr ("craneassist <command>: error:
+// cannot open CAN interface "can0": socket(PF_CAN) failed: ... (this kernel offers no
+// SocketCAN)") and returns nullopt.
+std::optional<CanSocket> openInterfaceOrReport(const char* command, const std::string& name,
+                                               const std::vector<can_filter>& filters);
 
 // ---------------------------------------------------------------- can-dump
 

@@ -280,4 +280,12 @@ std::vector<can_filter> receiveFilters(const FrameMap& map) {
   return out;
 }
 
+std::vector<can_filter> valveFilters(const FrameMap& map) {
+  std::vector<can_filter> out;
+  for (const auto& v : map.valves)
+    out.push_back({v.id | (v.extended ? CAN_EFF_FLAG : 0u),
+                   CAN_EFF_FLAG | CAN_RTR_FLAG | (v.extended ? CAN_EFF_MASK : CAN_SFF_MASK)});
+  return out;
+}
+
 }  // namespace craneassist::can

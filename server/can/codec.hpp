@@ -104,5 +104,7 @@ std::vector<can_frame> encodeJoystickCommand(const FrameMap& map, const Joystick
 // CAN ids to pass the receive filter: the joystick PGNs from both source addresses and
 // every sensor frame.
 std::vector<can_filter> receiveFilters(const FrameMap& map);
+// The machine's side: the map's valve frames.
+std::vector<can_filter> valveFilters(const FrameMap& map);
 
 }  // namespace craneassist::can
