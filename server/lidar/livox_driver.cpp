@@ -13,6 +13,7 @@
 #include <boost/asio/steady_timer.hpp>
 
 #include "server/clock.hpp"
+#include "server/lidar/frame_assembler.hpp"
 #include "server/lidar/livox_protocol.hpp"
 
 namespace craneassist::lidar {
@@ -91,11 +92,8 @@ struct LivoxDriver::Io {
   livox::Command pending = livox::Command::kHandshake;
   double last_heartbeat_sent = -1, last_heartbeat_ack = -1;
 
-  // Packets and the frame being assembled.
-  double next_expected = std::numeric_limits<double>::quiet_NaN();  // device time of the next packet
-  double last_packet_time = -std::numeric_limits<double>::infinity();
-  double clock_offset = std::numeric_limits<double>::infinity();  // min(arrival - device time)
-  std::optional<LidarFrame> frame;
+  // The frame being assembled.
+  FrameAssembler assembler{settings.name, settings.frame_period_s, settings.point_interval_s};
 
   void start() {
     {
@@ -161,9 +159,7 @@ struct LivoxDriver::Io {
           stats.last_drop = "no heartbeat answer for " + std::to_string(now - last_heartbeat_ack).substr(0, 4) + " s";
         }
         if (settings.device_ip.empty()) device.reset();
-        frame.reset();
-        next_expected = std::numeric_limits<double>::quiet_NaN();
-        last_packet_time = -std::numeric_limits<double>::infinity();
+        assembler.reset();
       }
     }
     timer.expires_after(std::chrono::duration_cast<net::steady_timer::duration>(std::chrono::duration<double>(kTick)));
@@ -305,60 +301,15 @@ struct LivoxDriver::Io {
     }
     const std::optional<double> t = livox::packetTime(pkt.header);
     if (!t) return drop(&LivoxStats::corrupt, "time stamp invalid");
-    if (*t < last_packet_time) return drop(&LivoxStats::reordered, "packet before the previous one");
-    const double interval = settings.point_interval_s;
-    std::uint64_t lost = 0;
-    if (std::isfinite(next_expected) && *t > next_expected + 0.5 * interval) {
-      const double per_packet = interval * static_cast<double>(pkt.points.size());
-      lost = static_cast<std::uint64_t>(std::llround((*t - next_expected) / per_packet));
-    }
-    last_packet_time = *t;
-    next_expected = *t + interval * static_cast<double>(pkt.points.size());
-    clock_offset = std::min(clock_offset, arrived - *t);
-    std::size_t returns = 0;
-    for (std::size_t i = 0; i < pkt.points.size(); ++i) {
-      const double ti = *t + interval * static_cast<double>(i);
-      if (frame && ti >= frame->device_t0 + settings.frame_period_s) {
-        frame->closed_at = arrived;
-        LidarFrame done = std::move(*frame);
-        frame.reset();
-        {
-          std::lock_guard lock(mutex);
-          ++stats.frames;
-        }
-        sink(std::move(done));
-      }
-      if (!frame) {
-        frame.emplace();
-        frame->sensor = settings.name;
-        // Frames on a grid of the device's clock, so their boundaries do not drift.
-        frame->device_t0 = std::floor(ti / settings.frame_period_s) * settings.frame_period_s;
-        frame->service_t0 = frame->device_t0 + clock_offset;
-        frame->points.reserve(30000);
-        frame->point_dt.reserve(30000);
-      }
-      const livox::Point& pt = pkt.points[i];
-      const float dt = static_cast<float>(ti - frame->device_t0);
-      for (int k = 0; k < pt.count; ++k) {
-        const livox::Return& r = pt.returns[k];
-        if (r.no_return) {
-          if (k == 0 && r.has_direction) {
-            frame->no_returns.emplace_back(r.dx, r.dy, r.dz);
-            frame->no_return_dt.push_back(dt);
-          }
-          continue;
-        }
-        frame->points.emplace_back(r.x, r.y, r.z);
-        frame->point_dt.push_back(dt);
-        ++returns;
-      }
-    }
-    if (frame) frame->status_code = pkt.header.status_code;
+    const FrameAssembler::Added added =
+        assembler.add(*t, settings.point_interval_s, pkt.points, arrived, pkt.header.status_code, sink);
+    if (added.reordered) return drop(&LivoxStats::reordered, "packet before the previous one");
     std::lock_guard lock(mutex);
     ++stats.packets;
-    stats.points += returns;
+    stats.frames += static_cast<std::uint64_t>(added.frames);
+    stats.points += added.returns;
     stats.bytes += bytes.size();
-    stats.lost += lost;
+    stats.lost += added.lost;
     stats.last_packet_at = arrived;
   }
 };

@@ -8,6 +8,7 @@
 
 #include "server/lidar/livox_protocol.hpp"
 #include "server/lidar/little_endian.hpp"
+#include "server/lidar/point_coding.hpp"
 
 namespace craneassist::lidar::livox {
 
@@ -18,6 +19,12 @@ constexpr double kGravity = 9.80665;  // the IMU's acceleration comes in g
 using detail::f32;
 using detail::le;
 using detail::put;
+using detail::angles;
+using detail::cartesian;
+using detail::depthMm;
+using detail::kCentidegree;
+using detail::putCartesian;
+using detail::spherical;
 
 }  // namespace
 
@@ -92,42 +99,6 @@ std::array<std::uint8_t, 8> nanosecondStamp(double seconds) {
   return out;
 }
 
-namespace {
-
-// A Cartesian return: int32 mm x, y, z, reflectivity, then (extended) a tag.
-Return cartesian(std::span<const std::uint8_t> b, std::size_t at, bool tagged) {
-  Return r;
-  const auto mm = [&](std::size_t k) { return static_cast<std::int32_t>(le(b, at + k, 4)); };
-  const std::int32_t x = mm(0), y = mm(4), z = mm(8);
-  r.x = static_cast<float>(x * 1e-3);
-  r.y = static_cast<float>(y * 1e-3);
-  r.z = static_cast<float>(z * 1e-3);
-  r.reflectivity = b[at + 12];
-  r.tag = tagged ? b[at + 13] : 0;
-  r.no_return = x == 0 && y == 0 && z == 0;
-  return r;
-}
-
-// A spherical return from its direction and u32 mm depth, reflectivity, tag.
-Return spherical(double theta, double phi, std::uint32_t depth_mm, std::uint8_t reflectivity, std::uint8_t tag) {
-  Return r;
-  r.has_direction = true;
-  r.dx = static_cast<float>(std::sin(theta) * std::cos(phi));
-  r.dy = static_cast<float>(std::sin(theta) * std::sin(phi));
-  r.dz = static_cast<float>(std::cos(theta));
-  const double d = depth_mm * 1e-3;
-  r.x = static_cast<float>(d * r.dx);
-  r.y = static_cast<float>(d * r.dy);
-  r.z = static_cast<float>(d * r.dz);
-  r.reflectivity = reflectivity;
-  r.tag = tag;
-  r.no_return = depth_mm == 0;
-  return r;
-}
-
-constexpr double kCentidegree = std::numbers::pi / 18000.0;
-
-}  // namespace
 
 PacketParse parsePointPacket(std::span<const std::uint8_t> d) {
   PacketParse r;
@@ -218,38 +189,6 @@ PacketParse parsePointPacket(std::span<const std::uint8_t> d) {
   return r;
 }
 
-namespace {
-
-void putCartesian(std::vector<std::uint8_t>& out, const Return& r, bool tagged) {
-  const auto mm = [](float v) {
-    return static_cast<std::uint32_t>(static_cast<std::int32_t>(std::lround(std::clamp(v * 1000.0, -2e9, 2e9))));
-  };
-  put(out, r.no_return ? 0 : mm(r.x), 4);
-  put(out, r.no_return ? 0 : mm(r.y), 4);
-  put(out, r.no_return ? 0 : mm(r.z), 4);
-  out.push_back(r.reflectivity);
-  if (tagged) out.push_back(r.tag);
-}
-
-// theta (zenith) and phi (azimuth) in 0.01 degree of a return's direction.
-std::pair<std::uint16_t, std::uint16_t> angles(const Return& r) {
-  double x = r.dx, y = r.dy, z = r.dz;
-  if (!r.has_direction) x = r.x, y = r.y, z = r.z;
-  const double norm = std::sqrt(x * x + y * y + z * z);
-  if (norm == 0) return {0, 0};
-  const double theta = std::acos(std::clamp(z / norm, -1.0, 1.0));
-  double phi = std::atan2(y, x);
-  if (phi < 0) phi += 2 * std::numbers::pi;
-  return {static_cast<std::uint16_t>(std::lround(theta / kCentidegree)),
-          static_cast<std::uint16_t>(std::lround(phi / kCentidegree) % 36000)};
-}
-
-std::uint32_t depthMm(const Return& r) {
-  if (r.no_return) return 0;
-  return static_cast<std::uint32_t>(std::lround(std::sqrt(double(r.x) * r.x + double(r.y) * r.y + double(r.z) * r.z) * 1e3));
-}
-
-}  // namespace
 
 std::vector<std::uint8_t> encode(const PacketHeader& h, std::span<const Point> points) {
   std::vector<std::uint8_t> out;
