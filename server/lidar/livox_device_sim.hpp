@@ -48,7 +48,15 @@ struct DeviceSimStats {
   std::uint64_t packets_sent = 0, packets_dropped = 0, commands = 0, heartbeats = 0, handshakes = 0;
 };
 
-class LivoxDeviceSim final : public server::IoAttachment {
+// A simulated device of either protocol, as the machine and the tools hold them.
+class SimulatedDevice : public server::IoAttachment {
+ public:
+  virtual DeviceSimStats stats() const = 0;
+  virtual void dropEvery(int n) = 0;   // 0: none
+  virtual void setSilent(bool s) = 0;  // sends and answers nothing (the device disappeared)
+};
+
+class LivoxDeviceSim final : public SimulatedDevice {
  public:
   LivoxDeviceSim(DeviceSimSettings settings, FiringSource source);
   ~LivoxDeviceSim() override;
@@ -59,10 +67,10 @@ class LivoxDeviceSim final : public server::IoAttachment {
   void detach() override;
 
   // Test hooks, any thread.
-  void dropEvery(int n);     // 0: none
-  void setSilent(bool s);    // sends and answers nothing (the device disappeared)
+  void dropEvery(int n) override;
+  void setSilent(bool s) override;
 
-  DeviceSimStats stats() const;
+  DeviceSimStats stats() const override;
 
  private:
   struct Io;

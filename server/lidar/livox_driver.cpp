@@ -39,20 +39,19 @@ constexpr std::size_t kDatagramMax = 1500;
 // reading (a default 208 KiB holds 80 ms).
 constexpr int kDataBufferBytes = 8 << 20;
 
-// SO_RCVBUF, past net.core.rmem_max with SO_RCVBUFFORCE where the process may (root,
-// CAP_NET_ADMIN). Returns the size the kernel reports.
-int enlargeReceiveBuffer(udp::socket& sock, int bytes) {
-  boost::system::error_code ec;
-  sock.set_option(net::socket_base::receive_buffer_size(bytes), ec);
-  net::socket_base::receive_buffer_size got;
-  sock.get_option(got, ec);
-  if (got.value() < bytes) {
-    ::setsockopt(sock.native_handle(), SOL_SOCKET, SO_RCVBUFFORCE, &bytes, sizeof bytes);
-    sock.get_option(got, ec);
-  }
-  return got.value();
-}
 }  // namespace
+
+int enlargeReceiveBuffer(int fd, int bytes) {
+  int got = 0;
+  socklen_t len = sizeof got;
+  ::setsockopt(fd, SOL_SOCKET, SO_RCVBUF, &bytes, sizeof bytes);
+  ::getsockopt(fd, SOL_SOCKET, SO_RCVBUF, &got, &len);
+  if (got < bytes) {
+    ::setsockopt(fd, SOL_SOCKET, SO_RCVBUFFORCE, &bytes, sizeof bytes);
+    ::getsockopt(fd, SOL_SOCKET, SO_RCVBUF, &got, &len);
+  }
+  return got;
+}
 
 struct LivoxDriver::Io {
   Io(net::io_context& io, const LivoxSettings& s, FrameSink& sink, std::mutex& m, LivoxStats& st)
@@ -66,7 +65,7 @@ struct LivoxDriver::Io {
     };
     bind(cmd, "command", s.cmd_port, false);
     bind(data, "data", s.data_port, false);
-    rcvbuf = enlargeReceiveBuffer(data, kDataBufferBytes);
+    rcvbuf = enlargeReceiveBuffer(data.native_handle(), kDataBufferBytes);
     if (s.discovery_port != 0) {
       discovery.emplace(io);
       bind(*discovery, "discovery", s.discovery_port, true);  // several drivers listen to one broadcast port

@@ -85,7 +85,19 @@ struct LivoxStats {
   int receive_buffer_bytes = 0;    // the data socket's, as the kernel granted it
 };
 
-class LivoxDriver final : public server::IoAttachment {
+// SO_RCVBUF of a data socket, past net.core.rmem_max with SO_RCVBUFFORCE where the process
+// may (root, CAP_NET_ADMIN). Returns the size the kernel reports (it counts its own
+// overhead: about twice what was asked).
+int enlargeReceiveBuffer(int fd, int bytes);
+
+// What the service needs of a LiDAR's driver, whichever protocol it speaks: an attachment
+// to an I/O thread, and its figures for health.
+class LidarLink : public server::IoAttachment {
+ public:
+  virtual LivoxStats stats() const = 0;  // any thread, any time
+};
+
+class LivoxDriver final : public LidarLink {
  public:
   using FrameSink = std::function<void(LidarFrame&&)>;  // called on the I/O thread
 
@@ -98,7 +110,7 @@ class LivoxDriver final : public server::IoAttachment {
   void attach(boost::asio::io_context& io) override;
   void detach() override;  // after the loop ended
 
-  LivoxStats stats() const;  // any thread, any time
+  LivoxStats stats() const override;  // any thread, any time
   const LivoxSettings& settings() const { return settings_; }
   // The ports actually bound (after attach; useful with port 0).
   std::uint16_t cmdPort() const;
