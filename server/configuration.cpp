@@ -86,9 +86,10 @@ Configuration loadConfiguration(const ServerConfig& server) {
         throw ConfigError(config_file + ": server.backend.crane_io.lidars: '" + e.mount + "' is not a fitted lidar mount of " +
                           s.crane_file);
       }
-      if (m->model != crane::LidarModel::kAvia) {
-        throw ConfigError(config_file + ": server.backend.crane_io.lidars: '" + e.mount + "' is not an Avia in " + s.crane_file +
-                          " (only the Livox SDK 1 protocol is driven)");
+      const crane::LidarModel wanted = e.model == "mid360" ? crane::LidarModel::kMid360 : crane::LidarModel::kAvia;
+      if (m->model != wanted) {
+        throw ConfigError(config_file + ": server.backend.crane_io.lidars: '" + e.mount + "' carries model \"" +
+                          crane::toString(m->model) + "\" in " + s.crane_file + ", not the \"" + e.model + "\" this entry drives");
       }
     }
     if (s.lidars.empty() && std::abs(s.replay_hz * frame - 1.0) > 1e-9) {
@@ -138,7 +139,8 @@ nlohmann::ordered_json describeConfiguration(const Configuration& c) {
     } else {
       json lidars = json::array();
       for (const ServerConfig::LidarEntry& e : s.lidars) {
-        lidars.push_back({{"mount", e.mount}, {"device", e.broadcast_code.empty() ? e.device_ip : e.broadcast_code},
+        const std::string& code = e.model == "mid360" ? e.serial : e.broadcast_code;
+        lidars.push_back({{"mount", e.mount}, {"model", e.model}, {"device", code.empty() ? e.device_ip : code},
                           {"host_ip", e.host_ip}, {"cmd_port", e.cmd_port}, {"data_port", e.data_port}});
       }
       j["scans"] = {{"lidars", lidars}};

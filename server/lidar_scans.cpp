@@ -13,8 +13,12 @@ LidarScans::LidarScans(const crane::CraneModel& model, std::vector<LidarSource> 
   deskew_.no_return_range = no_return_range;
   last_cloud_.assign(sources_.size(), -1.0);
   for (std::size_t i = 0; i < sources_.size(); ++i) {
-    drivers_.push_back(std::make_unique<lidar::LivoxDriver>(
-        sources_[i].driver, [this, i](lidar::LidarFrame&& f) { deliver(i, std::move(f)); }));
+    auto sink = [this, i](lidar::LidarFrame&& f) { deliver(i, std::move(f)); };
+    if (sources_[i].mount.model == crane::LidarModel::kMid360) {
+      drivers_.push_back(std::make_unique<lidar::Livox2Driver>(sources_[i].driver2, std::move(sink)));
+    } else {
+      drivers_.push_back(std::make_unique<lidar::LivoxDriver>(sources_[i].driver, std::move(sink)));
+    }
   }
 }
 
@@ -29,7 +33,8 @@ std::vector<IoAttachment*> LidarScans::attachments() {
 void LidarScans::deliver(std::size_t source, lidar::LidarFrame&& frame) {
   const LidarSource& s = sources_[source];
   std::optional<perception::PointCloud> cloud =
-      lidar::toWorld(frame, model_, s.mount, joints_, deskew_, s.driver.frame_period_s);
+      lidar::toWorld(frame, model_, s.mount, joints_, deskew_,
+                     s.mount.model == crane::LidarModel::kMid360 ? s.driver2.frame_period_s : s.driver.frame_period_s);
   std::lock_guard lock(mutex_);
   if (!cloud) {
     if (counters_.without_joints++ == 0) {

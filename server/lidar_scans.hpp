@@ -21,13 +21,17 @@
 #include "perception/point_cloud.hpp"
 #include "server/io_attachment.hpp"
 #include "server/lidar/deskew.hpp"
+#include "server/lidar/livox2_driver.hpp"
 #include "server/lidar/livox_driver.hpp"
 
 namespace craneassist::server {
 
+// One live LiDAR: its mount, and its driver's settings by the mount's model (the Avia speaks
+// the Livox SDK 1 protocol, the Mid-360 SDK 2).
 struct LidarSource {
   crane::SensorMount mount;
-  lidar::LivoxSettings driver;
+  lidar::LivoxSettings driver;    // an Avia's
+  lidar::Livox2Settings driver2;  // a Mid-360's
 };
 
 class LidarScans {
@@ -57,7 +61,7 @@ class LidarScans {
   std::vector<LidarSource> sources_;
   const lidar::JointHistory& joints_;
   lidar::DeskewSettings deskew_;
-  std::vector<std::unique_ptr<lidar::LivoxDriver>> drivers_;
+  std::vector<std::unique_ptr<lidar::LidarLink>> drivers_;
   mutable std::mutex mutex_;
   std::condition_variable ready_;
   std::deque<perception::PointCloud> queue_;

@@ -50,8 +50,18 @@ int runMachineSimCommand(const MachineSimOptions& o) {
     unsigned next_address = 0;
     for (std::size_t i = 0; i < config.lidars.size(); ++i) {
       const ServerConfig::LidarEntry& e = config.lidars[i];
+      const std::string address = !e.device_ip.empty() ? e.device_ip : nthAddress(o.first_address, next_address++);
+      if (e.model == "mid360") {
+        lidar::Device2SimSettings d;
+        d.address = address;
+        d.serial = !e.serial.empty() ? e.serial : "47MDL9T00201" + std::to_string(90 + i % 10);
+        crane_side.addLidar(e.mount, all.perception, d);
+        std::fprintf(stderr, "craneassist machine-sim: LiDAR '%s' (Mid-360 protocol, serial %s) on %s, its ports 56000-56400\n",
+                     e.mount.c_str(), d.serial.c_str(), d.address.c_str());
+        continue;
+      }
       lidar::DeviceSimSettings d;
-      d.address = !e.device_ip.empty() ? e.device_ip : nthAddress(o.first_address, next_address++);
+      d.address = address;
       d.broadcast_code = !e.broadcast_code.empty() ? e.broadcast_code : "0TFDG3U9910143" + std::to_string(i % 10);
       d.discovery_host = e.host_ip;
       d.discovery_port = static_cast<std::uint16_t>(e.discovery_port != 0 ? e.discovery_port : 55000);

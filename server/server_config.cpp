@@ -2,6 +2,7 @@
 
 #include <filesystem>
 
+#include <boost/asio/ip/address_v4.hpp>
 #include <nlohmann/json.hpp>
 
 #include "control/crane/json_reader.hpp"
@@ -183,23 +184,43 @@ ServerConfig parseServerConfig(const nlohmann::json& j, const std::string& base_
           Reader l(list[i], cr.pathOf("lidars") + "[" + std::to_string(i) + "]");
           ServerConfig::LidarEntry e;
           e.mount = l.string("mount");
-          if (l.string("model") != "avia") fail(l.pathOf("model"), "must be \"avia\" (the Livox SDK 1 protocol)");
-          if (l.has("broadcast_code")) e.broadcast_code = l.string("broadcast_code");
+          e.model = l.string("model");
+          if (e.model != "avia" && e.model != "mid360") {
+            fail(l.pathOf("model"), "must be \"avia\" (the Livox SDK 1 protocol) or \"mid360\" (SDK 2)");
+          }
+          const bool mid360 = e.model == "mid360";
+          const char* code_key = mid360 ? "serial" : "broadcast_code";
+          if (l.has(mid360 ? "broadcast_code" : "serial")) {
+            fail(l.pathOf(mid360 ? "broadcast_code" : "serial"), mid360 ? "a Mid-360 is named by its serial" : "an Avia is named by its broadcast_code");
+          }
+          std::string& code = mid360 ? e.serial : e.broadcast_code;
+          if (l.has(code_key)) code = l.string(code_key);
           if (l.has("device_ip")) e.device_ip = l.string("device_ip");
-          if (e.broadcast_code.empty() == e.device_ip.empty()) {
-            fail(l.pathOf("broadcast_code"), "give exactly one of broadcast_code and device_ip");
+          if (code.empty() == e.device_ip.empty()) fail(l.pathOf(code_key), std::string("give exactly one of ") + code_key + " and device_ip");
+          if (!mid360 && !code.empty() && code.size() != 15) {
+            fail(l.pathOf(code_key), "must be 15 characters (the serial number and one digit)");
           }
-          if (!e.broadcast_code.empty() && e.broadcast_code.size() != 15) {
-            fail(l.pathOf("broadcast_code"), "must be 15 characters (the serial number and one digit)");
-          }
+          if (mid360 && !code.empty() && code.size() > 16) fail(l.pathOf(code_key), "must be at most 16 characters");
           e.host_ip = l.string("host_ip");
           e.cmd_port = static_cast<int>(count(l, "cmd_port", 0, 65535));
           e.data_port = static_cast<int>(count(l, "data_port", 0, 65535));
-          e.discovery_port = static_cast<int>(l.has("discovery_port") ? count(l, "discovery_port", 0, 65535) : 55000);
+          e.discovery_port = static_cast<int>(l.has("discovery_port") ? count(l, "discovery_port", 0, 65535) : mid360 ? 56000 : 55000);
+          if (mid360) {
+            e.push_port = static_cast<int>(l.has("push_port") ? count(l, "push_port", 0, 65535) : 56201);
+            e.imu_port = static_cast<int>(l.has("imu_port") ? count(l, "imu_port", 0, 65535) : 56401);
+            if (l.has("discovery_target")) e.discovery_target = l.string("discovery_target");
+          }
+          for (const std::string* ip : {&e.host_ip, &e.device_ip, &e.discovery_target}) {
+            boost::system::error_code bad;
+            if (!ip->empty()) (void)boost::asio::ip::make_address_v4(*ip, bad);
+            if (bad) fail(l.pathOf(ip == &e.host_ip ? "host_ip" : ip == &e.device_ip ? "device_ip" : "discovery_target"), "'" + *ip + "' is not an IPv4 address");
+          }
           for (const ServerConfig::LidarEntry& other : c.lidars) {
             if (other.mount == e.mount) fail(l.pathOf("mount"), "'" + e.mount + "' is named twice");
-            for (int port : {e.cmd_port, e.data_port}) {
-              if (port != 0 && (port == other.cmd_port || port == other.data_port)) {
+            for (int port : {e.cmd_port, e.data_port, mid360 ? e.push_port : 0, mid360 ? e.imu_port : 0}) {
+              const bool other_mid360 = other.model == "mid360";
+              if (port != 0 && (port == other.cmd_port || port == other.data_port ||
+                                (other_mid360 && (port == other.push_port || port == other.imu_port)))) {
                 fail(l.pathOf("cmd_port"), "port " + std::to_string(port) + " is another LiDAR's");
               }
             }

@@ -83,10 +83,14 @@ struct ServerConfig {
   // of replay_dir and lidars is given.
   struct LidarEntry {
     std::string mount;                   // a crane.json lidar mount
-    std::string broadcast_code;          // the device to take, or
-    std::string device_ip;               // ... its address
+    std::string broadcast_code;          // avia: the device to take, or
+    std::string device_ip;               // ... its address (either model)
     std::string host_ip;                 // our address on the LiDARs' network
     int cmd_port = 55501, data_port = 56001, discovery_port = 55000;
+    std::string model = "avia";          // "avia" (Livox SDK 1) or "mid360" (SDK 2)
+    std::string serial;                  // mid360: the device to take (or device_ip)
+    int push_port = 56201, imu_port = 56401;      // mid360: ours, for its state pushes and IMU packets
+    std::string discovery_target = "255.255.255.255";  // mid360: where detection goes without device_ip
   };
   std::vector<LidarEntry> lidars;
   std::string can_config_file;           // crane: the CAN frame map (can.json; absolute after loading)

@@ -150,6 +150,18 @@ Service::Service(const ServerConfig& config, ServiceSeams seams) : config_(confi
       src.driver.data_port = static_cast<std::uint16_t>(e.data_port);
       src.driver.discovery_port = static_cast<std::uint16_t>(e.discovery_port);
       src.driver.frame_period_s = p.perception_config.lidar_frame_period;
+      lidar::Livox2Settings& d2 = src.driver2;
+      d2.name = e.mount;
+      d2.serial = e.serial;
+      d2.device_ip = e.device_ip;
+      d2.host_ip = e.host_ip;
+      d2.detection_target = e.discovery_target;
+      d2.detection_port = static_cast<std::uint16_t>(e.discovery_port);
+      d2.cmd_port = static_cast<std::uint16_t>(e.cmd_port);
+      d2.point_port = static_cast<std::uint16_t>(e.data_port);
+      d2.push_port = static_cast<std::uint16_t>(e.push_port);
+      d2.imu_port = static_cast<std::uint16_t>(e.imu_port);
+      d2.frame_period_s = p.perception_config.lidar_frame_period;
       settings.lidars.push_back(src);
     }
     auto crane = seam_socket ? std::make_unique<CraneBackend>(p.model, settings, map, std::move(*seam_socket))

@@ -21,6 +21,8 @@
 #include "perception/stopwatch.hpp"
 #include "server/clock.hpp"
 #include "server/io_thread.hpp"
+#include "server/lidar/livox2_device_sim.hpp"
+#include "server/lidar/livox2_driver.hpp"
 #include "server/lidar/livox_device_sim.hpp"
 #include "server/lidar/deskew.hpp"
 #include "server/lidar/livox_driver.hpp"
@@ -129,6 +131,66 @@ SkewErrors skewErrors(const crane::CraneModel& model, const perception::Percepti
   return e;
 }
 
+// The Mid-360's driver (SDK 2) against its simulated device on loopback at 200 000
+// points/s for `seconds`: the driver thread's CPU time, packets lost.
+void mid360Loopback(Report& r, double seconds) {
+  std::mutex mutex;
+  double cpu_first = -1, cpu_last = -1, wall_first = -1, wall_last = -1;
+  std::size_t frames = 0;
+  lidar::Livox2Settings s;
+  s.name = "bench_mid360";
+  s.serial = "47MDL9T0020193";
+  s.detection_target = "127.0.0.12";
+  s.detection_port = s.cmd_port = s.push_port = s.point_port = s.imu_port = 0;
+  lidar::Livox2Driver driver(s, [&](lidar::LidarFrame&&) {
+    const double now = server::serviceTime();
+    std::lock_guard lock(mutex);
+    const double cpu = threadCpuSeconds();
+    if (cpu_first < 0) {
+      cpu_first = cpu;
+      wall_first = now;
+      return;
+    }
+    cpu_last = cpu;
+    wall_last = now;
+    ++frames;
+  });
+  server::IoThread host("lidar", 0);
+  host.attach(driver);
+  host.start();
+  lidar::Device2SimSettings d;
+  d.address = s.detection_target;
+  d.serial = s.serial;
+  const double interval = d.point_interval_s;
+  lidar::Livox2DeviceSim device(d, [interval](double t0, std::size_t n) { return roomFirings(t0, n, interval); });
+  server::IoThread dev("device", 0);
+  dev.attach(device);
+  dev.start();
+  std::fprintf(stderr, "  the Mid-360's driver and device (SDK 2) on loopback, 200 000 points/s (%.0f s) ...\n", seconds);
+  const double wait_until = server::serviceTime() + 10;
+  while (driver.stats().state != lidar::LinkState::kSampling && server::serviceTime() < wait_until) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  const bool connected = driver.stats().state == lidar::LinkState::kSampling;
+  std::this_thread::sleep_for(std::chrono::duration<double>(seconds + 0.5));
+  device.setSilent(true);
+  std::this_thread::sleep_for(std::chrono::milliseconds(200));
+  const lidar::DeviceSimStats dev_end = device.stats();
+  const lidar::LivoxStats at_end = driver.stats();
+  dev.stop();
+  host.stop();
+  std::lock_guard lock(mutex);
+  const double wall = wall_last - wall_first;
+  r.add("lidar_mid360_connected", connected ? 1 : 0, "1: the SDK 2 driver detected, configured and started the device");
+  r.add("lidar_mid360_driver_cpu_percent", wall > 0 ? 100.0 * (cpu_last - cpu_first) / wall : 0,
+        "the driver's I/O thread, % of one core, at 200 000 points/s (one Mid-360)");
+  r.add("lidar_mid360_packets_sent", static_cast<double>(dev_end.packets_sent), "by the device since it was configured");
+  r.add("lidar_mid360_packets_lost", static_cast<double>(dev_end.packets_sent) - static_cast<double>(at_end.packets),
+        "sent but not received (target 0)");
+  r.add("lidar_mid360_gaps_counted", static_cast<double>(at_end.lost), "packets the driver counted lost from the time stamps");
+  r.add("lidar_mid360_frames", static_cast<double>(frames), "0.1 s frames delivered");
+}
+
 }  // namespace
 
 Report benchLidar(double seconds, const std::string& crane_file, const std::string& perception_file,
@@ -217,6 +279,8 @@ Report benchLidar(double seconds, const std::string& crane_file, const std::stri
         "a frame's delivery after its last firing (the device's clock mapped by the least transport latency)");
   r.add("lidar_frame_latency_ms_max", perception::percentile(latency_ms, 1.0), "");
   r.add("lidar_receive_buffer_kib", at_end.receive_buffer_bytes / 1024.0, "the data socket's, as granted");
+
+  mid360Loopback(r, seconds);
 
   std::fprintf(stderr, "  deskew: the simulated Avia over the yard during a 0.5 rad/s slew (1 s of frames) ...\n");
   const SkewErrors e = skewErrors(crane::loadCraneModel(crane_file), perception::loadPerceptionConfig(perception_file),

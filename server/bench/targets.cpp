@@ -33,6 +33,9 @@ const std::vector<Target>& targets() {
       {"lidar_packets_lost", Op::kAtMost, 0.0, true},
       {"lidar_gaps_counted", Op::kAtMost, 0.0, true},
       {"lidar_snapshot_connected", Op::kAtLeast, 1.0, true},
+      {"lidar_mid360_connected", Op::kAtLeast, 1.0, true},
+      {"lidar_mid360_packets_lost", Op::kAtMost, 0.0, true},
+      {"lidar_mid360_gaps_counted", Op::kAtMost, 0.0, true},
       // bench server --backend crane (issue 15)
       {"valve_jitter_ms_p99", Op::kAtMost, 2.0, false},
       {"load_plan_cancel_ms_max", Op::kAtMost, 50.0, false},

@@ -32,8 +32,8 @@ CraneMachine::CraneMachine(const crane::CraneModel& model, const can::FrameMap& 
 
 CraneMachine::~CraneMachine() { stop(); }
 
-void CraneMachine::addLidar(const std::string& mount, const perception::PerceptionConfig& perception,
-                            lidar::DeviceSimSettings device) {
+lidar::FiringSource CraneMachine::firings(const std::string& mount, const perception::PerceptionConfig& perception,
+                                          crane::LidarModel model, double* point_interval_s) {
   std::size_t index = 0;
   const crane::SensorMount* found = nullptr;
   for (std::size_t i = 0; i < model_.lidar_mounts.size(); ++i) {
@@ -43,16 +43,27 @@ void CraneMachine::addLidar(const std::string& mount, const perception::Percepti
     }
   }
   if (!found) throw std::invalid_argument("CraneMachine::addLidar: the crane has no LiDAR mount '" + mount + "'");
-  if (found->model != crane::LidarModel::kAvia) {
+  if (found->model != model) {
     throw std::invalid_argument("CraneMachine::addLidar: mount '" + mount + "' carries a " + crane::toString(found->model) +
-                                "; the simulated device speaks the Livox SDK 1 protocol (the Avia's) only");
+                                ", not a " + crane::toString(model));
   }
-  auto firings = std::make_shared<lidar::SimulatedFirings>(
+  auto f = std::make_shared<lidar::SimulatedFirings>(
       model_, perception::lidarMount(*found), perception::lidarConfig(perception, *found, index),
       [this] { return scene(); }, [this](double) { return trueJoints(); });
-  device.point_interval_s = 1.0 / perception::lidarModelSpec(found->model).points_per_second;
-  devices_.push_back(std::make_unique<lidar::LivoxDeviceSim>(
-      std::move(device), [firings](double t0, std::size_t n) { return (*firings)(t0, n); }));
+  *point_interval_s = 1.0 / perception::lidarModelSpec(found->model).points_per_second;
+  return [f](double t0, std::size_t n) { return (*f)(t0, n); };
+}
+
+void CraneMachine::addLidar(const std::string& mount, const perception::PerceptionConfig& perception,
+                            lidar::DeviceSimSettings device) {
+  lidar::FiringSource source = firings(mount, perception, crane::LidarModel::kAvia, &device.point_interval_s);
+  devices_.push_back(std::make_unique<lidar::LivoxDeviceSim>(std::move(device), std::move(source)));
+}
+
+void CraneMachine::addLidar(const std::string& mount, const perception::PerceptionConfig& perception,
+                            lidar::Device2SimSettings device) {
+  lidar::FiringSource source = firings(mount, perception, crane::LidarModel::kMid360, &device.point_interval_s);
+  devices_.push_back(std::make_unique<lidar::Livox2DeviceSim>(std::move(device), std::move(source)));
 }
 
 void CraneMachine::start() {

@@ -11,7 +11,7 @@
 // - The joint sensors send the plant's measured joints (its noise, the map's resolution)
 //   every sensor_period_s; the joysticks send what setJoystick() holds (enable held, sticks
 //   neutral by default: an operator who lets the assist drive) every joystick_period_s.
-// - The LiDARs (addLidar) are Livox devices on addresses of their own, each fed by the
+// - The LiDARs (addLidar) are Livox devices (Avia: SDK 1, Mid-360: SDK 2) on addresses of their own, each fed by the
 //   simulated sensor model of its mount over the scene as it stands, with the crane at its
 //   true joints at each packet: they follow the crane's motion. The scene can change while
 //   the machine runs (addBox, addCylinder): an obstacle appears in the yard.
@@ -35,6 +35,7 @@
 #include "server/can/can_socket.hpp"
 #include "server/can/codec.hpp"
 #include "server/can/frame_map.hpp"
+#include "server/lidar/livox2_device_sim.hpp"
 #include "server/lidar/livox_device_sim.hpp"
 
 namespace craneassist::sim {
@@ -73,10 +74,14 @@ class CraneMachine {
   CraneMachine(const CraneMachine&) = delete;
   CraneMachine& operator=(const CraneMachine&) = delete;
 
-  // A Livox device for `mount` (a mount of the model), before start(). Its rays are the
-  // simulated sensor's for that mount under `perception` (pattern, noise, range).
+  // A Livox device for `mount` (a mount of the model), before start(): an Avia (SDK 1) or a
+  // Mid-360 (SDK 2), as the mount says. Its rays are the simulated sensor's for that mount
+  // under `perception` (pattern, noise, range). Throws std::invalid_argument for an unknown
+  // mount or one of the other model.
   void addLidar(const std::string& mount, const perception::PerceptionConfig& perception,
                 lidar::DeviceSimSettings device);
+  void addLidar(const std::string& mount, const perception::PerceptionConfig& perception,
+                lidar::Device2SimSettings device);
   // Starts the physics thread and the devices. Throws std::system_error when a device's
   // address cannot be bound.
   void start();
@@ -97,6 +102,8 @@ class CraneMachine {
 
  private:
   void run();
+  lidar::FiringSource firings(const std::string& mount, const perception::PerceptionConfig& perception,
+                              crane::LidarModel model, double* point_interval_s);
 
   crane::CraneModel model_;
   can::FrameMap map_;
@@ -109,7 +116,7 @@ class CraneMachine {
   std::shared_ptr<const perception::Scene> scene_;
   MachineCounters counters_;
 
-  std::vector<std::unique_ptr<lidar::LivoxDeviceSim>> devices_;
+  std::vector<std::unique_ptr<lidar::SimulatedDevice>> devices_;
   std::unique_ptr<server::IoThread> device_io_;
   std::atomic<bool> stop_{false};
   bool started_ = false;

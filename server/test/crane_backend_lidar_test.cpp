@@ -22,6 +22,7 @@
 #include "server/clock.hpp"
 #include "server/crane_backend.hpp"
 #include "server/io_thread.hpp"
+#include "server/lidar/livox2_device_sim.hpp"
 #include "server/lidar/livox_device_sim.hpp"
 
 using namespace craneassist;
@@ -139,6 +140,86 @@ TEST(CraneBackendLidar, LiveFramesArriveInTheWorldAtTheCranesPoseAndStopWithTheJ
   EXPECT_NE(backend.health().find("frames without joint readings"), std::string::npos) << backend.health();
   EXPECT_LT(backend.lidarStamps()[0].stamp, serviceTime() - 0.5) << "a dropped frame is no fresh cloud";
 
+  done = true;
+  sensors.join();
+  device_io.stop();
+  backend.stop();
+  lidar_io.stop();
+  can_io.stop();
+  ::close(bus);
+}
+
+TEST(CraneBackendLidar, AMid360OnTheBoomStreamsOverSdk2IntoTheWorldAtTheBoomsPose) {
+  // crane.json describes a Mid-360 on the boom (not fitted in the shipped set); fitted here.
+  crane::CraneModel model = crane::loadCraneModel(kConfigDir + "/crane.json");
+  const can::FrameMap map = can::loadFrameMap(kConfigDir + "/can.json");
+  crane::SensorMount* mid = nullptr;
+  for (crane::SensorMount& m : model.lidar_mounts) {
+    if (m.model == crane::LidarModel::kMid360) mid = &m;
+  }
+  ASSERT_NE(mid, nullptr) << "crane.json describes no Mid-360";
+  mid->enabled = true;
+  int sv[2];
+  ASSERT_EQ(::socketpair(AF_UNIX, SOCK_SEQPACKET, 0, sv), 0);
+  const int bus = sv[1];
+  CraneBackendSettings settings;
+  LidarSource src;
+  src.mount = *mid;
+  src.driver2.name = mid->name;
+  src.driver2.serial = "47MDL9T0020193";
+  src.driver2.detection_target = "127.0.0.9";
+  src.driver2.detection_port = src.driver2.cmd_port = src.driver2.push_port = src.driver2.point_port = src.driver2.imu_port = 0;
+  settings.lidars.push_back(src);
+  CraneBackend backend(model, settings, map, can::CanSocket::fromFd(sv[0]));
+  IoThread can_io("can", 0), lidar_io("lidar", 0);
+  can_io.attach(backend);
+  for (IoAttachment* a : backend.lidarAttachments()) lidar_io.attach(*a);
+  can_io.start();
+  lidar_io.start();
+  backend.start();
+  lidar::Device2SimSettings d;
+  d.address = "127.0.0.9";
+  d.serial = src.driver2.serial;
+  lidar::Livox2DeviceSim device(d, wall);
+  IoThread device_io("device", 0);
+  device_io.attach(device);
+  device_io.start();
+
+  // The boom raised and slewed: the sensor rides on it.
+  crane::JointVectorD q = crane::JointVectorD::Zero();
+  q[crane::kSlew] = -0.4;
+  q[crane::kBoom] = 0.5;
+  q[crane::kArm] = -1.4;
+  std::atomic<bool> done{false};
+  std::thread sensors([&] {
+    std::array<double, can::kJointSlots> joints{};
+    for (int j = 0; j < can::kJointSlots; ++j) joints[j] = q[j];
+    while (!done.load()) {
+      for (std::size_t k = 0; k < map.sensors.size(); ++k) {
+        const can_frame f = can::encodeSensor(map, static_cast<int>(k), joints);
+        (void)::send(bus, &f, sizeof f, MSG_DONTWAIT);
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    }
+  });
+  const Eigen::Isometry3d pose = lidar::sensorPose(model, src.mount, q);
+  std::vector<perception::PointCloud> clouds;
+  const double until = serviceTime() + 10;
+  while (clouds.size() < 3 && serviceTime() < until) {
+    if (auto got = backend.nextScans(0.5)) clouds.insert(clouds.end(), got->begin(), got->end());
+  }
+  ASSERT_GE(clouds.size(), 3u) << backend.health();
+  for (std::size_t k = 1; k < clouds.size(); ++k) {
+    const perception::PointCloud& c = clouds[k];
+    EXPECT_GT(c.points.size(), 15000u) << "0.1 s of the Mid-360's 200 000 points/s";
+    EXPECT_LT((c.origin - pose.translation()).norm(), 1e-3);
+    EXPECT_GT(c.received_at, 0.0);
+    for (std::size_t i = 0; i < c.points.size(); i += 1009) {
+      EXPECT_NEAR((c.points[i].cast<double>() - pose.translation()).norm(), 5.0, 0.01);
+      EXPECT_GT((c.points[i].cast<double>() - pose.translation()).dot(pose.linear().col(0)), 4.0);
+    }
+  }
+  EXPECT_NE(backend.health().find("sampling 127.0.0.9 (47MDL9T0020193)"), std::string::npos) << backend.health();
   done = true;
   sensors.join();
   device_io.stop();

@@ -7,6 +7,7 @@
 #include <nlohmann/json.hpp>
 
 #include "control/crane/parameters.hpp"
+#include "server/configuration.hpp"
 #include "server/server_config.hpp"
 
 namespace craneassist::server {
@@ -161,8 +162,12 @@ TEST(ServerConfig, LiveLidarsReplaceTheReplayDirectoryAndEachEntryIsChecked) {
   EXPECT_NE(errorOf(j).find("give exactly one of broadcast_code and device_ip"), std::string::npos) << errorOf(j);
   io["lidars"][0].erase("broadcast_code");
   EXPECT_EQ(errorOf(j), "");
-  io["lidars"][0]["model"] = "mid360";
-  EXPECT_NE(errorOf(j).find("lidars[0].model: must be \"avia\""), std::string::npos) << errorOf(j);
+  io["lidars"][0]["model"] = "ouster";
+  EXPECT_NE(errorOf(j).find("lidars[0].model: must be \"avia\" (the Livox SDK 1 protocol) or \"mid360\" (SDK 2)"),
+            std::string::npos) << errorOf(j);
+  io["lidars"][0]["model"] = "avia";
+  io["lidars"][0]["host_ip"] = "192.168.1.500";
+  EXPECT_NE(errorOf(j).find("lidars[0].host_ip: '192.168.1.500' is not an IPv4 address"), std::string::npos) << errorOf(j);
   io["lidars"] = nlohmann::json::array({avia, avia});
   EXPECT_NE(errorOf(j).find("lidars[1].mount: 'column_avia_left' is named twice"), std::string::npos) << errorOf(j);
   nlohmann::json second = avia;
@@ -175,6 +180,49 @@ TEST(ServerConfig, LiveLidarsReplaceTheReplayDirectoryAndEachEntryIsChecked) {
   EXPECT_EQ(errorOf(j), "");
   io["lidars"][1]["spare"] = 1;
   EXPECT_NE(errorOf(j).find("lidars[1].spare: unknown field"), std::string::npos) << errorOf(j);
+}
+
+TEST(ServerConfig, AMid360EntryIsNamedByItsSerialAndKeepsItsPortsApart) {
+  const nlohmann::json avia = {{"mount", "column_avia_left"}, {"model", "avia"}, {"broadcast_code", "0TFDG3U99101431"},
+                               {"host_ip", "192.168.1.50"}, {"cmd_port", 55501}, {"data_port", 56001}};
+  const nlohmann::json mid = {{"mount", "boom_mid360"}, {"model", "mid360"}, {"serial", "47MDL9T0020193"},
+                              {"host_ip", "192.168.1.50"}, {"cmd_port", 56101}, {"data_port", 56301}};
+  nlohmann::json j = shipped();
+  auto& io = j["backend"]["crane_io"];
+  io.erase("replay_dir");
+  io.erase("replay_hz");
+  io["lidars"] = nlohmann::json::array({avia, mid});
+  ASSERT_EQ(errorOf(j), "");
+  const ServerConfig c = parseServerConfig(j, kConfigDir);
+  ASSERT_EQ(c.lidars.size(), 2u);
+  EXPECT_EQ(c.lidars[1].model, "mid360");
+  EXPECT_EQ(c.lidars[1].serial, "47MDL9T0020193");
+  EXPECT_EQ(c.lidars[1].discovery_port, 56000);
+  EXPECT_EQ(c.lidars[1].push_port, 56201);
+  EXPECT_EQ(c.lidars[1].imu_port, 56401);
+  EXPECT_EQ(c.lidars[1].discovery_target, "255.255.255.255");
+  io["lidars"][1]["broadcast_code"] = "0TFDG3U99101431";
+  EXPECT_NE(errorOf(j).find("lidars[1].broadcast_code: a Mid-360 is named by its serial"), std::string::npos) << errorOf(j);
+  io["lidars"][1].erase("broadcast_code");
+  io["lidars"][1]["serial"] = "47MDL9T0020193-TOO-LONG";
+  EXPECT_NE(errorOf(j).find("lidars[1].serial: must be at most 16 characters"), std::string::npos) << errorOf(j);
+  io["lidars"][1]["serial"] = "47MDL9T0020193";
+  io["lidars"][1]["push_port"] = 56001;  // the Avia's data port
+  EXPECT_NE(errorOf(j).find("port 56001 is another LiDAR's"), std::string::npos) << errorOf(j);
+  io["lidars"][1]["push_port"] = 56201;
+  io["lidars"][1]["discovery_target"] = "broadcast";
+  EXPECT_NE(errorOf(j).find("lidars[1].discovery_target: 'broadcast' is not an IPv4 address"), std::string::npos) << errorOf(j);
+  // The mount must carry the model the entry drives (configuration.cpp, across files).
+  io["lidars"][1]["discovery_target"] = "192.168.1.255";
+  io["lidars"][1]["mount"] = "column_avia_top";
+  ServerConfig wrong = parseServerConfig(j, kConfigDir);
+  wrong.backend = "crane";
+  try {
+    (void)loadConfiguration(wrong);
+    ADD_FAILURE() << "a Mid-360 entry on an Avia mount was accepted";
+  } catch (const crane::ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find("'column_avia_top' carries model \"avia\" in "), std::string::npos) << e.what();
+  }
 }
 
 TEST(ServerConfig, TheJointRateFilterMustBeANonNegativeTimeOfAtMostOneSecond) {
