@@ -5,6 +5,8 @@
 #include <csignal>
 #include <cstdio>
 #include <exception>
+#include <functional>
+#include <memory>
 #include <thread>
 
 #include <nlohmann/json.hpp>
@@ -13,6 +15,8 @@
 #include "server/clock.hpp"
 #include "server/configuration.hpp"
 #include "server/io_thread.hpp"
+#include "server/lidar/livox2_device_sim.hpp"
+#include "server/lidar/livox2_driver.hpp"
 #include "server/lidar/livox_device_sim.hpp"
 #include "server/lidar/livox_driver.hpp"
 #include "server/lidar/simulated_firings.hpp"
@@ -68,22 +72,35 @@ int runLidarSimCommand(const LidarSimOptions& o) {
     const crane::JointVectorD q = all.sim_start;
     lidar::SimulatedFirings firings(all.crane, perception::lidarMount(*mount), perception::lidarConfig(all.perception, *mount, index),
                                     all.scene, [q](double) { return q; });
-    lidar::DeviceSimSettings d;
-    d.address = o.address;
-    d.broadcast_code = o.broadcast_code;
-    d.discovery_host = o.discovery_host;
-    d.discovery_port = o.discovery_port;
-    lidar::LivoxDeviceSim device(d, [&firings](double t0, std::size_t n) { return firings(t0, n); });
+    const lidar::FiringSource source = [&firings](double t0, std::size_t n) { return firings(t0, n); };
+    std::unique_ptr<lidar::SimulatedDevice> device;
+    if (mount->model == crane::LidarModel::kMid360) {
+      lidar::Device2SimSettings d;
+      d.address = o.address;
+      d.serial = o.serial;
+      device = std::make_unique<lidar::Livox2DeviceSim>(d, source);
+      std::fprintf(stderr,
+                   "craneassist lidar-sim: '%s' (Mid-360, Livox SDK 2, serial %s) on %s, ports 56000-56400, answering "
+                   "detections; the crane at its start pose in the configured yard\n",
+                   mount->name.c_str(), o.serial.c_str(), o.address.c_str());
+    } else {
+      lidar::DeviceSimSettings d;
+      d.address = o.address;
+      d.broadcast_code = o.broadcast_code;
+      d.discovery_host = o.discovery_host;
+      d.discovery_port = o.discovery_port;
+      device = std::make_unique<lidar::LivoxDeviceSim>(d, source);
+      std::fprintf(stderr,
+                   "craneassist lidar-sim: '%s' (Avia, Livox SDK 1, code %s) on %s:%u, broadcasting to %s:%u; the crane at "
+                   "its start pose in the configured yard\n",
+                   mount->name.c_str(), o.broadcast_code.c_str(), o.address.c_str(), d.port, o.discovery_host.c_str(),
+                   o.discovery_port);
+    }
     IoThread io("lidar-sim", 0);
-    io.attach(device);
+    io.attach(*device);
     io.start();
-    std::fprintf(stderr,
-                 "craneassist lidar-sim: '%s' (Avia protocol, code %s) on %s:%u, broadcasting to %s:%u; the crane at "
-                 "its start pose in the configured yard\n",
-                 mount->name.c_str(), o.broadcast_code.c_str(), o.address.c_str(), d.port, o.discovery_host.c_str(),
-                 o.discovery_port);
     runFor(o.seconds, [&](double t) {
-      const lidar::DeviceSimStats s = device.stats();
+      const lidar::DeviceSimStats s = device->stats();
       std::printf("%.0f s: %s, %llu packets sent\n", t,
                   s.sampling ? "sampling" : s.handshaken ? "handshaken" : "broadcasting",
                   static_cast<unsigned long long>(s.packets_sent));
@@ -99,24 +116,58 @@ int runLidarSimCommand(const LidarSimOptions& o) {
 
 int runLidarDumpCommand(const LidarDumpOptions& o) {
   try {
-    lidar::LivoxSettings s;
-    s.name = "dump";
-    s.broadcast_code = o.broadcast_code;
-    s.device_ip = o.device_ip;
-    s.host_ip = o.host_ip;
-    s.discovery_port = o.discovery_port;
-    s.cmd_port = o.cmd_port;
-    s.data_port = o.data_port;
-    lidar::LivoxDriver driver(s, [](lidar::LidarFrame&&) {});
+    const bool mid360 = o.model == "mid360";
+    if (!mid360 && o.model != "avia") {
+      std::fprintf(stderr, "craneassist lidar-dump: --model must be avia or mid360, not '%s'\n", o.model.c_str());
+      return 2;
+    }
+    std::unique_ptr<lidar::LidarLink> driver;
+    std::function<std::string()> ports;
+    if (mid360) {
+      lidar::Livox2Settings s;
+      s.name = "dump";
+      s.serial = o.serial;
+      s.device_ip = o.device_ip;
+      s.host_ip = o.host_ip;
+      s.detection_target = o.detection_target;
+      s.detection_port = o.discovery_port.value_or(56000);
+      s.cmd_port = o.cmd_port.value_or(56101);
+      s.point_port = o.data_port.value_or(56301);
+      if (s.point_port == 0) s.push_port = s.imu_port = 0;  // any free ones beside it
+      auto d = std::make_unique<lidar::Livox2Driver>(s, [](lidar::LidarFrame&&) {});
+      lidar::Livox2Driver* raw = d.get();
+      ports = [raw] {
+        return "detection " + std::to_string(raw->detectionPort()) + ", commands " + std::to_string(raw->cmdPort()) +
+               ", points " + std::to_string(raw->pointPort());
+      };
+      driver = std::move(d);
+    } else {
+      lidar::LivoxSettings s;
+      s.name = "dump";
+      s.broadcast_code = o.broadcast_code;
+      s.device_ip = o.device_ip;
+      s.host_ip = o.host_ip;
+      s.discovery_port = o.discovery_port.value_or(55000);
+      s.cmd_port = o.cmd_port.value_or(55501);
+      s.data_port = o.data_port.value_or(56001);
+      auto d = std::make_unique<lidar::LivoxDriver>(s, [](lidar::LidarFrame&&) {});
+      lidar::LivoxDriver* raw = d.get();
+      ports = [raw] {
+        return "broadcasts " + std::to_string(raw->discoveryPort()) + ", commands " + std::to_string(raw->cmdPort()) +
+               ", data " + std::to_string(raw->dataPort());
+      };
+      driver = std::move(d);
+    }
     IoThread io("lidar-dump", 0);
-    io.attach(driver);
+    io.attach(*driver);
     io.start();
-    std::fprintf(stderr, "craneassist lidar-dump: listening for %s on port %u (commands %u, data %u)\n",
-                 !o.broadcast_code.empty() ? o.broadcast_code.c_str() : !o.device_ip.empty() ? o.device_ip.c_str() : "any device",
-                 driver.discoveryPort(), driver.cmdPort(), driver.dataPort());
+    const std::string& code = mid360 ? o.serial : o.broadcast_code;
+    std::fprintf(stderr, "craneassist lidar-dump: looking for %s (%s); our ports: %s\n",
+                 !code.empty() ? code.c_str() : !o.device_ip.empty() ? o.device_ip.c_str() : "any device",
+                 mid360 ? "Mid-360, Livox SDK 2" : "Avia, Livox SDK 1", ports().c_str());
     lidar::LivoxStats last;
     runFor(o.seconds, [&](double t) {
-      const lidar::LivoxStats st = driver.stats();
+      const lidar::LivoxStats st = driver->stats();
       const auto d = [&](std::uint64_t now, std::uint64_t before) { return static_cast<unsigned long long>(now - before); };
       if (o.json) {
         const nlohmann::json j = {{"t", t}, {"state", lidar::toString(st.state)}, {"device", st.device},

@@ -292,12 +292,14 @@ int main(int argc, char** argv) {
   server::LidarSimOptions lidar_sim_options;
   lidar_sim_options.config_file = server::findDataFile("config/server.json");
   CLI::App* lidar_sim = app.add_subcommand(
-      "lidar-sim", "A simulated Livox Avia on an address of its own (the Livox SDK 1 protocol over UDP): the configured "
-                   "crane's LiDAR at its start pose in the configured yard, until --seconds or SIGINT/SIGTERM");
+      "lidar-sim", "A simulated Livox device on an address of its own (an Avia mount: the Livox SDK 1 protocol; a "
+                   "Mid-360 mount: SDK 2, over UDP): the configured crane's LiDAR at its start pose in the configured "
+                   "yard, until --seconds or SIGINT/SIGTERM (machine-sim: LiDARs that follow a moving crane)");
   lidar_sim->add_option("--config", lidar_sim_options.config_file, "server.json (default: the shipped one)")->check(CLI::ExistingFile);
   lidar_sim->add_option("--mount", lidar_sim_options.mount, "crane.json lidar mount (default: the first fitted)");
   lidar_sim->add_option("--address", lidar_sim_options.address, "the device's own address (default 127.0.0.2)");
-  lidar_sim->add_option("--broadcast-code", lidar_sim_options.broadcast_code, "its broadcast code (15 characters)");
+  lidar_sim->add_option("--broadcast-code", lidar_sim_options.broadcast_code, "an Avia's broadcast code (15 characters)");
+  lidar_sim->add_option("--serial", lidar_sim_options.serial, "a Mid-360's serial number (up to 16 characters)");
   lidar_sim->add_option("--discovery-host", lidar_sim_options.discovery_host, "where its broadcasts go (default 127.0.0.1)");
   lidar_sim->add_option("--discovery-port", lidar_sim_options.discovery_port, "... and their port (default 55000)");
   lidar_sim->add_option("--seconds", lidar_sim_options.seconds, "stop after this long (default: until a signal)")
@@ -321,14 +323,19 @@ int main(int argc, char** argv) {
 
   server::LidarDumpOptions lidar_dump_options;
   CLI::App* lidar_dump = app.add_subcommand(
-      "lidar-dump", "Find a Livox device (SDK 1: Avia, Mid-40/70, Horizon, Tele), start it and print once a second what it "
-                    "sends: packets, points, loss, drops and its status word (until --seconds or SIGINT/SIGTERM)");
-  lidar_dump->add_option("--broadcast-code", lidar_dump_options.broadcast_code, "the device to take (default: the first heard)");
+      "lidar-dump", "Find a Livox device (SDK 1: Avia, Mid-40/70, Horizon, Tele; --model mid360: SDK 2), start it and "
+                    "print once a second what it sends: packets, points, loss, drops and its status (until --seconds or "
+                    "SIGINT/SIGTERM)");
+  lidar_dump->add_option("--model", lidar_dump_options.model, "avia (Livox SDK 1, default) or mid360 (SDK 2)");
+  lidar_dump->add_option("--broadcast-code", lidar_dump_options.broadcast_code, "avia: the device to take (default: the first heard)");
+  lidar_dump->add_option("--serial", lidar_dump_options.serial, "mid360: the device to take (default: the first heard)");
   lidar_dump->add_option("--device-ip", lidar_dump_options.device_ip, "... or the one at this address");
   lidar_dump->add_option("--host-ip", lidar_dump_options.host_ip, "our address on the LiDAR's network (default 127.0.0.1)");
-  lidar_dump->add_option("--discovery-port", lidar_dump_options.discovery_port, "broadcast port (default 55000)");
-  lidar_dump->add_option("--cmd-port", lidar_dump_options.cmd_port, "our command port (default 55501, 0 = any)");
-  lidar_dump->add_option("--data-port", lidar_dump_options.data_port, "our data port (default 56001, 0 = any)");
+  lidar_dump->add_option("--detection-target", lidar_dump_options.detection_target,
+                         "mid360: where detections go without --device-ip (default 255.255.255.255)");
+  lidar_dump->add_option("--discovery-port", lidar_dump_options.discovery_port, "our broadcast / detection port (default 55000; mid360 56000)");
+  lidar_dump->add_option("--cmd-port", lidar_dump_options.cmd_port, "our command port (default 55501; mid360 56101; 0 = any)");
+  lidar_dump->add_option("--data-port", lidar_dump_options.data_port, "our data port (default 56001; mid360 56301; 0 = any)");
   lidar_dump->add_option("--seconds", lidar_dump_options.seconds, "stop after this long (default: until a signal)")
       ->check(CLI::Range(0.0, 1e6));
   lidar_dump->add_flag("--json", lidar_dump_options.json, "One JSON object a line instead of text");
