@@ -377,6 +377,18 @@ std::string errorJson(const ErrorInfo& e) { return dump(ojson{{"type", "error"},
 std::string statusJson(const Status& s) {
   ojson stop_reason = nullptr;
   if (s.stop_reason) stop_reason = ojson{{"code", s.stop_reason->code}, {"text", s.stop_reason->text}};
+  ojson lidars = ojson::array();
+  for (const LidarLinkStatus& l : s.lidars) {
+    lidars.push_back(ojson{{"name", l.name},
+                           {"state", l.state},
+                           {"age", l.age ? ojson(finite(std::max(0.0, *l.age), "status.lidars.age")) : ojson(nullptr)},
+                           {"packets", l.packets},
+                           {"lost", l.lost},
+                           {"corrupt", l.corrupt},
+                           {"foreign", l.foreign},
+                           {"reordered", l.reordered},
+                           {"device_status", l.device_status}});
+  }
   return dump(ojson{{"type", "status"},
                    {"seq", s.seq},
                    {"time", finite(s.time, "status.time")},
@@ -406,7 +418,8 @@ std::string statusJson(const Status& s) {
                    {"loop_jitter_ms", finite(s.loop_jitter_ms, "status.loop_jitter_ms")},
                    {"loop_overruns", s.loop_overruns},
                    {"map_age", nullable(s.map_age)},
-                   {"map_version", s.map_version}});
+                   {"map_version", s.map_version},
+                   {"lidars", std::move(lidars)}});
 }
 
 std::string referenceJson(const Reference& r) {

@@ -168,6 +168,15 @@ struct Welcome {
 struct StopReasonInfo {
   std::string code, text;
 };
+// One live LiDAR's link (crane backend), as the status tells it.
+struct LidarLinkStatus {
+  std::string name;             // its crane.json mount
+  std::string state;            // searching | handshaking | connected | sampling
+  std::optional<double> age;    // s since its last cloud; none: no cloud yet
+  std::uint64_t packets = 0, lost = 0, corrupt = 0, foreign = 0, reordered = 0;
+  std::string device_status;    // the device's word on itself; "" = all normal
+};
+
 struct Status {
   std::uint64_t seq = 0;
   double time = 0;
@@ -195,6 +204,7 @@ struct Status {
   std::uint64_t loop_overruns = 0;
   double map_age = 0;                  // s since the field's data was taken
   std::uint64_t map_version = 0;
+  std::vector<LidarLinkStatus> lidars;  // live LiDARs (none on the simulated crane)
 };
 
 using Point = std::array<double, 3>;

@@ -18,6 +18,7 @@
 #include "control/crane/types.hpp"
 #include "perception/point_cloud.hpp"
 #include "server/clock.hpp"
+#include "server/lidar_health.hpp"
 
 namespace craneassist::server {
 
@@ -57,6 +58,8 @@ class Backend {
   // The live LiDARs' last frames, for the lidar_stale watchdog (none by default: the
   // simulated backend's sensors are part of the simulation, the replay has no sensor).
   virtual std::vector<assist::LidarStamp> lidarStamps() { return {}; }
+  // Each live LiDAR's link, for the status message (none: no live LiDARs).
+  virtual std::vector<LidarHealth> lidarHealth() { return {}; }
   // Commanded velocities for the actuated joints (through the valve map); held until the
   // next call. neutral() puts every valve to neutral (the crane holds where it is).
   virtual void command(const crane::ActuatedVectorD& velocities) = 0;

@@ -319,6 +319,11 @@ void ControlLoop::cycle(double scheduled) {
       st.gate_reason = out.status.gate_unobserved ? "unobserved" : "obstacle";
     }
   }
+  for (const LidarHealth& h : backend_.lidarHealth()) {
+    protocol::LidarLinkStatus l{h.name, h.state, std::nullopt, h.packets, h.lost, h.corrupt, h.foreign, h.reordered, h.device_status};
+    if (h.last_cloud >= 0) l.age = std::max(0.0, now - h.last_cloud);
+    st.lidars.push_back(std::move(l));
+  }
   st.plan_provisional = out.status.provisional;
   st.looks = out.status.looks;
   if (!out.status.solved) st.solver_status = "not_run";

@@ -471,6 +471,10 @@ std::string CraneBackend::health() {
   return text;
 }
 
+std::vector<LidarHealth> CraneBackend::lidarHealth() {
+  return lidars_ ? lidars_->links() : std::vector<LidarHealth>{};
+}
+
 std::vector<assist::LidarStamp> CraneBackend::lidarStamps() {
   return lidars_ ? lidars_->stamps() : std::vector<assist::LidarStamp>{};
 }

@@ -61,6 +61,7 @@ class CraneBackend final : public Backend, public IoAttachment {
   void stop() override;  // valves neutral (through the loop while attached, else at once)
   JointFeedback joints() override;
   std::vector<assist::LidarStamp> lidarStamps() override;
+  std::vector<LidarHealth> lidarHealth() override;
   void command(const crane::ActuatedVectorD& velocities) override;
   void neutral() override;
   JoystickState joystick() override;

@@ -83,6 +83,26 @@ std::vector<assist::LidarStamp> LidarScans::stamps() const {
   return out;
 }
 
+std::vector<LidarHealth> LidarScans::links() const {
+  std::vector<LidarHealth> out;
+  for (std::size_t i = 0; i < drivers_.size(); ++i) {
+    const lidar::LivoxStats st = drivers_[i]->stats();
+    LidarHealth h;
+    h.name = sources_[i].mount.name;
+    h.state = lidar::toString(st.state);
+    h.packets = st.packets;
+    h.lost = st.lost;
+    h.corrupt = st.corrupt + st.unknown_type + st.control_corrupt;
+    h.foreign = st.foreign;
+    h.reordered = st.reordered;
+    h.device_status = st.device_status;
+    out.push_back(std::move(h));
+  }
+  std::lock_guard lock(mutex_);
+  for (std::size_t i = 0; i < out.size(); ++i) out[i].last_cloud = last_cloud_[i];
+  return out;
+}
+
 LidarScans::Counters LidarScans::counters() const {
   std::lock_guard lock(mutex_);
   return counters_;

@@ -20,6 +20,7 @@
 #include "control/crane/parameters.hpp"
 #include "perception/point_cloud.hpp"
 #include "server/io_attachment.hpp"
+#include "server/lidar_health.hpp"
 #include "server/lidar/deskew.hpp"
 #include "server/lidar/livox2_driver.hpp"
 #include "server/lidar/livox_driver.hpp"
@@ -48,6 +49,8 @@ class LidarScans {
 
   // Each sensor's last cloud (serviceTime() when it was queued; -1: none yet).
   std::vector<assist::LidarStamp> stamps() const;
+  // Each sensor's link: its driver's state and counters, its last cloud.
+  std::vector<LidarHealth> links() const;
 
   struct Counters {
     std::uint64_t clouds = 0, without_joints = 0, dropped_old = 0;

@@ -146,6 +146,17 @@ TEST_F(Api, CraneBackendOnLiveLidarsAndCanReachesAGoalAndAvoidsAWallThatAppears)
   }
   const server::PerceptionStats ps = service_->perception().stats();
   EXPECT_GT(static_cast<double>(ps.delivered), 0.9 * 2 * 10 * running_s);
+  // The status tells each link: both sampling, their last clouds fresh, nothing lost.
+  const json& links = second.seen.back().at("lidars");
+  ASSERT_EQ(links.size(), 2u) << links.dump();
+  for (const json& l : links) {
+    EXPECT_EQ(l.at("state"), "sampling") << l.dump();
+    EXPECT_LT(l.at("age").get<double>(), 0.5) << l.dump();
+    EXPECT_GT(l.at("packets").get<std::uint64_t>(), 2500 * 5) << l.dump();
+    EXPECT_EQ(l.at("lost"), 0) << l.dump();
+    EXPECT_EQ(l.at("corrupt"), 0) << l.dump();
+  }
+  EXPECT_EQ(links[0].at("name"), "column_avia_left");
   std::cout << "[ info ] crane backend end to end: goal 1 reached; wall goal: states " << joined(states)
             << "; true clearance to the wall min " << monitor.minimum() << " m over " << monitor.samples()
             << " samples; valve frames " << mc.valve_frames << " (" << mc.valve_frames_moving << " moving); frames to snapshot "

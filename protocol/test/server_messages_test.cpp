@@ -92,10 +92,31 @@ TEST(ServerMessages, AProvisionalPlanAndItsLooksAreInTheStatus) {
   EXPECT_NE(validate(bad, "status"), "");
 }
 
+TEST(ServerMessages, TheLiveLidarsLinksAreInTheStatus) {
+  Status s = examples::movingStatus();
+  s.lidars.push_back({"column_avia_left", "sampling", 0.04, 25000, 3, 1, 7, 0, ""});
+  s.lidars.push_back({"boom_mid360", "searching", std::nullopt, 0, 0, 0, 0, 0, "work state idle"});
+  const json j = json::parse(statusJson(s));
+  ASSERT_EQ(j.at("lidars").size(), 2u);
+  EXPECT_EQ(j.at("lidars")[0].at("name"), "column_avia_left");
+  EXPECT_EQ(j.at("lidars")[0].at("lost"), 3);
+  EXPECT_EQ(j.at("lidars")[0].at("foreign"), 7);
+  EXPECT_NEAR(j.at("lidars")[0].at("age").get<double>(), 0.04, 1e-12);
+  EXPECT_TRUE(j.at("lidars")[1].at("age").is_null()) << "no cloud yet";
+  EXPECT_EQ(validate(j, "status"), "");
+  json bad = j;
+  bad["lidars"][0]["state"] = "dreaming";
+  EXPECT_NE(validate(bad, "status"), "");
+  bad = j;
+  bad["lidars"][0].erase("lost");
+  EXPECT_NE(validate(bad, "status"), "");
+}
+
 TEST(ServerMessages, StatusCarriesEveryMemberUnderItsOwnName) {
   const Status s = examples::movingStatus();
   const json j = json::parse(statusJson(s));
-  EXPECT_EQ(j.size(), 30u);  // "type" and the 29 members of Status
+  EXPECT_EQ(j.size(), 31u);  // "type" and the 30 members of Status
+  EXPECT_EQ(j.at("lidars"), json::array());
   EXPECT_EQ(j.at("plan_provisional"), false);
   EXPECT_EQ(j.at("looks"), 0);
   EXPECT_TRUE(j.at("gate").is_null()) << "auto mode: no gate";

@@ -5,6 +5,7 @@
 #include <stdexcept>
 #include <cstdio>
 #include <mutex>
+#include <set>
 #include <thread>
 #include <vector>
 
@@ -80,7 +81,36 @@ perception::Scene readScene(const std::string& path) {
 struct SkewErrors {
   std::vector<double> on, off;
   std::vector<double> off_near;  // returns within 15 m of the sensor: the crane's working volume
+  // The map's view: the voxels (perception.json's resolution) the returns within the map's
+  // volume fall in, and how many of them lie more than one voxel from every voxel of the
+  // returns where they were measured.
+  std::size_t voxels_truth = 0, voxels_on = 0, voxels_off = 0, wrong_on = 0, wrong_off = 0;
 };
+
+// Voxel keys of points inside [lo, hi) at `res`.
+std::set<std::array<int, 3>> voxelsOf(const std::vector<Eigen::Vector3d>& pts, double res, const Eigen::Vector3d& lo,
+                                      const Eigen::Vector3d& hi) {
+  std::set<std::array<int, 3>> out;
+  for (const Eigen::Vector3d& p : pts) {
+    if ((p.array() < lo.array()).any() || (p.array() >= hi.array()).any()) continue;
+    out.insert({static_cast<int>(std::floor(p.x() / res)), static_cast<int>(std::floor(p.y() / res)),
+                static_cast<int>(std::floor(p.z() / res))});
+  }
+  return out;
+}
+
+// Voxels of `test` with no voxel of `truth` among their 27 neighbours.
+std::size_t voxelsOff(const std::set<std::array<int, 3>>& test, const std::set<std::array<int, 3>>& truth) {
+  std::size_t n = 0;
+  for (const auto& v : test) {
+    bool near = false;
+    for (int dx = -1; dx <= 1 && !near; ++dx)
+      for (int dy = -1; dy <= 1 && !near; ++dy)
+        for (int dz = -1; dz <= 1 && !near; ++dz) near = truth.count({v[0] + dx, v[1] + dy, v[2] + dz}) > 0;
+    n += !near;
+  }
+  return n;
+}
 SkewErrors skewErrors(const crane::CraneModel& model, const perception::PerceptionConfig& pc, const perception::Scene& scene) {
   const crane::SensorMount& mount = model.lidar_mounts.at(0);
   const auto q = [](double t) {
@@ -96,6 +126,7 @@ SkewErrors skewErrors(const crane::CraneModel& model, const perception::Percepti
   lidar::SimulatedFirings firings(model, perception::lidarMount(mount), perception::lidarConfig(pc, mount, 0), scene, q);
   const double interval = 1.0 / 240000.0, period = 0.1;
   SkewErrors e;
+  std::vector<Eigen::Vector3d> all_truth, all_on, all_off;
   for (int frame = 0; frame < 10; ++frame) {
     lidar::LidarFrame f;
     f.service_t0 = 0.5 + period * frame;
@@ -126,8 +157,19 @@ SkewErrors skewErrors(const crane::CraneModel& model, const perception::Percepti
       e.on.push_back((a->points[i].cast<double>() - truth[i]).norm());
       e.off.push_back((b->points[i].cast<double>() - truth[i]).norm());
       if (near[i]) e.off_near.push_back(e.off.back());
+      all_truth.push_back(truth[i]);
+      all_on.push_back(a->points[i].cast<double>());
+      all_off.push_back(b->points[i].cast<double>());
     }
   }
+  const auto t = voxelsOf(all_truth, pc.resolution, pc.map_min, pc.map_max);
+  const auto on = voxelsOf(all_on, pc.resolution, pc.map_min, pc.map_max);
+  const auto off = voxelsOf(all_off, pc.resolution, pc.map_min, pc.map_max);
+  e.voxels_truth = t.size();
+  e.voxels_on = on.size();
+  e.voxels_off = off.size();
+  e.wrong_on = voxelsOff(on, t);
+  e.wrong_off = voxelsOff(off, t);
   return e;
 }
 
@@ -295,6 +337,11 @@ Report benchLidar(double seconds, const std::string& crane_file, const std::stri
   r.add("lidar_skew_error_mm_p95_within_15m", 1e3 * perception::percentile(e.off_near, 0.95),
         "no deskew, returns within 15 m of the sensor (the crane's working volume), p95");
   r.add("lidar_skew_error_mm_max_within_15m", 1e3 * perception::percentile(e.off_near, 1.0), "");
+  r.add("lidar_deskew_map_voxels", static_cast<double>(e.voxels_on),
+        "occupied voxels those returns make in the map's volume, deskewed (where measured: " + std::to_string(e.voxels_truth) + ")");
+  r.add("lidar_deskew_map_voxels_wrong", static_cast<double>(e.wrong_on), "... of them more than one voxel from where the returns were measured");
+  r.add("lidar_skew_map_voxels", static_cast<double>(e.voxels_off), "the same without deskew");
+  r.add("lidar_skew_map_voxels_wrong", static_cast<double>(e.wrong_off), "... of them more than one voxel off (a phantom obstacle or a smear)");
   return r;
 }
 
