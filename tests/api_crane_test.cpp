@@ -7,23 +7,15 @@
 // as on the crane. Judged on the machine's true joints against the true geometry.
 #include <gtest/gtest.h>
 
-#include <boost/asio/io_context.hpp>
-#include <boost/asio/ip/udp.hpp>
-
 #include "server/can/can_socket.hpp"
 #include "server/can/frame_map.hpp"
 #include "server/configuration.hpp"
+#include "server/lidar/livox_driver.hpp"
 #include "server/machine/crane_machine.hpp"
 #include "tests/api_test_support.hpp"
 
 namespace craneassist::tests {
 namespace {
-
-std::uint16_t freeUdpPort() {
-  boost::asio::io_context io;
-  boost::asio::ip::udp::socket s(io, boost::asio::ip::udp::endpoint(boost::asio::ip::udp::v4(), 0));
-  return s.local_endpoint().port();
-}
 
 const json* reachedOrStopped(const StatusRun& run) {
   if (!run.matched) return nullptr;
@@ -42,7 +34,7 @@ TEST_F(Api, CraneBackendOnLiveLidarsAndCanReachesAGoalAndAvoidsAWallThatAppears)
 
   // The two column Avias: the left one found by its broadcast code, the top one taken at
   // its address (both ways a driver finds its device).
-  const std::uint16_t discovery = freeUdpPort();
+  const std::uint16_t discovery = lidar::freeUdpPort();
   ServerConfig::LidarEntry left{.mount = "column_avia_left", .broadcast_code = "0TFDG3U99101431", .device_ip = "",
                                 .host_ip = "127.0.0.1", .cmd_port = 0, .data_port = 0, .discovery_port = discovery};
   ServerConfig::LidarEntry top{.mount = "column_avia_top", .broadcast_code = "", .device_ip = "127.0.0.42",

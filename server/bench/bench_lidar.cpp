@@ -60,11 +60,6 @@ std::vector<lidar::livox::Point> roomFirings(double t0, std::size_t n, double in
   return out;
 }
 
-std::uint16_t freeUdpPort() {
-  boost::asio::io_context io;
-  boost::asio::ip::udp::socket s(io, boost::asio::ip::udp::endpoint(boost::asio::ip::udp::v4(), 0));
-  return s.local_endpoint().port();
-}
 
 }  // namespace
 
@@ -249,7 +244,7 @@ Report benchLidar(double seconds, const std::string& crane_file, const std::stri
   s.broadcast_code = "0TFDG3U99101431";
   s.cmd_port = 0;
   s.data_port = 0;
-  s.discovery_port = freeUdpPort();
+  s.discovery_port = lidar::freeUdpPort();
   lidar::LivoxDriver driver(s, [&](lidar::LidarFrame&& f) {
     const double now = server::serviceTime();
     std::lock_guard lock(mutex);

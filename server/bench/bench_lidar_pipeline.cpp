@@ -8,8 +8,6 @@
 #include <stdexcept>
 #include <thread>
 
-#include <boost/asio/io_context.hpp>
-#include <boost/asio/ip/udp.hpp>
 #include <nlohmann/json.hpp>
 
 #include "control/crane/parameters.hpp"
@@ -20,20 +18,11 @@
 #include "server/clock.hpp"
 #include "server/crane_backend.hpp"
 #include "server/io_thread.hpp"
+#include "server/lidar/livox_driver.hpp"
 #include "server/machine/crane_machine.hpp"
 #include "server/perception_worker.hpp"
 
 namespace craneassist::bench {
-
-namespace {
-
-std::uint16_t freeUdpPort() {
-  boost::asio::io_context io;
-  boost::asio::ip::udp::socket s(io, boost::asio::ip::udp::endpoint(boost::asio::ip::udp::v4(), 0));
-  return s.local_endpoint().port();
-}
-
-}  // namespace
 
 Report benchLidarToSnapshot(double seconds, const std::string& crane_file, const std::string& perception_file,
                             const std::string& can_file, const std::string& scene_file, ServicePriorities priorities) {
@@ -58,7 +47,7 @@ Report benchLidarToSnapshot(double seconds, const std::string& crane_file, const
   settings.no_return_range = pc.lidar_no_return_free_m;
   settings.ground_z = scene.ground_z;
   // Every fitted Avia: the first found by its broadcast, the others at their address.
-  const std::uint16_t discovery = freeUdpPort();
+  const std::uint16_t discovery = lidar::freeUdpPort();
   int n = 0;
   for (const crane::SensorMount& m : model.lidar_mounts) {
     if (!m.enabled || m.model != crane::LidarModel::kAvia) continue;

@@ -41,6 +41,12 @@ constexpr int kDataBufferBytes = 8 << 20;
 
 }  // namespace
 
+std::uint16_t freeUdpPort() {
+  net::io_context io;
+  udp::socket s(io, udp::endpoint(udp::v4(), 0));
+  return s.local_endpoint().port();
+}
+
 int enlargeReceiveBuffer(int fd, int bytes) {
   int got = 0;
   socklen_t len = sizeof got;

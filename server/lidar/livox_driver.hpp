@@ -90,6 +90,10 @@ struct LivoxStats {
 // overhead: about twice what was asked).
 int enlargeReceiveBuffer(int fd, int bytes);
 
+// A UDP port free on this host now, for tests and benchmarks that give a driver an ephemeral
+// discovery port (another process may take it before it is bound again).
+std::uint16_t freeUdpPort();
+
 // What the service needs of a LiDAR's driver, whichever protocol it speaks: an attachment
 // to an I/O thread, and its figures for health.
 class LidarLink : public server::IoAttachment {

@@ -32,11 +32,6 @@ namespace {
 
 const std::string kConfigDir = std::string(CRANEASSIST_SOURCE_DIR) + "/deploy/config";
 
-std::uint16_t freeUdpPort() {
-  boost::asio::io_context io;
-  boost::asio::ip::udp::socket s(io, boost::asio::ip::udp::endpoint(boost::asio::ip::udp::v4(), 0));
-  return s.local_endpoint().port();
-}
 
 // Every firing 5 m from the sensor, straight ahead with a small spread.
 std::vector<lidar::livox::Point> wall(double t0, std::size_t n) {
@@ -67,7 +62,7 @@ TEST(CraneBackendLidar, LiveFramesArriveInTheWorldAtTheCranesPoseAndStopWithTheJ
   src.driver.broadcast_code = "0TFDG3U99101431";
   src.driver.cmd_port = 0;
   src.driver.data_port = 0;
-  src.driver.discovery_port = freeUdpPort();
+  src.driver.discovery_port = lidar::freeUdpPort();
   settings.lidars.push_back(src);
   CraneBackend backend(model, settings, map, can::CanSocket::fromFd(sv[0]));
   IoThread can_io("can", 0), lidar_io("lidar", 0);

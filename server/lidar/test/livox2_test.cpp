@@ -17,6 +17,7 @@
 #include <boost/asio/ip/udp.hpp>
 
 #include "server/io_thread.hpp"
+#include "server/lidar/test/loopback_support.hpp"
 #include "server/lidar/livox2_device_sim.hpp"
 #include "server/lidar/livox2_driver.hpp"
 #include "server/lidar/livox2_protocol.hpp"
@@ -216,14 +217,7 @@ TEST(Livox2Codec, MalformedPointPacketsAreRefusedWithTheirReason) {
 
 // ---- the driver and the device on loopback ---------------------------------------------------
 
-bool waitFor(const std::function<bool()>& done, double seconds) {
-  const auto end = std::chrono::steady_clock::now() + std::chrono::duration<double>(seconds);
-  while (std::chrono::steady_clock::now() < end) {
-    if (done()) return true;
-    std::this_thread::sleep_for(std::chrono::milliseconds(5));
-  }
-  return done();
-}
+using test::waitFor;
 
 // Every firing 5 m away in a direction that sweeps with time; every tenth meets nothing.
 std::vector<livox::Point> sweep(double t0, std::size_t n, double interval) {

@@ -16,6 +16,7 @@
 #include <boost/asio/ip/udp.hpp>
 
 #include "server/io_thread.hpp"
+#include "server/lidar/test/loopback_support.hpp"
 #include "server/lidar/livox_device_sim.hpp"
 #include "server/lidar/livox_driver.hpp"
 
@@ -24,14 +25,7 @@ using namespace craneassist::lidar;
 
 namespace {
 
-bool waitFor(const std::function<bool()>& done, double seconds) {
-  const auto end = std::chrono::steady_clock::now() + std::chrono::duration<double>(seconds);
-  while (std::chrono::steady_clock::now() < end) {
-    if (done()) return true;
-    std::this_thread::sleep_for(std::chrono::milliseconds(5));
-  }
-  return done();
-}
+using test::waitFor;
 
 // Firings on a sphere of 5 m around the sensor, the direction a function of the firing's
 // time; every tenth meets nothing.
@@ -69,7 +63,7 @@ class Loopback {
     s.heartbeat_s = 0.2;
     s.heartbeat_timeout_s = 0.8;
     settings_ = s;
-    settings_.discovery_port = pickFreeUdpPort();
+    settings_.discovery_port = freeUdpPort();
     driver_ = std::make_unique<LivoxDriver>(settings_, [this](LidarFrame&& f) {
       std::lock_guard lock(mutex_);
       frames_.push_back(std::move(f));
@@ -89,12 +83,6 @@ class Loopback {
   ~Loopback() {
     device_io_.stop();
     host_io_.stop();
-  }
-
-  static std::uint16_t pickFreeUdpPort() {
-    boost::asio::io_context io;
-    boost::asio::ip::udp::socket sock(io, boost::asio::ip::udp::endpoint(boost::asio::ip::udp::v4(), 0));
-    return sock.local_endpoint().port();
   }
 
   LivoxDriver& driver() { return *driver_; }
