@@ -181,6 +181,11 @@ FrameMap parseFrameMap(const json& j, const std::string& path) {
     Reader tr(r.at("timeouts"), r.pathOf("timeouts"));
     m.joystick_timeout_s = tr.positive("joystick_timeout_s");
     m.sensor_timeout_s = tr.positive("sensor_timeout_s");
+    m.valve_controller_timeout_s = tr.positive("valve_controller_timeout_s");
+    if (m.valve_controller_timeout_s < 2 * m.valve_period_s) {
+      fail(tr.pathOf("valve_controller_timeout_s"), "must be at least two valve periods (valves.period_s " +
+                                                        std::to_string(m.valve_period_s) + " s): one late frame must not close the spools");
+    }
   }
   r.finish();
   return m;

@@ -89,6 +89,10 @@ struct FrameMap {
   double valve_period_s = 0.02;
   double joystick_timeout_s = 0.2;
   double sensor_timeout_s = 0.2;
+  // The valve controller's own command timeout: no valve frame for this long and it closes
+  // every spool. Set in the controller itself; written here so that the simulated machine
+  // applies the same (timeouts.valve_controller_timeout_s, at least two valve periods).
+  double valve_controller_timeout_s = 0.1;
 };
 
 // Throws crane::ConfigError naming the field (e.g. "can.valves[0].sections[1].start_byte").

@@ -28,6 +28,7 @@ CraneMachine::CraneMachine(const crane::CraneModel& model, const can::FrameMap& 
       plant_(std::make_unique<sim::Plant>(model_, q0, settings.seed)), q_true_(q0),
       scene_(std::make_shared<const perception::Scene>(std::move(scene))) {
   joystick_.enable = true;
+  if (settings_.valve_timeout_s < 0) settings_.valve_timeout_s = map_.valve_controller_timeout_s;
 }
 
 CraneMachine::~CraneMachine() { stop(); }

@@ -51,7 +51,7 @@ namespace craneassist::machine {
 struct MachineSettings {
   double sensor_period_s = 0.01;    // joint sensor frames
   double joystick_period_s = 0.02;  // joystick frames
-  double valve_timeout_s = 0.1;     // the valve controller's own command timeout
+  double valve_timeout_s = -1;      // the valve controller's own command timeout; < 0: the map's
   std::uint64_t seed = 1;           // the plant's measurement noise
   int realtime_priority = 0;        // SCHED_FIFO of the physics thread (0: normal)
 };

@@ -302,6 +302,9 @@ TEST(FrameMapConfig, ErrorsNameTheField) {
       {[](json& j) { j["valves"]["frames"][1]["sections"][0]["function"] = "slew"; }, "has two valve sections"},
       {[](json& j) { j["valves"]["frames"][0]["full_scale"] = 40000; }, "can.valves.frames[0].full_scale"},
       {[](json& j) { j["timeouts"].erase("sensor_timeout_s"); }, "can.timeouts.sensor_timeout_s: missing"},
+      {[](json& j) { j["timeouts"].erase("valve_controller_timeout_s"); }, "can.timeouts.valve_controller_timeout_s: missing"},
+      {[](json& j) { j["timeouts"]["valve_controller_timeout_s"] = 0.03; },
+       "can.timeouts.valve_controller_timeout_s: must be at least two valve periods"},
       {[](json& j) { j["interface"] = "a_very_long_ifname"; }, "can.interface"},
   };
   for (const auto& c : cases) {
