@@ -227,6 +227,16 @@ void ControlLoop::cycle(double scheduled) {
     op.axes = js.axes;
     op.enable = js.enable;
   }
+  // No unexpected start (the real crane's joystick, settings_.enable_required): after the
+  // service starts, an enable button held from before counts as released, and deflected
+  // sticks as neutral, until each has been seen released once. A service restarted under a
+  // held button moves the crane only when the operator presses it again.
+  if (settings_.enable_required && op.present) {
+    if (!js.enable) enable_rearmed_ = true;
+    if (js.axes.cwiseAbs().maxCoeff() == 0.0) sticks_rearmed_ = true;
+    op.enable = op.enable && enable_rearmed_;
+    if (!sticks_rearmed_) op.axes.setZero();
+  }
   if (op.present && js.mode_button && !mode_button_) {
     const assist::Mode next[] = {assist::Mode::kAssist, assist::Mode::kTip, assist::Mode::kAuto, assist::Mode::kManual};
     setMode(next[static_cast<int>(navigator_.mode())], "joystick", events, now);
@@ -260,7 +270,14 @@ void ControlLoop::cycle(double scheduled) {
     out.status.state = navigator_.state();
     out.status.stop_reason = assist::stopReason(assist::StopCode::kJointFeedbackStale, "(no joint reading received yet)");
   }
-  if (stale) {
+  // Without the enable button (real crane), the valves are neutral while the navigator
+  // only holds (idle, stopped, reached): the assist damps no sway and corrects no drift on
+  // its own. A stop still decelerates under the MPC.
+  const NavigatorState held_state = out.status.state;
+  const bool holding = held_state == NavigatorState::kIdle || held_state == NavigatorState::kStopped ||
+                       held_state == NavigatorState::kReached;
+  const bool unattended = settings_.enable_required && !op.enable && holding && navigator_.mode() == assist::Mode::kAuto;
+  if (stale || unattended) {
     backend_.neutral();
     navigator_.commandOverridden();
   } else {

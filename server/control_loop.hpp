@@ -129,6 +129,9 @@ class ControlLoop {
   // Control thread only.
   assist::Supervisor supervisor_;
   bool mode_button_ = false;  // the joystick's mode button last cycle (steps on the press)
+  // Real crane: the enable button and the sticks seen released since the start (no
+  // unexpected start under a button held through a restart).
+  bool enable_rearmed_ = false, sticks_rearmed_ = false;
   std::string last_state_;
   std::string last_reason_;
   std::shared_ptr<const protocol::Reference> reference_;

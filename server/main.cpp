@@ -245,6 +245,10 @@ int main(int argc, char** argv) {
       ->check(CLI::ExistingFile);
   serve->add_option("--port", serve_port, "TCP port (0: any free port); overrides the config's")
       ->check(CLI::Range(0, 65535));
+  serve->add_option("--can-fd", serve_options.can_fd,
+                    "For tests: an inherited descriptor carrying can_frame datagrams (one end of a socketpair) "
+                    "instead of the CAN interface (crane backend)")
+      ->check(CLI::Range(0, 1 << 20));
   serve->add_option("--log-level", serve_log_level, "debug, info, warning or error; overrides the config's")
       ->check(CLI::IsMember({"debug", "info", "warning", "error"}));
 

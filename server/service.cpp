@@ -293,7 +293,7 @@ int runServeCommand(const ServeOptions& options) {
   log::startWriter();
   int code = 0;
   try {
-    Service service(config);
+    Service service(config, ServiceSeams{options.can_fd});
     service.start();
     int signal = 0;
     sigwait(&signals, &signal);

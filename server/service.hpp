@@ -30,6 +30,9 @@ struct ServeOptions {
   std::string scene_file;    // sim: the yard (overrides the config's)
   std::optional<int> port;   // overrides the config's
   std::optional<std::string> log_level;
+  // For tests of the service as a process: an inherited descriptor carrying can_frame
+  // datagrams (one end of a socketpair) instead of the frame map's CAN interface; -1: none.
+  int can_fd = -1;
 };
 
 // The config file with the command line's overrides applied.

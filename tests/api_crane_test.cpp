@@ -65,6 +65,8 @@ TEST_F(Api, CraneBackendOnLiveLidarsAndCanReachesAGoalAndAvoidsAWallThatAppears)
   EXPECT_EQ(welcome.at("backend"), "crane");
   ASSERT_NO_FATAL_FAILURE(waitForMap(*op));
   const Clock::time_point mapped = Clock::now();
+  // The operator presses the enable button (one held since before the start does not count).
+  machine.pressEnable();
 
   // 1. A goal across open ground, reached.
   ASSERT_TRUE(op->send(msg::goal("g1", kGoalX, kGoalY, kGoalZ, 0)));

@@ -304,6 +304,7 @@ Report benchServer(const std::string& config_file, const std::string& scene_file
 
   std::fprintf(stderr, "  warm-up and mapping (3 s) ...\n");
   std::this_thread::sleep_for(std::chrono::seconds(3));
+  if (peer) peer->pressEnable();
   const double rss_idle = rssMiB();
   std::fprintf(stderr, "  without clients (%.0f s) ...\n", seconds / 2);
   const Phase quiet = measurePhase(service, seconds / 2);

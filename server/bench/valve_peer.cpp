@@ -64,6 +64,7 @@ ValvePeer::Timing ValvePeer::timing(double t0, double t1, double valve_period_s)
 void ValvePeer::run() {
   can::ValveCommand spools;
   can::JoystickCommand stick;
+  const std::vector<can_frame> released_frames = can::encodeJoystickCommand(map_, stick);
   stick.enable = true;
   const std::vector<can_frame> stick_frames = can::encodeJoystickCommand(map_, stick);
   double last = now(), next_sensor = last, next_stick = last;
@@ -85,7 +86,7 @@ void ValvePeer::run() {
       if (next_sensor < t) next_sensor = t + sensor_period_s_;
     }
     if (t >= next_stick) {
-      for (const can_frame& f : stick_frames) send(f);
+      for (const can_frame& f : enable_.load() ? stick_frames : released_frames) send(f);
       next_stick += joystick_period_s_;
       if (next_stick < t) next_stick = t + joystick_period_s_;
     }

@@ -6,8 +6,8 @@
 //   frame is time-stamped: its period and jitter are what the benchmark reports.
 // - The actuated joints follow the spools as a first-order crane would (the valve curve's
 //   velocity, integrated), so goals are driven and reached; sway reads 0.
-// - Sensor frames go out every `sensor_period_s`, and joystick frames (enable held, sticks
-//   neutral) every `joystick_period_s`.
+// - Sensor frames go out every `sensor_period_s`, and joystick frames (sticks neutral; the
+//   enable released until pressEnable(), then held) every `joystick_period_s`.
 //
 // One thread, poll()ing the socket and its own send times; SCHED_FIFO at `priority` when
 // granted, so that the instrument adds as little as this machine allows.
@@ -33,6 +33,9 @@ class ValvePeer {
   ValvePeer& operator=(const ValvePeer&) = delete;
 
   void stop();
+  // The operator presses the enable button and holds it (the service counts a button only
+  // once it has seen it released after its start).
+  void pressEnable() { enable_ = true; }
   // Arrival times (steady clock, s) of the map's first valve frame in [t0, t1].
   std::vector<double> valveArrivals(double t0, double t1) const;
   // Those arrivals' periods against the map's valve period.
@@ -53,7 +56,7 @@ class ValvePeer {
   int fd_;
   crane::JointVectorD q_;
   double sensor_period_s_ = 0.01, joystick_period_s_ = 0.02;
-  std::atomic<bool> stop_{false};
+  std::atomic<bool> stop_{false}, enable_{false};
   std::atomic<long> received_{0}, moving_{0};
   mutable std::mutex mutex_;
   std::vector<double> arrivals_;

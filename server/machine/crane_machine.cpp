@@ -90,6 +90,14 @@ void CraneMachine::setJoystick(const can::JoystickCommand& command) {
   joystick_ = command;
 }
 
+void CraneMachine::pressEnable(double released_s) {
+  setJoystick(can::JoystickCommand{});
+  std::this_thread::sleep_for(std::chrono::duration<double>(released_s));
+  can::JoystickCommand held;
+  held.enable = true;
+  setJoystick(held);
+}
+
 void CraneMachine::addBox(perception::Box box) {
   box.appear_at = 0;
   std::lock_guard lock(mutex_);

@@ -89,6 +89,9 @@ class CraneMachine {
 
   // What the operator's joysticks say from now on.
   void setJoystick(const can::JoystickCommand& command);
+  // The operator lets the enable (dead-man) button go for `released_s`, then holds it
+  // again (the sticks neutral), as after a restart of the service. Blocks for released_s.
+  void pressEnable(double released_s = 0.3);
   // The yard, any thread: an obstacle appears now (appear_at is ignored).
   void addBox(perception::Box box);
   void addCylinder(perception::Cylinder cylinder);
