@@ -46,7 +46,9 @@ int runMachineSimCommand(const MachineSimOptions& o) {
 
     std::optional<can::CanSocket> bus = can::openInterfaceOrReport("machine-sim", interface, can::valveFilters(map));
     if (!bus) return 1;
-    machine::CraneMachine crane_side(all.crane, map, std::move(*bus), all.sim_start, all.scene);
+    machine::MachineSettings settings;
+    settings.press_enable_when_the_service_appears = true;
+    machine::CraneMachine crane_side(all.crane, map, std::move(*bus), all.sim_start, all.scene, settings);
     unsigned next_address = 0;
     for (std::size_t i = 0; i < config.lidars.size(); ++i) {
       const ServerConfig::LidarEntry& e = config.lidars[i];
@@ -76,7 +78,7 @@ int runMachineSimCommand(const MachineSimOptions& o) {
     }
     crane_side.start();
     std::fprintf(stderr, "craneassist machine-sim: the crane '%s' on %s (valve frames in; sensor frames every 0.01 s, "
-                 "joysticks with enable held every 0.02 s out), until %s\n",
+                 "joysticks every 0.02 s out, the enable pressed whenever the service's valve frames come (back)), until %s\n",
                  all.crane.name.c_str(), interface.c_str(), o.seconds > 0 ? "--seconds" : "SIGINT or SIGTERM");
     const can::SignalStop signals;
     const double start = serviceTime();

@@ -140,6 +140,7 @@ void CraneMachine::run() {
   double next_sensor = t0, next_stick = t0;
   double last_valve = t0;
   bool any_valve = false, timed_out = false, bus_open = true;
+  double service_appeared = -1;  // the first valve frame after a silence
   can::ValveCommand spools;
   std::uint64_t sensors_sent = 0, sticks_sent = 0, write_failures = 0;
   const auto send = [&](const can_frame& f) {
@@ -174,7 +175,9 @@ void CraneMachine::run() {
           continue;
         }
         ++valve;
-        last_valve = now();
+        const double arrived = now();
+        if (!any_valve || arrived - last_valve > settings_.valve_timeout_s) service_appeared = arrived;
+        last_valve = arrived;
         any_valve = true;
         bool open = false;
         for (int i = 0; i < f.can_dlc; ++i) open = open || f.data[i] != 0;
@@ -213,6 +216,7 @@ void CraneMachine::run() {
       next_sensor += settings_.sensor_period_s;
       if (next_sensor < t) next_sensor = t + settings_.sensor_period_s;
     }
+    if (settings_.press_enable_when_the_service_appears && (!fresh || t - service_appeared < 0.3)) stick.enable = false;
     if (t >= next_stick) {
       for (const can_frame& f : can::encodeJoystickCommand(map_, stick)) sticks_sent += send(f);
       next_stick += settings_.joystick_period_s;

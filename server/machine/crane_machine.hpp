@@ -54,6 +54,10 @@ struct MachineSettings {
   double valve_timeout_s = -1;      // the valve controller's own command timeout; < 0: the map's
   std::uint64_t seed = 1;           // the plant's measurement noise
   int realtime_priority = 0;        // SCHED_FIFO of the physics thread (0: normal)
+  // The operator presses the enable as the service comes (back): released for the first
+  // 0.3 s of valve frames after a silence, then as setJoystick() says (machine-sim, where no
+  // one presses it by hand; the service counts a button only once it has seen it released).
+  bool press_enable_when_the_service_appears = false;
 };
 
 struct MachineCounters {

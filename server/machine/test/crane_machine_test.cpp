@@ -26,13 +26,13 @@ const std::string kConfigDir = std::string(CRANEASSIST_SOURCE_DIR) + "/deploy/co
 double now() { return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count(); }
 
 struct Bench {
-  Bench() : model(crane::loadCraneModel(kConfigDir + "/crane.json")), map(can::loadFrameMap(kConfigDir + "/can.json")) {
+  explicit Bench(machine::MachineSettings settings = {}) : model(crane::loadCraneModel(kConfigDir + "/crane.json")), map(can::loadFrameMap(kConfigDir + "/can.json")) {
     int sv[2];
     if (::socketpair(AF_UNIX, SOCK_SEQPACKET, 0, sv) != 0) throw std::runtime_error("socketpair failed");
     q0[crane::kBoom] = 0.6;
     q0[crane::kArm] = -1.6;
     q0[crane::kTelescope] = 0.5;
-    machine = std::make_unique<machine::CraneMachine>(model, map, can::CanSocket::fromFd(sv[1]), q0, perception::Scene{});
+    machine = std::make_unique<machine::CraneMachine>(model, map, can::CanSocket::fromFd(sv[1]), q0, perception::Scene{}, settings);
     link = std::make_unique<can::CanLink>(map, can::CanSocket::fromFd(sv[0]), now());
     machine->start();
   }
@@ -104,6 +104,25 @@ TEST(CraneMachine, ItsValveControllerClosesTheSpoolsWhenTheFramesStop) {
   EXPECT_NEAR(b.machine->trueJoints()[crane::kSlew], at, 2e-3) << "the slew kept moving with the bus silent";
   // The sensors go on reporting meanwhile.
   EXPECT_FALSE(b.link->status().joint_feedback_stale);
+}
+
+TEST(CraneMachine, UnattendedItPressesTheEnableWhenTheServiceComesAndAgainWhenItComesBack) {
+  machine::MachineSettings settings;
+  settings.press_enable_when_the_service_appears = true;
+  Bench b(settings);
+  b.listen(0.3);
+  EXPECT_FALSE(b.link->operatorInput().enable) << "held before any service spoke";
+  const can::ValveCommand closed;
+  b.drive(closed, 0.15);
+  EXPECT_FALSE(b.link->operatorInput().enable) << "held at once as the service came";
+  b.drive(closed, 0.5);
+  EXPECT_TRUE(b.link->operatorInput().enable);
+  // The service gone and back: released, then held again.
+  b.listen(b.map.valve_controller_timeout_s + 0.2);
+  b.drive(closed, 0.15);
+  EXPECT_FALSE(b.link->operatorInput().enable);
+  b.drive(closed, 0.5);
+  EXPECT_TRUE(b.link->operatorInput().enable);
 }
 
 TEST(CraneMachine, AMountOfAnotherModelOrNoneIsRefused) {
