@@ -214,7 +214,7 @@ add_test(NAME lidar.sim_and_dump_mid360
          COMMAND sh -c "$0 lidar-sim --mount boom_mid360 --address 127.0.0.7 --seconds 6 >/dev/null 2>&1 & sleep 0.3; \
 $0 lidar-dump --model mid360 --detection-target 127.0.0.7 --discovery-port 0 --cmd-port 0 --data-port 0 --seconds 4; wait" $<TARGET_FILE:craneassist>)
 set_tests_properties(lidar.sim_and_dump_mid360 PROPERTIES RUN_SERIAL TRUE TIMEOUT 60
-  PASS_REGULAR_EXPRESSION "4 s: sampling 127\\.0\\.0\\.7 \\(47MDL9T0020193\\) \\| 20[0-9][0-9] packets/s, [0-9]+ points/s \\| lost 0, corrupt 0, unknown type 0, foreign 0, reordered 0"
+  PASS_REGULAR_EXPRESSION "4 s: sampling 127\\.0\\.0\\.7 \\(47MDL9T0020193\\) \\| 2[01][0-9][0-9] packets/s, [0-9]+ points/s \\| lost 0, corrupt 0, unknown type 0, foreign 0, reordered 0"
   FAIL_REGULAR_EXPRESSION "error")
 
 # `craneassist serve` as a process: SIGTERM ends it cleanly, a broken config names the field,

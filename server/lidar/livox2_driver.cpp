@@ -211,6 +211,11 @@ struct Livox2Driver::Io {
       const auto d = l2::decodeDetection(f.data);
       if (!d) return drop(&LivoxStats::control_corrupt, "detection answer of " + std::to_string(f.data.size()) + " bytes");
       const auto ip = net::ip::address_v4(d->ip);
+      // A device answers from the address it names; an answer that names another is not
+      // taken (it would send our commands, and take our points, from elsewhere).
+      if (from.address() != net::ip::address(ip)) {
+        return drop(&LivoxStats::foreign, "detection answer from " + from.address().to_string() + " naming " + ip.to_string());
+      }
       const bool ours = !settings.serial.empty()      ? d->serial == settings.serial
                         : !settings.device_ip.empty() ? ip.to_string() == settings.device_ip
                                                       : !device || ip == device->address();

@@ -363,11 +363,21 @@ TEST(Livox2Loopback, MalformedAndForeignDatagramsAreCountedWhileTheFramesGoOn) {
     same.send_to(boost::asio::buffer(ctl), cmd);  // a control frame with a bad crc16
     std::this_thread::sleep_for(std::chrono::milliseconds(2));
   }
-  ASSERT_TRUE(waitFor([&] { return lb.driver().stats().foreign >= 100 && lb.driver().stats().control_corrupt >= 100; }, 3.0));
+  // A detection answer from the wrong address naming the device's, and one naming ours.
+  l2::Detection d;
+  d.serial = "47MDL9T0020193";
+  d.ip = boost::asio::ip::make_address_v4("127.0.0.66").to_bytes();
+  l2::ControlFrame ack;
+  ack.type = l2::CommandType::kAck;
+  ack.sender = l2::Sender::kLidar;
+  ack.data = l2::encode(d);
+  other.send_to(boost::asio::buffer(l2::encode(ack)), cmd);
+  ASSERT_TRUE(waitFor([&] { return lb.driver().stats().foreign >= 101 && lb.driver().stats().control_corrupt >= 100; }, 3.0));
   const LivoxStats st = lb.driver().stats();
   EXPECT_GE(st.corrupt, 200u);  // truncated and bad CRC
   EXPECT_EQ(st.unknown_type, 100u);
   EXPECT_EQ(st.state, LinkState::kSampling);
+  EXPECT_NE(st.device.find("127.0.0.64"), std::string::npos) << st.device;
   EXPECT_TRUE(waitFor([&] { return lb.frameCount() >= frames_before + 3; }, 3.0)) << "the frames stopped";
 }
 
