@@ -5,6 +5,15 @@
 
 namespace craneassist::lidar {
 
+void FrameAssembler::Added::countInto(LivoxStats& stats, std::size_t bytes, double arrived) const {
+  ++stats.packets;
+  stats.frames += static_cast<std::uint64_t>(frames);
+  stats.points += returns;
+  stats.bytes += bytes;
+  stats.lost += lost;
+  stats.last_packet_at = arrived;
+}
+
 void FrameAssembler::reset() {
   frame_.reset();
   next_expected_ = std::numeric_limits<double>::quiet_NaN();

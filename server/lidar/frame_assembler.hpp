@@ -32,6 +32,8 @@ class FrameAssembler {
     std::uint64_t lost = 0;   // packets missing before this one
     std::size_t returns = 0;  // returns taken (no-returns are kept apart)
     int frames = 0;           // frames closed into the sink
+    // Adds this packet (of `bytes`, arrived at `arrived`) to a driver's statistics.
+    void countInto(LivoxStats& stats, std::size_t bytes, double arrived) const;
   };
   // One packet: its first point at device time t (s), the next ones `spacing_s` apart;
   // `arrived` on the service's clock. Calls `sink` for each frame it closes.

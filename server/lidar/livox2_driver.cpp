@@ -286,12 +286,7 @@ struct Livox2Driver::Io {
     const FrameAssembler::Added added = assembler.add(t, spacing, pkt.points, arrived, 0, sink);
     if (added.reordered) return drop(&LivoxStats::reordered, "packet before the previous one");
     std::lock_guard lock(mutex);
-    ++stats.packets;
-    stats.frames += static_cast<std::uint64_t>(added.frames);
-    stats.points += added.returns;
-    stats.bytes += bytes.size();
-    stats.lost += added.lost;
-    stats.last_packet_at = arrived;
+    added.countInto(stats, bytes.size(), arrived);
   }
 };
 

@@ -310,12 +310,7 @@ struct LivoxDriver::Io {
         assembler.add(*t, settings.point_interval_s, pkt.points, arrived, pkt.header.status_code, sink);
     if (added.reordered) return drop(&LivoxStats::reordered, "packet before the previous one");
     std::lock_guard lock(mutex);
-    ++stats.packets;
-    stats.frames += static_cast<std::uint64_t>(added.frames);
-    stats.points += added.returns;
-    stats.bytes += bytes.size();
-    stats.lost += added.lost;
-    stats.last_packet_at = arrived;
+    added.countInto(stats, bytes.size(), arrived);
   }
 };
 
