@@ -14,6 +14,29 @@ set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 
 add_compile_options(-Wall -Wextra -Wpedantic -Wno-deprecated-copy)
 
+# Sanitizer builds (deploy/test.sh --sanitize): `address` is ASan with UBSan, `thread` is
+# TSan. Optimised as Release, with line tables for the reports; UBSan stops at its first
+# finding, so a test fails on it.
+set(CRANEASSIST_SANITIZE "" CACHE STRING "Sanitizer build: address (ASan + UBSan), thread (TSan) or empty")
+if(CRANEASSIST_SANITIZE STREQUAL "address")
+  add_compile_options(-fsanitize=address,undefined -fno-sanitize-recover=undefined -fno-omit-frame-pointer -g1)
+  add_link_options(-fsanitize=address,undefined)
+elseif(CRANEASSIST_SANITIZE STREQUAL "thread")
+  add_compile_options(-fsanitize=thread -fno-omit-frame-pointer -g1)
+  add_link_options(-fsanitize=thread)
+elseif(NOT CRANEASSIST_SANITIZE STREQUAL "")
+  message(FATAL_ERROR "craneassist: CRANEASSIST_SANITIZE must be address, thread or empty, not '${CRANEASSIST_SANITIZE}'")
+endif()
+# The libFuzzer targets (fuzz/): clang only; every library gets the fuzzer's coverage
+# instrumentation, so that the parsers behind the targets guide it.
+option(CRANEASSIST_FUZZ "Build the libFuzzer targets in fuzz/ (clang)" OFF)
+if(CRANEASSIST_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "craneassist: CRANEASSIST_FUZZ needs clang (CXX=clang++), not ${CMAKE_CXX_COMPILER_ID}")
+  endif()
+  add_compile_options(-fsanitize=fuzzer-no-link)
+endif()
+
 list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
 include(Dependencies)
 
@@ -34,6 +57,9 @@ add_subdirectory(control/sim)
 add_subdirectory(protocol)
 add_subdirectory(server)
 add_subdirectory(tests)
+if(CRANEASSIST_FUZZ)
+  add_subdirectory(fuzz)
+endif()
 
 # Installation (an integrator's `cmake --install build`): the executable, the shipped
 # configs, scenes, scenarios, web files and protocol schemas under share/craneassist/

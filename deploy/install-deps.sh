@@ -16,6 +16,7 @@ packages=(
   libcli11-dev
   libompl-dev
   chromium
+  clang libclang-rt-14-dev
 )
 
 # Node.js: a machine may carry a Node.js build that bundles npm (and conflicts with

@@ -4,7 +4,7 @@ target_link_libraries(craneassist_bench PUBLIC crane_model perception planning p
 target_include_directories(craneassist_bench PRIVATE ${DYNAMICEDT3D_INCLUDE_DIRS} ${OCTOMAP_INCLUDE_DIRS})
 target_link_libraries(craneassist_bench PRIVATE ${DYNAMICEDT3D_LIBRARIES} ${OCTOMAP_LIBRARIES})
 add_library(craneassist_bench_server bench/bench_server.cpp bench/valve_peer.cpp bench/wake_probe.cpp bench/bench_lidar.cpp
-            bench/bench_lidar_pipeline.cpp)
+            bench/bench_lidar_pipeline.cpp bench/bench_soak.cpp bench/soak_client.cpp)
 target_link_libraries(craneassist_bench_server PUBLIC craneassist_server craneassist_lidar_io craneassist_machine)
 
 # The threads' runtime: the log, SCHED_FIFO, the I/O thread of its own (for the CAN and the
@@ -34,7 +34,7 @@ add_executable(server_test test/server_config_test.cpp test/crane_backend_test.c
                            test/planner_worker_test.cpp test/authority_gate_test.cpp test/bench_targets_test.cpp)
 target_link_libraries(server_test PRIVATE craneassist_server craneassist_bench GTest::gtest_main)
 target_compile_definitions(server_test PRIVATE CRANEASSIST_SOURCE_DIR="${CRANEASSIST_ROOT}")
-gtest_discover_tests(server_test DISCOVERY_TIMEOUT 60)
+gtest_discover_tests(server_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS threaded)
 add_subdirectory(can)
 add_subdirectory(lidar)
 add_subdirectory(machine)

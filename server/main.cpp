@@ -22,6 +22,7 @@
 #include "server/lidar_commands.hpp"
 #include "server/machine_sim_command.hpp"
 #include "server/bench/bench_server.hpp"
+#include "server/bench/bench_soak.hpp"
 #include "server/bench/targets.hpp"
 #include "server/can/can_tools.hpp"
 #include "server/configuration.hpp"
@@ -36,15 +37,16 @@ namespace {
 using namespace craneassist;
 
 int runScenarioCommand(const std::string& file, const std::string& trace, const std::string& plot,
-                       const std::string& config_dir) {
+                       const std::string& config_dir, bool wall_clock) {
   const sim::Scenario scenario = sim::loadScenarioFile(file);
   sim::RunOptions options;
   options.scenario_file = file;
   options.trace_csv = trace;
   options.plot_svg = plot;
   options.config_dir = config_dir;
-  std::fprintf(stderr, "craneassist scenario: running '%s' (%.1f s simulated)\n", scenario.name.c_str(),
-               scenario.duration);
+  options.wall_clock_budgets = wall_clock;
+  std::fprintf(stderr, "craneassist scenario: running '%s' (%.1f s simulated, %s)\n", scenario.name.c_str(),
+               scenario.duration, wall_clock ? "solves cut by the wall clock" : "deterministic");
   const sim::ScenarioResult result = sim::runScenario(scenario, options);
   std::cout << sim::toJson(result).dump() << std::endl;
   std::fprintf(stderr, "craneassist scenario: %s in %.2f s wall time (%.0fx real time)\n", result.outcome.c_str(),
@@ -71,6 +73,7 @@ struct ServerBenchOptions {
   double seconds = 30;
   int realtime_priority = -1;  // -1: the config's
   std::string backend = "sim";  // or "crane": over the CAN seam
+  double soak_minutes = 30;      // bench soak
 };
 
 // `bench --check`: the figures with a target, met or not; 1 when a machine-independent
@@ -138,6 +141,15 @@ int runBenchCommand(const std::string& name, bool json, bool check, const std::s
                                                                            : c.realtime_priority,
                                      server_options.backend));
   }
+  if (name == "soak") {  // not in "all": it runs for minutes
+    std::fprintf(stderr, "craneassist bench: soak (the service as a process under a yard's traffic, %.1f min) ...\n",
+                 server_options.soak_minutes);
+    std::error_code ec;
+    const std::string self = std::filesystem::read_symlink("/proc/self/exe", ec).string();
+    if (ec) throw std::runtime_error("bench soak: cannot find this executable: " + ec.message());
+    report.append(bench::benchSoak({.binary = self, .config_file = server::findDataFile("config/server.json"),
+                                    .minutes = server_options.soak_minutes, .viewers = server_options.viewers}));
+  }
   printReport(report, json);
   return check ? printCheck(report, json) : 0;
 }
@@ -160,17 +172,27 @@ int main(int argc, char** argv) {
                        "Read perception.json, mpc.json, navigator.json and server.json from this folder "
                        "(default: the scenario's crane file's folder)")
       ->check(CLI::ExistingDirectory);
+  bool scenario_wall_clock = false, scenario_deterministic = false;
+  CLI::Option* deterministic = scenario->add_flag(
+      "--deterministic", scenario_deterministic, "Bound the MPC and the planner by their iteration limits (the default): two runs of a "
+                         "file give the same result on any machine and under any load");
+  scenario->add_flag("--wall-clock", scenario_wall_clock,
+                     "Cut the solves by the service's wall-clock budgets instead, as on the crane (what `bench mpc` "
+                     "times): the result then depends on the machine and its load")
+      ->excludes(deterministic);
 
   std::string bench_name = "all", crane_file = server::findDataFile("config/crane.json");
   std::string perception_file = server::findDataFile("config/perception.json");
   bool bench_json = false;
   CLI::App* bench = app.add_subcommand("bench", "Run the benchmarks: a human table, or --json for a flat object");
   bench->add_option("name", bench_name, "Which benchmark")
-      ->check(CLI::IsMember({"model", "edf", "plan", "mpc", "lidar", "server", "all"}));
+      ->check(CLI::IsMember({"model", "edf", "plan", "mpc", "lidar", "server", "soak", "all"}));
   ServerBenchOptions server_bench;
   bench->add_option("--viewers", server_bench.viewers, "server: viewer connections (default 100)")->check(CLI::Range(0, 2000));
   bench->add_option("--seconds", server_bench.seconds, "server: length of the loaded phase, s (default 30)")
       ->check(CLI::Range(4.0, 3600.0));
+  bench->add_option("--minutes", server_bench.soak_minutes, "soak: length of the loaded run, min (default 30)")
+      ->check(CLI::Range(0.5, 24 * 60.0));
   bench->add_option("--realtime-priority", server_bench.realtime_priority,
                     "server: SCHED_FIFO priority of the control thread (0 off; default: the config's)")
       ->check(CLI::Range(0, 99));
@@ -351,7 +373,7 @@ int main(int argc, char** argv) {
   }
   const std::string command = app.get_subcommands().front()->get_name();
   try {
-    if (*scenario) return runScenarioCommand(scenario_file, trace_file, plot_file, scenario_config_dir);
+    if (*scenario) return runScenarioCommand(scenario_file, trace_file, plot_file, scenario_config_dir, scenario_wall_clock);
     if (*bench) return runBenchCommand(bench_name, bench_json, bench_check, crane_file, perception_file, server_bench);
     if (*edf) return server::runEdfCommand(edf_command);
     if (*plan) return server::runPlanCommand(plan_command);

@@ -47,6 +47,7 @@ struct NetworkStats {
   std::uint64_t accept_backoffs = 0;     // episodes of accept() failing for want of descriptors
   std::uint64_t frames_in = 0, frames_out = 0, bytes_out = 0;
   std::uint64_t client_events_coalesced = 0;  // client-caused events summed up instead of broadcast
+  std::uint64_t control_events = 0;      // the control loop's events (state, stop, mode, plan), each to every session
 };
 
 // What tests replace. The default is what the service runs with.

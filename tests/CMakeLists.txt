@@ -104,25 +104,25 @@ target_link_libraries(paper_scenarios_test PRIVATE crane_sim GTest::gtest_main)
 target_compile_definitions(paper_scenarios_test PRIVATE CRANEASSIST_SOURCE_DIR="${CRANEASSIST_ROOT}")
 # One at a time: the MPC's budget is wall-clock time, and two closed loops sharing the
 # two cores would each see a slower solver than the crane would.
-gtest_discover_tests(paper_scenarios_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE)
+gtest_discover_tests(paper_scenarios_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE LABELS scenario)
 
 # The joystick modes in closed loop (operator timelines built in the test).
 add_executable(joystick_scenarios_test joystick_scenarios_test.cpp)
 target_link_libraries(joystick_scenarios_test PRIVATE crane_sim GTest::gtest_main)
 target_compile_definitions(joystick_scenarios_test PRIVATE CRANEASSIST_SOURCE_DIR="${CRANEASSIST_ROOT}")
-gtest_discover_tests(joystick_scenarios_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE)
+gtest_discover_tests(joystick_scenarios_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE LABELS scenario)
 
 # The supervisor's watchdogs in closed loop: the shipped watchdog_* scenarios.
 add_executable(watchdog_scenarios_test watchdog_scenarios_test.cpp)
 target_link_libraries(watchdog_scenarios_test PRIVATE crane_sim GTest::gtest_main)
 target_compile_definitions(watchdog_scenarios_test PRIVATE CRANEASSIST_SOURCE_DIR="${CRANEASSIST_ROOT}")
-gtest_discover_tests(watchdog_scenarios_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE)
+gtest_discover_tests(watchdog_scenarios_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE LABELS scenario)
 
 # The observed-space scenarios, each checked against its row in deploy/scenarios/README.md.
 add_executable(observed_space_scenarios_test observed_space_scenarios_test.cpp)
 target_link_libraries(observed_space_scenarios_test PRIVATE crane_sim GTest::gtest_main)
 target_compile_definitions(observed_space_scenarios_test PRIVATE CRANEASSIST_SOURCE_DIR="${CRANEASSIST_ROOT}")
-gtest_discover_tests(observed_space_scenarios_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE)
+gtest_discover_tests(observed_space_scenarios_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE LABELS scenario)
 
 # The WebSocket API against the simulated crane, through real sockets (tests/api_session_test.cpp, tests/api_motion_test.cpp).
 # One at a time: each test runs the service's control loop in real time on the two cores.
@@ -130,7 +130,7 @@ add_executable(api_test ws_test_client.cpp api_session_test.cpp api_motion_test.
 target_link_libraries(api_test PRIVATE craneassist_server craneassist_machine GTest::gtest_main Boost::system Threads::Threads)
 target_compile_definitions(api_test PRIVATE CRANEASSIST_SOURCE_DIR="${CRANEASSIST_ROOT}" CRANEASSIST_BIN="$<TARGET_FILE:craneassist>")
 add_dependencies(api_test craneassist)  # api_process_test runs the binary
-gtest_discover_tests(api_test DISCOVERY_TIMEOUT 60 PROPERTIES RUN_SERIAL TRUE TIMEOUT 300)
+gtest_discover_tests(api_test DISCOVERY_TIMEOUT 60 PROPERTIES RUN_SERIAL TRUE TIMEOUT 300 LABELS threaded)
 
 # `craneassist can-dump` / `can-sim` as a user runs them. This machine's kernel has no
 # AF_CAN: opening any interface fails, which must be a clear message and exit code 1 (on a
@@ -188,13 +188,13 @@ set_tests_properties(cli.can_sim_needs_script_or_keyboard PROPERTIES
 # against OMPL in the same run, clearance on the exact geometry) in every CI run; exit 1
 # when one is missed. 15-30 s on 2 vCPUs.
 add_test(NAME bench.plan_check COMMAND ${CLI} bench plan --check)
-set_tests_properties(bench.plan_check PROPERTIES RUN_SERIAL TRUE TIMEOUT 300
+set_tests_properties(bench.plan_check PROPERTIES RUN_SERIAL TRUE TIMEOUT 300 LABELS bench
   PASS_REGULAR_EXPRESSION "every machine-independent target met")
 
 # `bench lidar --check`: the Livox driver against the simulated device on loopback at the
 # Avia's rate: connected, no packet lost, no gap in the time stamps. About 10 s, alone.
 add_test(NAME bench.lidar_check COMMAND ${CLI} bench lidar --seconds 5 --check)
-set_tests_properties(bench.lidar_check PROPERTIES RUN_SERIAL TRUE TIMEOUT 120
+set_tests_properties(bench.lidar_check PROPERTIES RUN_SERIAL TRUE TIMEOUT 120 LABELS bench
   PASS_REGULAR_EXPRESSION "every machine-independent target met")
 
 # `lidar-sim` and `lidar-dump` as an integrator runs them: the simulated Avia (the shipped
@@ -234,4 +234,12 @@ target_link_libraries(security_test PRIVATE craneassist_server GTest::gtest_main
 target_compile_definitions(security_test PRIVATE CRANEASSIST_SOURCE_DIR="${CRANEASSIST_ROOT}"
                                                  CRANEASSIST_BINARY="$<TARGET_FILE:craneassist>")
 add_dependencies(security_test craneassist)
-gtest_discover_tests(security_test DISCOVERY_TIMEOUT 60 PROPERTIES RUN_SERIAL TRUE TIMEOUT 300)
+gtest_discover_tests(security_test DISCOVERY_TIMEOUT 60 PROPERTIES RUN_SERIAL TRUE TIMEOUT 300 LABELS threaded)
+
+# `bench soak --check` for 2 minutes (issue 17; the README's figures come from a 30-minute
+# run): the service as a process under 100 viewers, an operator's commands, reconnect
+# storms, slow readers, flooders and scanner probes; nothing the operator must receive is
+# lost, no well-behaved viewer is closed, SIGTERM ends it with exit 0.
+add_test(NAME bench.soak_check COMMAND ${CLI} bench soak --minutes 2 --check)
+set_tests_properties(bench.soak_check PROPERTIES RUN_SERIAL TRUE TIMEOUT 400 LABELS bench
+  PASS_REGULAR_EXPRESSION "every machine-independent target met")

@@ -258,6 +258,7 @@ TEST_F(Security, HealthTellsNamesAndAddressesOnlyToAValidToken) {
   EXPECT_TRUE(a.contains("state"));
   EXPECT_FALSE(a.contains("authority_holder")) << anonymous.body;
   EXPECT_FALSE(a.contains("sessions")) << anonymous.body;
+  EXPECT_FALSE(a.contains("connections")) << anonymous.body;
   EXPECT_EQ(anonymous.body.find("127.0.0.1"), std::string::npos) << anonymous.body;
 
   const HttpAnswer known =
@@ -266,6 +267,11 @@ TEST_F(Security, HealthTellsNamesAndAddressesOnlyToAValidToken) {
   const json k = json::parse(known.body);
   EXPECT_NE(k.at("authority_holder").get<std::string>().find("127.0.0.1"), std::string::npos) << known.body;
   EXPECT_GE(k.at("sessions").get<int>(), 1);
+  // The counters `bench soak` reads: the control loop's events (each to every session) and
+  // the connections taken and closed.
+  EXPECT_TRUE(k.at("events").at("control").is_number_unsigned()) << known.body;
+  EXPECT_GE(k.at("connections").at("accepted").get<long>(), 1) << known.body;
+  EXPECT_TRUE(k.at("connections").contains("closed_slow")) << known.body;
 
   const HttpAnswer wrong = httpRequest(port(), "GET /health HTTP/1.1", "Authorization: Bearer not-a-token-at-all\r\n",
                                        sourceAddress(11, 0));

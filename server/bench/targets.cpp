@@ -39,6 +39,12 @@ const std::vector<Target>& targets() {
       // bench server --backend crane (issue 15)
       {"valve_jitter_ms_p99", Op::kAtMost, 2.0, false},
       {"load_plan_cancel_ms_max", Op::kAtMost, 50.0, false},
+      // bench soak (issue 17)
+      {"soak_safety_messages_dropped", Op::kAtMost, 0.0, true},
+      {"soak_operator_events_lost", Op::kAtMost, 0.0, true},
+      {"soak_viewer_failures", Op::kAtMost, 0.0, true},
+      {"soak_service_exit_code", Op::kAtMost, 0.0, true},
+      {"soak_control_overruns", Op::kAtMost, 0.0, false},
   };
   return t;
 }

@@ -486,6 +486,11 @@ std::string Hub::health(bool detailed) const {
     j["viewers"] = c.viewers;
     j["operators"] = c.operators;
     j["authority_holder"] = holderName();
+    const NetworkStats n = statsNow();
+    j["events"] = {{"control", n.control_events}, {"client_coalesced", n.client_events_coalesced}};
+    j["connections"] = {{"accepted", n.accepted},         {"refused", n.refused},
+                        {"closed_slow", n.closed_slow},   {"closed_flooding", n.closed_flooding},
+                        {"evicted", n.evicted},           {"hello_failures", n.hello_failures}};
   }
   return j.dump();
 }

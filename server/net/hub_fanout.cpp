@@ -124,6 +124,7 @@ void Hub::deliver(const std::shared_ptr<const ControlSnapshot>& snap) {
   status.authority_holder = holderName();
   f->status_text = makeText(protocol::statusJson(status));
   for (const protocol::Event& e : snap->events) f->events.push_back(makeText(protocol::eventJson(e)));
+  stats_.control_events += snap->events.size();
   if (const std::uint64_t id = snap->reference ? snap->reference->plan_id : 0; id != reference_plan_id_) {
     reference_plan_id_ = id;
     reference_text_ = snap->reference ? makeText(protocol::referenceJson(*snap->reference)) : nullptr;
