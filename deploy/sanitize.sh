@@ -17,7 +17,11 @@ cd "$(dirname "$0")/.."
 JOBS=${JOBS:-$(nproc)}
 FUZZ_SECONDS=${FUZZ_SECONDS:-60}
 supp=$PWD/deploy/sanitizers
-export ASAN_OPTIONS="detect_leaks=1:abort_on_error=0:strict_string_checks=1:detect_stack_use_after_return=1"
+# alloc_dealloc_mismatch=0: clang 14 at -O3 with libstdc++ 12's headers reports the temporary
+# buffer of std::stable_sort (operator new(nothrow) in get_temporary_buffer, released by the
+# header's own delete) as "operator new vs free", inside the standard library's code; the
+# check is off for that reason only (every other ASan check stays on).
+export ASAN_OPTIONS="detect_leaks=1:abort_on_error=0:strict_string_checks=1:detect_stack_use_after_return=1:alloc_dealloc_mismatch=0"
 export LSAN_OPTIONS="suppressions=$supp/lsan.supp:print_suppressions=0"
 export UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1:suppressions=$supp/ubsan.supp"
 export TSAN_OPTIONS="halt_on_error=1:second_deadlock_stack=1:suppressions=$supp/tsan.supp"
@@ -41,8 +45,12 @@ configure_asan() {
 
 run_address() {
   configure_asan
-  (cd build-asan && ctest --output-on-failure -j "$JOBS" --timeout 900 -LE 'scenario|bench|fuzz' \
+  # The threaded tests one at a time: they run real-time loops and wait on the wall clock,
+  # and the instrumented code is several times slower; beside each other they would
+  # measure the load, not the code.
+  (cd build-asan && ctest --output-on-failure -j "$JOBS" --timeout 900 -LE 'scenario|bench|fuzz|threaded' \
     -E '^fuzz\.')
+  (cd build-asan && ctest --output-on-failure -j 1 --timeout 900 -L threaded)
   (cd build-asan && ctest --output-on-failure -R '^fuzz\..*\.regressions$')
   stage "ASan + UBSan tests passed"
 }
@@ -61,7 +69,7 @@ run_thread() {
   cmake -S . -B build-tsan -DCMAKE_BUILD_TYPE=Release -DCRANEASSIST_SANITIZE=thread >/dev/null
   cmake --build build-tsan -j "$JOBS" --target "${tsan_targets[@]}"
   stage "TSan build done"
-  (cd build-tsan && ctest --output-on-failure -j "$JOBS" --timeout 900 -L threaded)
+  (cd build-tsan && ctest --output-on-failure -j 1 --timeout 900 -L threaded)
   stage "TSan tests passed"
 }
 

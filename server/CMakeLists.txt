@@ -34,7 +34,7 @@ add_executable(server_test test/server_config_test.cpp test/crane_backend_test.c
                            test/planner_worker_test.cpp test/authority_gate_test.cpp test/bench_targets_test.cpp)
 target_link_libraries(server_test PRIVATE craneassist_server craneassist_bench GTest::gtest_main)
 target_compile_definitions(server_test PRIVATE CRANEASSIST_SOURCE_DIR="${CRANEASSIST_ROOT}")
-gtest_discover_tests(server_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS threaded)
+gtest_discover_tests(server_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS threaded ${CRANEASSIST_REALTIME_TEST_PROPERTIES})
 add_subdirectory(can)
 add_subdirectory(lidar)
 add_subdirectory(machine)

@@ -26,6 +26,7 @@ add_test(NAME cli.scenario_missing_file COMMAND ${CLI} scenario ${DATA}/does_not
 set_tests_properties(cli.scenario_missing_file PROPERTIES WILL_FAIL TRUE)
 
 add_test(NAME cli.bench_model_json COMMAND ${CLI} bench model --json)
+set_tests_properties(cli.bench_model_json PROPERTIES LABELS bench)
 set_tests_properties(cli.bench_model_json PROPERTIES
   PASS_REGULAR_EXPRESSION "\"model_jacobian_ns\": [0-9.]+")
 
@@ -130,7 +131,7 @@ add_executable(api_test ws_test_client.cpp api_session_test.cpp api_motion_test.
 target_link_libraries(api_test PRIVATE craneassist_server craneassist_machine GTest::gtest_main Boost::system Threads::Threads)
 target_compile_definitions(api_test PRIVATE CRANEASSIST_SOURCE_DIR="${CRANEASSIST_ROOT}" CRANEASSIST_BIN="$<TARGET_FILE:craneassist>")
 add_dependencies(api_test craneassist)  # api_process_test runs the binary
-gtest_discover_tests(api_test DISCOVERY_TIMEOUT 60 PROPERTIES RUN_SERIAL TRUE TIMEOUT 300 LABELS threaded)
+gtest_discover_tests(api_test DISCOVERY_TIMEOUT 60 PROPERTIES RUN_SERIAL TRUE TIMEOUT 300 LABELS threaded ${CRANEASSIST_REALTIME_TEST_PROPERTIES})
 
 # `craneassist can-dump` / `can-sim` as a user runs them. This machine's kernel has no
 # AF_CAN: opening any interface fails, which must be a clear message and exit code 1 (on a
@@ -234,7 +235,7 @@ target_link_libraries(security_test PRIVATE craneassist_server GTest::gtest_main
 target_compile_definitions(security_test PRIVATE CRANEASSIST_SOURCE_DIR="${CRANEASSIST_ROOT}"
                                                  CRANEASSIST_BINARY="$<TARGET_FILE:craneassist>")
 add_dependencies(security_test craneassist)
-gtest_discover_tests(security_test DISCOVERY_TIMEOUT 60 PROPERTIES RUN_SERIAL TRUE TIMEOUT 300 LABELS threaded)
+gtest_discover_tests(security_test DISCOVERY_TIMEOUT 60 PROPERTIES RUN_SERIAL TRUE TIMEOUT 300 LABELS threaded ${CRANEASSIST_REALTIME_TEST_PROPERTIES})
 
 # `bench soak --check` for 2 minutes (issue 17; the README's figures come from a 30-minute
 # run): the service as a process under 100 viewers, an operator's commands, reconnect

@@ -79,7 +79,11 @@ TEST(Planner, FreeSpaceMovesAreWithinFifteenPercentOfTheTimeOptimalStraightLineB
   for (const auto& move : moves) {
     crane::JointVectorD goal = startPose();
     for (int j = 0; j < crane::kActuated; ++j) goal[j] = move[j];
-    const PlanResult r = planToConfiguration(m, field, startPose(), goal);
+    // Bounded by its iterations, not by the wall clock: the plan's quality is the test, on
+    // any machine and in the sanitizer builds (several times slower).
+    PlannerOptions options;
+    options.time_budget = 60.0;
+    const PlanResult r = planToConfiguration(m, field, startPose(), goal, options);
     ASSERT_TRUE(r.ok) << r.message;
     const double bound = straightLineMinimumDuration(startPose().head<5>(), goal.head<5>(), v, a);
     // A true lower bound for any path: each joint's own rest-to-rest minimum time.

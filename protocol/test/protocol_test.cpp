@@ -181,7 +181,8 @@ TEST(ClientMessages, CommandsAreTheMessagesThatNeedAuthority) {
   const std::set<std::string> commands{"goal", "mode", "stop", "resume", "claim", "release", "disturb", "scene"};
   std::set<std::string> seen;
   for (const auto& sample : examples::clientSamples()) {
-    const auto& m = std::get<ClientMessage>(parseClientMessage(sample.text));
+    // By value: a reference into the temporary result would dangle (found by ASan).
+    const ClientMessage m = std::get<ClientMessage>(parseClientMessage(sample.text));
     EXPECT_EQ(isCommand(m), commands.count(sample.type) == 1) << sample.type;
     seen.insert(sample.type);
   }

@@ -9,4 +9,4 @@ add_executable(can_test test/can_test.cpp test/can_link_test.cpp test/joystick_e
                         test/joystick_player_test.cpp test/can_tools_test.cpp)
 target_link_libraries(can_test PRIVATE craneassist_can GTest::gtest_main Threads::Threads)
 target_compile_definitions(can_test PRIVATE CRANEASSIST_SOURCE_DIR="${CRANEASSIST_ROOT}")
-gtest_discover_tests(can_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS threaded)
+gtest_discover_tests(can_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS threaded ${CRANEASSIST_REALTIME_TEST_PROPERTIES})

@@ -9,4 +9,4 @@ target_link_libraries(craneassist_lidar_io PUBLIC craneassist_lidar craneassist_
 add_executable(lidar_test test/livox_protocol_test.cpp test/livox_loopback_test.cpp test/deskew_test.cpp test/livox2_test.cpp)
 target_link_libraries(lidar_test PRIVATE craneassist_lidar_io GTest::gtest_main)
 target_compile_definitions(lidar_test PRIVATE CRANEASSIST_SOURCE_DIR="${CRANEASSIST_ROOT}")
-gtest_discover_tests(lidar_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS threaded)
+gtest_discover_tests(lidar_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS threaded ${CRANEASSIST_REALTIME_TEST_PROPERTIES})

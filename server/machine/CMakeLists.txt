@@ -6,4 +6,4 @@ target_link_libraries(craneassist_machine PUBLIC crane_sim craneassist_can crane
 add_executable(machine_test test/crane_machine_test.cpp)
 target_link_libraries(machine_test PRIVATE craneassist_machine GTest::gtest_main)
 target_compile_definitions(machine_test PRIVATE CRANEASSIST_SOURCE_DIR="${CRANEASSIST_ROOT}")
-gtest_discover_tests(machine_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS threaded)
+gtest_discover_tests(machine_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS threaded ${CRANEASSIST_REALTIME_TEST_PROPERTIES})

@@ -21,8 +21,14 @@ using crane::test::defaultCrane;
 const std::string kConfigDir = std::string(CRANEASSIST_SOURCE_DIR) + "/deploy/config/";
 
 NavigatorConfig shippedConfig() { return loadNavigatorConfig(kConfigDir + "navigator.json"); }
+// The shipped MPC, bounded by its iteration caps instead of the wall clock (see
+// navigator_test.cpp).
 const mpc::MpcConfig& mpcConfig() {
-  static const mpc::MpcConfig c = mpc::loadMpcConfig(kConfigDir + "mpc.json");
+  static const mpc::MpcConfig c = [] {
+    mpc::MpcConfig m = mpc::loadMpcConfig(kConfigDir + "mpc.json");
+    m.budget_ms = 1e9;
+    return m;
+  }();
   return c;
 }
 

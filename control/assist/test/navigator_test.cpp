@@ -18,8 +18,15 @@ namespace {
 using namespace craneassist::crane;
 using crane::test::defaultCrane;
 
+// The shipped MPC, its solves bounded by their iteration caps instead of the wall-clock
+// budget (as the scenario runner's deterministic runs): the tests judge what the navigator
+// does with the solutions, on any machine and in the sanitizer builds.
 const mpc::MpcConfig& mpcConfig() {
-  static const mpc::MpcConfig c = mpc::loadMpcConfig(std::string(CRANEASSIST_SOURCE_DIR) + "/deploy/config/mpc.json");
+  static const mpc::MpcConfig c = [] {
+    mpc::MpcConfig m = mpc::loadMpcConfig(std::string(CRANEASSIST_SOURCE_DIR) + "/deploy/config/mpc.json");
+    m.budget_ms = 1e9;
+    return m;
+  }();
   return c;
 }
 NavigatorConfig shippedConfig() {
