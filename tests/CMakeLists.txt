@@ -71,9 +71,11 @@ set_tests_properties(cli.coverage_unknown_mount_is_named PROPERTIES
 add_test(NAME cli.helpplan COMMAND ${CLI} plan --help)
 set_tests_properties(cli.helpplan PROPERTIES PASS_REGULAR_EXPRESSION "--goal")
 
+# A budget the search never reaches (it ends on its iteration limits): the same reference on
+# a loaded machine and in the sanitizer builds.
 add_test(NAME cli.plan_prints_a_reference
          COMMAND ${CLI} plan --scene ${CRANEASSIST_ROOT}/deploy/scenes/yard_tall_obstacle.json
-                 --start "0 0.6 -1.6 0.5 0 0 0" --goal "4.5 4.0 1.5 0.0")
+                 --start "0 0.6 -1.6 0.5 0 0 0" --goal "4.5 4.0 1.5 0.0" --time-budget 60)
 set_tests_properties(cli.plan_prints_a_reference PROPERTIES
   PASS_REGULAR_EXPRESSION "^\\{\"ok\":true,\"duration\":[0-9.]+,\"planning_time\":[0-9.e-]+,\"min_clearance\":[0-9.]+.*\"reference\":\\{")
 

@@ -1,10 +1,15 @@
 // The paper's experiments as shipped scenarios (deploy/scenarios/), run through the whole
 // pipeline (simulated Avia -> perception -> PFRC-VP-STO -> navigator with the MPC ->
 // plant with its mismatch) and judged on the scene's true geometry.
+#include <algorithm>
+#include <fstream>
+#include <optional>
+#include <sstream>
+#include <string>
+#include <vector>
+
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
-
-#include <optional>
 
 #include "control/sim/scenario_file.hpp"
 #include "control/sim/scenario_runner.hpp"
@@ -134,6 +139,62 @@ TEST(PaperScenarios, ReplanBypassMultipleReachesTheGoalPastThreeNewTrees) {
   EXPECT_GT(minClearance(r), 0.0);
   ASSERT_TRUE(r.mpc.has_value());
   EXPECT_GE(r.mpc->plans, 2) << "the README says it re-plans from where the MPC held off";
+}
+
+// Deterministic runs (the default, `scenario --deterministic`): the MPC and the planner are
+// bounded by their iteration limits, not by the wall clock, so that two runs of the same
+// file end alike on any machine and under any load. The file re-plans around an obstacle
+// that appears mid-move: the planner, the perception pipeline and the MPC all take part.
+// Only the measured solve times may differ.
+TEST(DeterministicScenarios, TwoDeterministicRunsOfTheSameFileAreIdenticalButForTheSolveTimes) {
+  const std::string file = std::string(CRANEASSIST_SOURCE_DIR) + "/deploy/scenarios/replan_bypass_single.json";
+  const std::string trace_a = ::testing::TempDir() + "deterministic_a.csv";
+  const std::string trace_b = ::testing::TempDir() + "deterministic_b.csv";
+  auto comparable = [](const ScenarioResult& r) {
+    nlohmann::json j = toJson(r);
+    j.erase("wall_time");
+    for (const char* k : {"solve_ms_p50", "solve_ms_p99", "solve_ms_max", "budget_overruns"}) j["mpc"].erase(k);
+    return j;
+  };
+  auto runFile = [&](const std::string& trace) {
+    RunOptions options;
+    options.scenario_file = file;
+    options.trace_csv = trace;
+    return runScenario(loadScenarioFile(file), options);
+  };
+  const nlohmann::json a = comparable(runFile(trace_a));
+  const nlohmann::json b = comparable(runFile(trace_b));
+  EXPECT_EQ(a.dump(), b.dump());
+  EXPECT_EQ(a["outcome"], "reached");
+  EXPECT_GE(a["mpc"]["plans"].get<int>(), 2);  // it did re-plan
+
+  // The traces, row by row, every column but the solve time.
+  auto rows = [](const std::string& path) {
+    std::ifstream in(path);
+    std::vector<std::vector<std::string>> out;
+    std::string line;
+    while (std::getline(in, line)) {
+      std::vector<std::string> cells;
+      std::stringstream ss(line);
+      std::string cell;
+      while (std::getline(ss, cell, ',')) cells.push_back(cell);
+      out.push_back(std::move(cells));
+    }
+    return out;
+  };
+  const auto ra = rows(trace_a), rb = rows(trace_b);
+  ASSERT_GT(ra.size(), 2000u);
+  ASSERT_EQ(ra.size(), rb.size());
+  const auto& header = ra.front();
+  const auto solve_col = std::find(header.begin(), header.end(), "solve_ms") - header.begin();
+  ASSERT_LT(solve_col, static_cast<long>(header.size()));
+  for (std::size_t i = 0; i < ra.size(); ++i) {
+    ASSERT_EQ(ra[i].size(), rb[i].size()) << "row " << i;
+    for (std::size_t c = 0; c < ra[i].size(); ++c) {
+      if (static_cast<long>(c) == solve_col) continue;
+      ASSERT_EQ(ra[i][c], rb[i][c]) << "row " << i << ", column " << header[c];
+    }
+  }
 }
 
 }  // namespace

@@ -187,55 +187,5 @@ TEST(ScenarioRunner, ResultJsonHasTheFieldsOfTheContract) {
   EXPECT_TRUE(j["stop_reason"].is_null());
 }
 
-// Deterministic runs (the default, `scenario --deterministic`): the MPC and the planner are
-// bounded by their iteration limits, not by the wall clock, so that two runs of the same
-// file end alike on any machine and under any load. The file re-plans around an obstacle
-// that appears mid-move: the planner, the perception pipeline and the MPC all take part.
-// Only the measured solve times may differ.
-TEST(ScenarioRunner, TwoDeterministicRunsOfTheSameFileAreIdenticalButForTheSolveTimes) {
-  const std::string file = shipped("replan_bypass_single");
-  const std::string trace_a = ::testing::TempDir() + "deterministic_a.csv";
-  const std::string trace_b = ::testing::TempDir() + "deterministic_b.csv";
-  auto comparable = [](const ScenarioResult& r) {
-    nlohmann::json j = toJson(r);
-    j.erase("wall_time");
-    for (const char* k : {"solve_ms_p50", "solve_ms_p99", "solve_ms_max", "budget_overruns"}) j["mpc"].erase(k);
-    return j;
-  };
-  const nlohmann::json a = comparable(runFile(file, trace_a));
-  const nlohmann::json b = comparable(runFile(file, trace_b));
-  EXPECT_EQ(a.dump(), b.dump());
-  EXPECT_EQ(a["outcome"], "reached");
-  EXPECT_GE(a["mpc"]["plans"].get<int>(), 2);  // it did re-plan
-
-  // The traces, row by row, every column but the solve time.
-  auto rows = [](const std::string& path) {
-    std::ifstream in(path);
-    std::vector<std::vector<std::string>> out;
-    std::string line;
-    while (std::getline(in, line)) {
-      std::vector<std::string> cells;
-      std::stringstream ss(line);
-      std::string cell;
-      while (std::getline(ss, cell, ',')) cells.push_back(cell);
-      out.push_back(std::move(cells));
-    }
-    return out;
-  };
-  const auto ra = rows(trace_a), rb = rows(trace_b);
-  ASSERT_GT(ra.size(), 2000u);
-  ASSERT_EQ(ra.size(), rb.size());
-  const auto& header = ra.front();
-  const auto solve_col = std::find(header.begin(), header.end(), "solve_ms") - header.begin();
-  ASSERT_LT(solve_col, static_cast<long>(header.size()));
-  for (std::size_t i = 0; i < ra.size(); ++i) {
-    ASSERT_EQ(ra[i].size(), rb[i].size()) << "row " << i;
-    for (std::size_t c = 0; c < ra[i].size(); ++c) {
-      if (static_cast<long>(c) == solve_col) continue;
-      ASSERT_EQ(ra[i][c], rb[i][c]) << "row " << i << ", column " << header[c];
-    }
-  }
-}
-
 }  // namespace
 }  // namespace craneassist::sim
