@@ -18,8 +18,13 @@ add_compile_options(-Wall -Wextra -Wpedantic -Wno-deprecated-copy)
 # TSan. Optimised as Release, with line tables for the reports; UBSan stops at its first
 # finding, so a test fails on it.
 set(CRANEASSIST_SANITIZE "" CACHE STRING "Sanitizer build: address (ASan + UBSan), thread (TSan) or empty")
+# UBSan's vptr check is off: Boost.System's error categories live in the g++-built
+# libboost_system, whose type information clang's check cannot match, so every
+# error_code.message() is reported; a suppression cannot hold where it matters most (it
+# needs the symbolizer, which cannot start once descriptors run out: the accept flood test).
 if(CRANEASSIST_SANITIZE STREQUAL "address")
-  add_compile_options(-fsanitize=address,undefined -fno-sanitize-recover=undefined -fno-omit-frame-pointer -g1)
+  add_compile_options(-fsanitize=address,undefined -fno-sanitize=vptr -fno-sanitize-recover=undefined
+                      -fno-omit-frame-pointer -g1)
   add_link_options(-fsanitize=address,undefined)
 elseif(CRANEASSIST_SANITIZE STREQUAL "thread")
   add_compile_options(-fsanitize=thread -fno-omit-frame-pointer -g1)
