@@ -20,6 +20,7 @@
 #include "perception/perception_config.hpp"
 #include "perception/self_filter.hpp"
 #include "perception/simulated_lidar.hpp"
+#include "perception/shared_slot.hpp"
 
 namespace craneassist::perception {
 
@@ -88,7 +89,7 @@ class PerceptionPipeline {
   bool swept_once_ = false;
   std::shared_ptr<SnapshotBufferPool> buffers_;
   std::uint64_t version_ = 0;
-  std::atomic<std::shared_ptr<const DistanceFieldSnapshot>> published_;
+  SharedSlot<DistanceFieldSnapshot> published_;
 };
 
 }  // namespace craneassist::perception

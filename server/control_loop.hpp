@@ -31,6 +31,7 @@
 #include "protocol/messages.hpp"
 #include "server/backend.hpp"
 #include "server/planner_worker.hpp"
+#include "perception/shared_slot.hpp"
 
 namespace craneassist::server {
 
@@ -122,7 +123,7 @@ class ControlLoop {
   std::mutex inbox_mutex_;  // held only to push or swap
   std::vector<ControlCommand> inbox_, work_;
   std::atomic<double> heartbeat_{-1e9};
-  std::atomic<std::shared_ptr<const ControlSnapshot>> latest_;
+  perception::SharedSlot<ControlSnapshot> latest_;
   std::atomic<bool> running_{false};
   std::thread thread_;
 

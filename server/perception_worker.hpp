@@ -15,6 +15,7 @@
 #include "perception/perception_config.hpp"
 #include "perception/perception_pipeline.hpp"
 #include "server/backend.hpp"
+#include "perception/shared_slot.hpp"
 
 namespace craneassist::server {
 
@@ -63,7 +64,7 @@ class PerceptionWorker {
   double map_period_;
   std::size_t map_voxels_max_;
   std::atomic<double> map_radius_{0};
-  std::atomic<std::shared_ptr<const MapMessage>> map_;
+  perception::SharedSlot<MapMessage> map_;
   std::uint64_t map_seq_ = 0;  // the perception thread's
   double last_map_ = -1e9;
   int realtime_priority_ = 0;
