@@ -50,20 +50,7 @@ using Clock = std::chrono::steady_clock;
 
 namespace {
 
-double rssMiB() {
-  std::ifstream in("/proc/self/status");
-  std::string key;
-  while (in >> key) {
-    if (key == "VmRSS:") {
-      double kb = 0;
-      in >> kb;
-      return kb / 1024.0;
-    }
-    std::string rest;
-    std::getline(in, rest);
-  }
-  return 0;
-}
+double rssMiB() { return residentMiB(); }
 
 // One benchmark client: connects, says hello, subscribes, counts what arrives. The
 // operator also sends heartbeats and goals and times each goal's ack.

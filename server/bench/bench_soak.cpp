@@ -70,20 +70,7 @@ pid_t spawnService(const SoakOptions& o, int port, const std::string& log_path) 
   return pid;
 }
 
-double rssMiBOf(pid_t pid) {
-  std::ifstream in("/proc/" + std::to_string(pid) + "/status");
-  std::string key;
-  while (in >> key) {
-    if (key == "VmRSS:") {
-      double kb = 0;
-      in >> kb;
-      return kb / 1024.0;
-    }
-    std::string rest;
-    std::getline(in, rest);
-  }
-  return 0;
-}
+double rssMiBOf(pid_t pid) { return residentMiB("/proc/" + std::to_string(pid) + "/status"); }
 
 // One TCP exchange from `source`: sends `bytes`, reads until the service closes or
 // `timeout_s` passes. Returns what came back (empty: nothing).

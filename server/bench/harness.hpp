@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <fstream>
 #include <functional>
 #include <string>
 #include <utility>
@@ -43,6 +44,23 @@ double nanosecondsPerCall(F&& f, int calls, int repeats = 7) {
   }
   std::nth_element(batch.begin(), batch.begin() + batch.size() / 2, batch.end());
   return batch[batch.size() / 2];
+}
+
+// A process's resident memory in MiB, from its /proc status file ("/proc/self/status" or
+// "/proc/<pid>/status"); 0 when it cannot be read.
+inline double residentMiB(const std::string& status_file = "/proc/self/status") {
+  std::ifstream in(status_file);
+  std::string key;
+  while (in >> key) {
+    if (key == "VmRSS:") {
+      double kb = 0;
+      in >> kb;
+      return kb / 1024.0;
+    }
+    std::string rest;
+    std::getline(in, rest);
+  }
+  return 0;
 }
 
 // Keeps the optimiser from discarding a computed value.

@@ -281,7 +281,10 @@ TEST(CraneBackendCan, JoystickFramesGiveAValidReadingWithTheBoundAxes) {
   bus.send(ejm1(kEjm1Js1, 125));                      // rotator theta +0.125
   ASSERT_TRUE(waitFor([&] { return bus.backend().joystick().valid; }, 1.0)) << bus.backend().joystick().why;
   const JoystickState js = bus.backend().joystick();
-  EXPECT_GE(js.stamp, before);
+  // The I/O thread stamps what it reads with the time its turn began: a frame sent while
+  // that turn was being scheduled carries a stamp up to a turn's latency before the send
+  // (0.24 ms seen in a CI run).
+  EXPECT_GE(js.stamp, before - 0.005);
   EXPECT_LT(serviceTime() - js.stamp, 0.1);
   EXPECT_DOUBLE_EQ(js.axes[crane::kSlew], 0.3);
   EXPECT_DOUBLE_EQ(js.axes[crane::kBoom], 0.0);
