@@ -192,8 +192,14 @@ PcdContent readPcd(const std::string& path) {
     }
     if (static_cast<std::uint64_t>(header.width) * header.height == 0) fail(path, "no points");
     if (pcl::io::loadPCDFile<pcl::PointXYZ>(path, cloud) < 0) fail(path, "cannot read the PCD data");
+  } catch (const PointCloudError&) {
+    throw;
   } catch (const pcl::PCLException& e) {
     fail(path, std::string("cannot read PCD: ") + e.what());
+  } catch (const std::exception& e) {
+    // PCL's header parser lets the standard library's conversions throw through it (a
+    // malformed HEIGHT gave std::out_of_range; found by fuzz_point_cloud).
+    fail(path, std::string("cannot read the PCD header: ") + e.what());
   }
   PcdContent content;
   content.origin = cloud.sensor_origin_.head<3>().cast<double>();

@@ -91,6 +91,23 @@ TEST_F(PointCloudIo, ReadsAsciiPcdWithViewpointAndSkipsNoReturnPoints) {
   EXPECT_EQ(readPointList(path("ascii.PCD")).size(), 2u);
 }
 
+// Found by fuzz_point_cloud (fuzz/regressions/fuzz_point_cloud/): a header whose FIELDS
+// line runs into HEIGHT made PCL's parser throw std::out_of_range through readPointCloud,
+// which ended `craneassist edf` with terminate. It is a PointCloudError naming the file.
+TEST_F(PointCloudIo, APcdHeaderThatPclCannotConvertIsAnErrorNamingTheFile) {
+  const std::string file = path("mangled.pcd");
+  {
+    // The NUL in the DATA line, byte for byte as the fuzzer found it.
+    std::string content = "# .OCD v0.7 - Point Cloqd Data file format\nVERSION 0.7\nFIELDSHEIGHT 0zVIEW 0 0 0\nPOINTS 3\nDATA";
+    content.push_back('\0');
+    content += "ascii\n1 2 3\n4 5 6\nnan nan nan\n";
+    std::ofstream(file, std::ios::binary | std::ios::trunc) << content;
+  }
+  const std::string e = cloudError("mangled.pcd");
+  EXPECT_EQ(e.rfind(file, 0), 0u) << e;
+  EXPECT_NE(e.find("PCD"), std::string::npos) << e;
+}
+
 TEST_F(PointCloudIo, TextAcceptsCommentsBlankLinesTabsAndCrLf) {
   write("ok.txt", "# a comment\n\n  1 2 3\r\n\t-1.5e2\t+0.25   4\n   # indented comment\n5 6 7");
   const PointCloud read = readPointCloud(path("ok.txt"));
