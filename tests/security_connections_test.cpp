@@ -3,6 +3,7 @@
 // wrong tokens (tests/security_test_support.hpp).
 #include <gtest/gtest.h>
 
+#include "server/bench/harness.hpp"
 #include "tests/security_test_support.hpp"
 
 namespace craneassist::tests {
@@ -52,19 +53,7 @@ std::size_t openDescriptors() {
   return n;
 }
 
-double rssMiB() {
-  std::ifstream in("/proc/self/status");
-  std::string key;
-  while (in >> key) {
-    if (key == "VmRSS:") {
-      double kb = 0;
-      in >> kb;
-      return kb / 1024.0;
-    }
-    std::getline(in, key);
-  }
-  return 0;
-}
+double rssMiB() { return craneassist::bench::residentMiB(); }
 
 void resetClose(int fd) {
   linger l{1, 0};  // close with RST, as a crashing or hostile client does
