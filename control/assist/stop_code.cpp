@@ -29,6 +29,9 @@ constexpr std::array kEntries = {
     Entry{StopCode::kUnobservedSpace, "unobserved_space",
           "Only space that no sensor has seen leads on; the crane does not move into it."},
     Entry{StopCode::kLidarStale, "lidar_stale", "A LiDAR stopped sending: the crane does not move on a map it cannot keep up to date."},
+    Entry{StopCode::kJointFeedbackInvalid, "joint_feedback_invalid",
+          "A joint sensor reads something impossible (not a number, frozen, or a jump); the valves are closed until the operator resumes."},
+    Entry{StopCode::kPlannerFailure, "planner_failure", "The path planner failed with an internal error; the crane holds. Try the goal again."},
 };
 
 constexpr std::array<StopCode, kEntries.size()> codes() {
@@ -46,7 +49,7 @@ constexpr bool inOrder() {
   return true;
 }
 static_assert(inOrder(), "kEntries must list every StopCode once, in the enumeration's order");
-static_assert(static_cast<std::size_t>(StopCode::kLidarStale) + 1 == kEntries.size(), "a StopCode has no entry");
+static_assert(static_cast<std::size_t>(StopCode::kPlannerFailure) + 1 == kEntries.size(), "a StopCode has no entry");
 
 }  // namespace
 

@@ -26,6 +26,8 @@ enum class StopCode {
   kEnableReleased,
   kUnobservedSpace,
   kLidarStale,
+  kJointFeedbackInvalid,
+  kPlannerFailure,
 };
 
 // The wire code ("operator_stop", ...).

@@ -7,7 +7,11 @@
 // The watchdogs (each stops once per onset, with its reason):
 //   joint_feedback_stale  no joint reading within joint_feedback_s (or none yet): no
 //                         closed loop is possible, the valves go neutral until readings
-//                         are fresh again;
+//                         are fresh again; a move that starts meanwhile (a resume) is
+//                         stopped again, as for lidar_stale;
+//   joint_feedback_invalid the reading is fresh but impossible (assist::JointCheck: not
+//                         finite, out of range, a jump, frozen); valves neutral as for a
+//                         stale one;
 //   joystick_lost         no valid joystick reading within joystick_s while the sticks
 //                         drive (manual, assist, tip) or the enable button drives auto;
 //   operator_link_lost    no operator heartbeat within heartbeat_s while the crane moves
@@ -18,6 +22,9 @@
 //                         keep up with what that sensor alone sees).
 // When several fire in one cycle the most severe is the stop: feedback, LiDAR, joystick,
 // link.
+// A stamp ahead of `now` by more than its limit counts as stale too: a clock that stepped
+// (back, for the loop; forward, for the source) makes every age meaningless, and an input
+// that looks fresh for as long as the step must not hold a watchdog off.
 // The navigator keeps the checks on its own inputs (the field's age: map_stale; the joint
 // limits; progress: blocked_by_obstacle), where it acts on them within the same cycle.
 #pragma once
@@ -45,6 +52,7 @@ struct SupervisorInput {
   double now = 0;
   double heartbeat = -1;        // the operator's last heartbeat
   double joints = -1;           // the last joint reading
+  std::string joints_fault;     // assist::JointCheck's verdict on it (empty: plausible)
   double joystick = -1;         // the last joystick reading
   bool joystick_valid = false;  // that reading passed its checks
   std::string joystick_fault;   // why not, when not

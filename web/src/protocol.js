@@ -22,6 +22,8 @@ export const STOP_WORDS = {
   enable_released: 'The enable button was released',
   unobserved_space: 'Only unobserved space leads on: no sensor has seen it',
   lidar_stale: 'A LiDAR stopped sending',
+  joint_feedback_invalid: 'A joint sensor reads something impossible',
+  planner_failure: 'The path planner failed',
 };
 
 export const REFUSAL_WORDS = {

@@ -31,7 +31,8 @@ std::set<std::string> cppCodes() {
 }
 
 TEST(StopCode, EveryCodeHasItsOwnWireCodeAndASentenceAndParsesBack) {
-  ASSERT_EQ(allStopCodes().size(), 15u) << "DESIGN.md's stop reasons, unobserved_space and lidar_stale";
+  ASSERT_EQ(allStopCodes().size(), 17u)
+      << "DESIGN.md's stop reasons with unobserved_space and lidar_stale, and the two of issue 17: joint_feedback_invalid, planner_failure";
   EXPECT_EQ(cppCodes().size(), allStopCodes().size()) << "two codes share a wire code";
   for (const StopCode c : allStopCodes()) {
     ASSERT_TRUE(parseStopCode(toString(c)).has_value()) << toString(c);

@@ -37,9 +37,11 @@ TEST(Supervisor, JointFeedbackStopsOncePerLossAndRecovers) {
   EXPECT_FALSE(v.feedback_fresh);
   EXPECT_TRUE(v.feedback_lost);
   in.now = 1.1;
+  in.state = NavigatorState::kStopping;  // as the navigator does on the stop
   v = s.check(in);
   EXPECT_FALSE(v.stop) << "one stop per loss";
   EXPECT_FALSE(v.feedback_fresh) << "the valves stay neutral while it lasts";
+  in.state = NavigatorState::kMoving;
   in.joints = 1.2, in.now = 1.2;
   v = s.check(in);
   EXPECT_TRUE(v.feedback_fresh);
@@ -53,6 +55,64 @@ TEST(Supervisor, JointFeedbackStopsOncePerLossAndRecovers) {
   EXPECT_FALSE(v.feedback_fresh);
   ASSERT_TRUE(v.stop);
   EXPECT_EQ(v.stop->detail, "(no reading for 250 ms)");
+}
+
+TEST(Supervisor, AMoveThatStartsWhileTheJointFeedbackIsStaleIsStoppedAgain) {
+  // A resume under stale feedback would move nothing (the valves stay neutral) and say
+  // nothing: the supervisor stops it again, naming the feedback.
+  Supervisor s(config());
+  SupervisorInput in = allFresh(1.0);
+  in.joints = 0.5;
+  ASSERT_TRUE(s.check(in).stop);
+  in.now = 1.1;
+  in.state = NavigatorState::kStopped;
+  EXPECT_FALSE(s.check(in).stop);
+  in.now = 1.2;
+  in.state = NavigatorState::kPlanning;  // the operator resumed
+  const SupervisorVerdict v = s.check(in);
+  ASSERT_TRUE(v.stop);
+  EXPECT_EQ(v.stop->code, StopCode::kJointFeedbackStale);
+  EXPECT_FALSE(v.feedback_lost) << "the loss began before: logged once";
+}
+
+TEST(Supervisor, AStampAheadOfTheClockByMoreThanItsLimitIsAClockStepNotAFreshReading) {
+  // The joint sensors' clock stepped 2 s forward: their readings look 2 s "younger" than
+  // now. Counted as fresh they would hold the watchdog off for 2 s after they stop.
+  Supervisor s(config());
+  SupervisorInput in = allFresh(10.0);
+  in.joints = 12.0;
+  SupervisorVerdict v = s.check(in);
+  EXPECT_FALSE(v.feedback_fresh);
+  ASSERT_TRUE(v.stop);
+  EXPECT_EQ(v.stop->code, StopCode::kJointFeedbackStale);
+  EXPECT_EQ(v.stop->detail, "(reading stamped 2000 ms ahead of the clock: a clock step)");
+  // Within the limit ahead (a stamp taken while the cycle ran) still fresh.
+  Supervisor t(config());
+  in.joints = 10.15;
+  EXPECT_TRUE(t.check(in).feedback_fresh);
+  // The operator's heartbeat from the future: the link counts as lost.
+  Supervisor u(config());
+  u.setOperatorGoal(true);
+  in = allFresh(10.0);
+  in.heartbeat = 11.0;
+  v = u.check(in);
+  ASSERT_TRUE(v.stop);
+  EXPECT_EQ(v.stop->code, StopCode::kOperatorLinkLost);
+}
+
+TEST(Supervisor, AFreshButImpossibleReadingStopsWithJointFeedbackInvalidAndItsReason) {
+  Supervisor s(config());
+  SupervisorInput in = allFresh(1.0);
+  in.joints_fault = "arm reads NaN";
+  SupervisorVerdict v = s.check(in);
+  EXPECT_FALSE(v.feedback_fresh) << "valves neutral";
+  ASSERT_TRUE(v.stop);
+  EXPECT_EQ(v.stop->code, StopCode::kJointFeedbackInvalid);
+  EXPECT_EQ(v.stop->detail, "(arm reads NaN)");
+  // Stale and impossible at once: stale names it (no reading is newer than the limit).
+  Supervisor t(config());
+  in.joints = 0.5;
+  EXPECT_EQ(t.check(in).stop->code, StopCode::kJointFeedbackStale);
 }
 
 TEST(Supervisor, JoystickLossStopsOnlyWhileTheSticksOrTheEnableButtonDrive) {
