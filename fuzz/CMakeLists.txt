@@ -23,7 +23,7 @@ function(craneassist_fuzz_target name max_len)
            COMMAND $<TARGET_FILE:${name}> -max_total_time=${CRANEASSIST_FUZZ_SECONDS} -print_final_stats=1
                    -timeout=10 -rss_limit_mb=2048 -max_len=${max_len}
                    ${CMAKE_CURRENT_BINARY_DIR}/work/${name} ${corpus})
-  set_tests_properties(fuzz.${name} PROPERTIES LABELS fuzz RUN_SERIAL TRUE TIMEOUT 600)
+  set_tests_properties(fuzz.${name} PROPERTIES LABELS fuzz TIMEOUT 600)
 endfunction()
 
 craneassist_fuzz_target(fuzz_client_message 4096 protocol)

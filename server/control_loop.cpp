@@ -53,7 +53,8 @@ ControlLoop::ControlLoop(Backend& backend, const mpc::MpcConfig& mpc_config, con
       planner_(planner),
       publish_(std::move(publish)),
       supervisor_(assist::SupervisorConfig{settings.heartbeat_s, settings.joint_feedback_s, settings.joystick_s,
-                                           settings.enable_required, settings.lidar_s}) {
+                                           settings.enable_required, settings.lidar_s}),
+      joint_check_(backend.model(), settings.joint_check) {
   const std::size_t window = static_cast<std::size_t>(std::ceil(60.0 * settings_.rate_hz));
   jitter_window_.reserve(window);
   work_window_.reserve(window);
@@ -186,6 +187,7 @@ void ControlLoop::cycle(double scheduled) {
     } else if (const auto* s = std::get_if<StopCommand>(&c)) {
       navigator_.requestStop(s->code);
     } else if (std::holds_alternative<ResumeCommand>(c)) {
+      joint_check_.acknowledge();  // the operator has seen a joint sensor fault's stop
       if (navigator_.resume()) supervisor_.setOperatorGoal(navigator_.mode() == assist::Mode::kAuto);
     } else if (const auto* m = std::get_if<ModeCommand>(&c)) {
       setMode(m->mode, m->session, events, now);
@@ -195,11 +197,27 @@ void ControlLoop::cycle(double scheduled) {
 
   // The watchdogs (assist::Supervisor) on this cycle's stamps.
   const JoystickState js = backend_.joystick();
-  const JointFeedback fb = backend_.joints();
+  // The reading as it came, judged (assist::JointCheck); what the navigator and the status
+  // see is the last plausible one, never NaN or a jumped value.
+  JointFeedback fb = backend_.joints();
+  const std::string joint_fault =
+      fb.stamp >= 0 ? joint_check_.check(fb.stamp, fb.q, last_command_, fb.sway_measured) : std::string();
+  if (joint_fault.empty() && fb.stamp >= 0) {
+    plausible_ = fb;
+  } else if (!joint_fault.empty()) {
+    fb.q = plausible_ ? plausible_->q : JointVectorD::Zero();
+    fb.qd = plausible_ ? plausible_->qd : JointVectorD::Zero();
+  }
+  joints_trusted_.store(joint_fault.empty());
+  // Steered at all only on a reading that was once plausible.
+  const bool usable = fb.stamp >= 0 && plausible_.has_value();
   assist::SupervisorInput watch;
-  watch.now = now;
+  // The clock after the inputs were read: a stamp taken since the cycle began is not "from
+  // the future" (the supervisor treats one that is as a clock step).
+  watch.now = std::max(now, serviceTime());
   watch.heartbeat = heartbeat_.load();
   watch.joints = fb.stamp;
+  watch.joints_fault = joint_fault;
   watch.joystick = js.stamp;
   watch.joystick_valid = js.valid;
   watch.joystick_fault = js.why;
@@ -209,7 +227,8 @@ void ControlLoop::cycle(double scheduled) {
   const assist::SupervisorVerdict verdict = supervisor_.check(watch);
   if (verdict.stop) navigator_.requestStop(verdict.stop->code, verdict.stop->detail);
   if (verdict.feedback_lost) {
-    log::write(log::kWarning, "control", "joint feedback %s: valves neutral", fb.stamp < 0 ? "never received" : "stale");
+    log::write(log::kWarning, "control", "joint feedback %s: valves neutral",
+               fb.stamp < 0 ? "never received" : !joint_fault.empty() ? ("invalid: " + joint_fault).c_str() : "stale");
   } else if (verdict.feedback_back) {
     log::write(log::kInfo, "control", "joint feedback back");
   }
@@ -260,7 +279,7 @@ void ControlLoop::cycle(double scheduled) {
   in.field = field_();
   in.op = op;
   assist::CycleOutput out;
-  if (fb.stamp >= 0) {
+  if (usable) {
     out = navigator_.cycle(in);
     if (out.plan_request) planner_.request(*out.plan_request);
     // A stop or a mode change leaves a running plan that nobody waits for: end it, so that
@@ -268,7 +287,9 @@ void ControlLoop::cycle(double scheduled) {
     if (!navigator_.awaitingPlan()) planner_.cancel();
   } else {
     out.status.state = navigator_.state();
-    out.status.stop_reason = assist::stopReason(assist::StopCode::kJointFeedbackStale, "(no joint reading received yet)");
+    out.status.stop_reason =
+        fb.stamp < 0 ? assist::stopReason(assist::StopCode::kJointFeedbackStale, "(no joint reading received yet)")
+                     : assist::stopReason(assist::StopCode::kJointFeedbackInvalid, std::string("(").append(joint_fault).append(")"));
   }
   // Without the enable button (real crane), the valves are neutral while the navigator
   // only holds (idle, stopped, reached): the assist damps no sway and corrects no drift on
@@ -280,8 +301,10 @@ void ControlLoop::cycle(double scheduled) {
   if (stale || unattended) {
     backend_.neutral();
     navigator_.commandOverridden();
+    last_command_.setZero();
   } else {
     backend_.command(out.command);
+    last_command_ = out.command;
   }
   // A preview becomes the followed reference when the navigator moves on it.
   if (pending_reference_ && out.status.state == NavigatorState::kMoving) {
@@ -324,7 +347,7 @@ void ControlLoop::cycle(double scheduled) {
   const mpc::MpcSolution& sol = out.status.mpc;
   st.solve_ms = sol.solve_ms;
   st.iterations = sol.iterations;
-  st.solver_status = fb.stamp >= 0 ? mpc::toString(sol.status) : "not_run";
+  st.solver_status = usable ? mpc::toString(sol.status) : "not_run";
   st.progress = out.status.progress;
   st.eta = out.status.eta;
   st.progress_rate = out.status.progress_rate;
@@ -372,7 +395,7 @@ void ControlLoop::cycle(double scheduled) {
   }
   snap->reference = reference_;
   snap->feedback_fresh = !stale;
-  snap->at_rest = fb.stamp >= 0 && assist::atRest(nav_config_, fb.qd);
+  snap->at_rest = usable && assist::atRest(nav_config_, fb.qd);
 
   std::shared_ptr<const ControlSnapshot> published = std::move(snap);
   latest_.store(published);

@@ -11,7 +11,8 @@
 // slots are skipped, not run late in a burst). Both are counted and reported.
 //
 // Watchdogs: assist::Supervisor decides them on the stamps of the operator's heartbeat,
-// the joystick and the joint readings (joint_feedback_stale puts the valves to neutral);
+// the joystick and the joint readings, and assist::JointCheck on the readings' values
+// (joint_feedback_stale and joint_feedback_invalid put the valves to neutral);
 // the navigator its own map_stale, joint_limit and blocked_by_obstacle.
 #pragma once
 
@@ -25,6 +26,7 @@
 #include <variant>
 #include <vector>
 
+#include "control/assist/joint_check.hpp"
 #include "control/assist/navigator.hpp"
 #include "control/assist/supervisor.hpp"
 #include "control/mpc/mpc_config.hpp"
@@ -42,6 +44,7 @@ struct LoopSettings {
   double joystick_s = 0.2;      // joystick readings older than this count as no joystick
   double lidar_s = 0.3;         // a live LiDAR's frames older than this: lidar_stale while moving
   bool enable_required = false; // auto moves only while the joystick's enable button is held
+  assist::JointCheckConfig joint_check;  // the plausibility of the joint readings
   int realtime_priority = 0;  // SCHED_FIFO priority, 0 = normal scheduling
 };
 
@@ -101,6 +104,9 @@ class ControlLoop {
   void submit(ControlCommand command);               // any thread
   void heartbeat(double service_s) { heartbeat_.store(service_s); }  // any thread
   std::shared_ptr<const ControlSnapshot> latest() const { return latest_.load(); }
+  // false while a joint sensor fault is latched (joint_feedback_invalid, until a resume);
+  // the perception step reads it (PerceptionWorker::guardJoints). Any thread.
+  bool jointsTrusted() const { return joints_trusted_.load(); }
   LoopStats stats() const;
 
  private:
@@ -123,12 +129,16 @@ class ControlLoop {
   std::mutex inbox_mutex_;  // held only to push or swap
   std::vector<ControlCommand> inbox_, work_;
   std::atomic<double> heartbeat_{-1e9};
+  std::atomic<bool> joints_trusted_{true};
   perception::SharedSlot<ControlSnapshot> latest_;
   std::atomic<bool> running_{false};
   std::thread thread_;
 
   // Control thread only.
   assist::Supervisor supervisor_;
+  assist::JointCheck joint_check_;
+  std::optional<JointFeedback> plausible_;      // the last reading that passed joint_check_
+  crane::ActuatedVectorD last_command_ = crane::ActuatedVectorD::Zero();  // sent last cycle (0: neutral)
   bool mode_button_ = false;  // the joystick's mode button last cycle (steps on the press)
   // Real crane: the enable button and the sticks seen released since the start (no
   // unexpected start under a button held through a restart).

@@ -46,6 +46,11 @@ void PerceptionWorker::loop() {
     // The self-filter places the crane where the joints were read; at 500 Hz feedback the
     // reading is at most a few ms from the scan.
     const JointFeedback fb = backend_.joints();
+    if (!jointsUsable(fb)) {
+      std::lock_guard lock(stats_mutex_);
+      ++stats_.skipped_untrusted_joints;
+      continue;
+    }
     const auto start = std::chrono::steady_clock::now();
     const perception::PerceptionStepStats step = pipeline_.process(*scans, fb.q);
     const double ms = perception::msSince(start);
@@ -81,6 +86,22 @@ void PerceptionWorker::loop() {
       stats_.delivery_ms_max = perception::percentile(delivery_ms_, 1.0);
     }
   }
+}
+
+void PerceptionWorker::guardJoints(const assist::JointCheckConfig& config, std::function<bool()> loop_trusts) {
+  joint_gate_.emplace(backend_.model(), config);
+  loop_trusts_ = std::move(loop_trusts);
+}
+
+bool PerceptionWorker::jointsUsable(const JointFeedback& fb) {
+  // Before any reading the backend's resting pose stands in, as it always has (the
+  // simulated crane's start, the replay's zeros): a replay without joint feedback still maps.
+  if (fb.stamp < 0) return true;
+  if (!joint_gate_) return fb.q.allFinite();
+  std::string why;
+  if (joint_gate_->admit(fb.stamp, fb.q, fb.sway_measured, !loop_trusts_ || loop_trusts_(), &why)) return true;
+  if (!why.empty()) log::write(log::kWarning, "perception", "step skipped: %s", why.c_str());
+  return false;
 }
 
 void PerceptionWorker::buildMap(double stamp) {

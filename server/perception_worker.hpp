@@ -6,12 +6,15 @@
 
 #include <algorithm>
 #include <atomic>
+#include <functional>
 #include <memory>
+#include <optional>
 #include <mutex>
 #include <string>
 #include <thread>
 #include <vector>
 
+#include "control/assist/joint_check.hpp"
 #include "perception/perception_config.hpp"
 #include "perception/perception_pipeline.hpp"
 #include "server/backend.hpp"
@@ -25,6 +28,7 @@ struct PerceptionStats {
   // Live sensors only: from a frame's last packet to the published snapshot that holds it
   // (queueing behind a running step included), over the last 100 such frames; 0 = none.
   // (100: setStatsWindow.)
+  std::uint64_t skipped_untrusted_joints = 0;  // steps skipped: no plausible joint reading (guardJoints)
   std::uint64_t delivered = 0;
   double delivery_ms_p50 = 0, delivery_ms_p95 = 0, delivery_ms_max = 0;
 };
@@ -45,6 +49,13 @@ class PerceptionWorker {
   void setRealtimePriority(int priority) { realtime_priority_ = priority; }
   // How many of the latest steps and deliveries the statistics span (100), before start().
   void setStatsWindow(std::size_t n) { window_ = std::max<std::size_t>(n, 1); }
+  // Before start(): the joint reading a step places the crane at (self-filter, and the
+  // sweep that makes the crane's volume known free) must be plausible on its own
+  // (assist::JointCheck::assess: finite, in range, no jump from the last one used) and
+  // trusted by the control loop (`loop_trusts`: no joint_feedback_invalid latched). A
+  // step without such a reading is skipped and counted: the map ages rather than sweep
+  // the crane's volume where the crane is not.
+  void guardJoints(const assist::JointCheckConfig& config, std::function<bool()> loop_trusts);
   void start();
   void stop();
 
@@ -58,6 +69,7 @@ class PerceptionWorker {
  private:
   void loop();
   void buildMap(double stamp);
+  bool jointsUsable(const JointFeedback& fb);  // the perception thread's
 
   Backend& backend_;
   perception::PerceptionPipeline pipeline_;
@@ -68,6 +80,8 @@ class PerceptionWorker {
   std::uint64_t map_seq_ = 0;  // the perception thread's
   double last_map_ = -1e9;
   int realtime_priority_ = 0;
+  std::optional<assist::PerceptionJointGate> joint_gate_;  // the perception thread's (guardJoints)
+  std::function<bool()> loop_trusts_;
   std::atomic<bool> running_{false};
   std::thread thread_;
   mutable std::mutex stats_mutex_;

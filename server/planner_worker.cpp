@@ -129,8 +129,21 @@ void PlannerWorker::loop() {
     } else {
       planning::PlannerOptions options = options_;
       options.cancel = &cancel_;
-      const planning::PlanResult r = planning::planObserved(model_, field, request.start, request.goal, options);
-      if (r.error == planning::PlanError::kCancelled) {
+      // A planner that throws (a bug, an allocation that fails) must not end the process:
+      // the answer is planner_failure and the thread takes the next request.
+      planning::PlanResult r;
+      bool threw = false;
+      try {
+        if (fault_hook_) fault_hook_();
+        r = planning::planObserved(model_, field, request.start, request.goal, options);
+      } catch (const std::exception& e) {
+        threw = true;
+        out.answer.ok = false;
+        out.answer.error_code = assist::StopCode::kPlannerFailure;
+        out.answer.error_message = std::string("(").append(e.what()).append(")");
+        log::write(log::kError, "planner", "plan %llu threw: %s", static_cast<unsigned long long>(request.id), e.what());
+      }
+      if (!threw && r.error == planning::PlanError::kCancelled) {
         lock.lock();
         busy_ = false;
         const double ms = perception::msSince(cancel_at_);
@@ -141,15 +154,17 @@ void PlannerWorker::loop() {
                    static_cast<unsigned long long>(request.id), ms);
         continue;
       }
-      out.answer.ok = r.ok;
-      out.answer.provisional = r.provisional;
-      if (!r.ok) out.answer.error_code = assist::stopCodeOf(r.error);
-      out.answer.error_message = r.message;
-      if (r.error == planning::PlanError::kNoCollisionFreePath) out.answer.goal_joints = r.goal;
-      if (r.ok) {
-        auto spline = std::make_shared<planning::CubicSpline>(r.reference);
-        out.answer.reference = spline;
-        out.preview = std::make_shared<protocol::Reference>(referencePreview(model_, *spline, request.id, request.goal));
+      if (!threw) {
+        out.answer.ok = r.ok;
+        out.answer.provisional = r.provisional;
+        if (!r.ok) out.answer.error_code = assist::stopCodeOf(r.error);
+        out.answer.error_message = r.message;
+        if (r.error == planning::PlanError::kNoCollisionFreePath) out.answer.goal_joints = r.goal;
+        if (r.ok) {
+          auto spline = std::make_shared<planning::CubicSpline>(r.reference);
+          out.answer.reference = spline;
+          out.preview = std::make_shared<protocol::Reference>(referencePreview(model_, *spline, request.id, request.goal));
+        }
       }
     }
     out.planning_ms = perception::msSince(start);
@@ -165,6 +180,7 @@ void PlannerWorker::loop() {
     lock.lock();
     busy_ = false;
     ++stats_.plans;
+    if (out.answer.error_code == assist::StopCode::kPlannerFailure && !out.answer.ok) ++stats_.failures;
     done_ = std::move(out);
   }
 }

@@ -57,12 +57,16 @@ class PlannerWorker {
   std::optional<PlannedAnswer> take();              // any thread, non-blocking
   // Ends the running plan, if any, and drops one not yet started; any thread, non-blocking.
   void cancel();
+  // Before start(): called on the planner thread as each plan begins, inside the planner's
+  // exception guard (the simulated backend's planner_throws fault throws from it).
+  void setFaultHook(std::function<void()> hook) { fault_hook_ = std::move(hook); }
 
   struct Stats {
     std::uint64_t plans = 0;          // finished with an answer
     std::uint64_t cancelled = 0;      // ended by a cancellation
     double cancel_ms_last = 0;        // from the cancellation to the planner thread free again
     double cancel_ms_max = 0;
+    std::uint64_t failures = 0;       // plans that threw: answered planner_failure
   };
   Stats stats() const;
 
@@ -73,6 +77,7 @@ class PlannerWorker {
   planning::PlannerOptions options_;
   FieldSource field_;
   int nice_;
+  std::function<void()> fault_hook_;
   mutable std::mutex mutex_;
   std::condition_variable wake_;
   std::optional<assist::PlanRequest> pending_;

@@ -6,6 +6,7 @@
 #include <nlohmann/json.hpp>
 
 #include "control/crane/json_reader.hpp"
+#include "control/sim/faults.hpp"
 #include "server/net/static_files.hpp"
 
 namespace craneassist::server {
@@ -101,6 +102,7 @@ ServerConfig parseServerConfig(const nlohmann::json& j, const std::string& base_
     if (c.authority_lease_s < c.operator_heartbeat_s) {
       fail(w.pathOf("authority_lease_s"), "must be at least operator_heartbeat_s");
     }
+    c.joint_check = assist::parseJointCheckConfig(w.at("joint_check"), w.pathOf("joint_check"));
     c.holder_ping_s = w.positive("holder_ping_s");
     if (c.holder_ping_s * 2 > c.authority_lease_s) {
       fail(w.pathOf("holder_ping_s"), "must be at most half of authority_lease_s (two pings per lease)");
@@ -168,6 +170,14 @@ ServerConfig parseServerConfig(const nlohmann::json& j, const std::string& base_
         c.sim_start_ee = std::array<double, 4>{e[0], e[1], e[2], e[3]};
       }
       c.sim_seed = count(s, "seed", 0, 1e15);
+      if (s.has("faults")) {
+        // Sensor indices are checked against the crane's mounts when the backend is made.
+        try {
+          c.sim_faults = sim::parseFaults(s.at("faults"), s.pathOf("faults"), -1);
+        } catch (const sim::FaultError& e) {
+          throw crane::ConfigError(e.what());
+        }
+      }
     }
     {
       Reader cr(b.at("crane_io"), b.pathOf("crane_io"));

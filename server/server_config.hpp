@@ -11,6 +11,9 @@
 
 #include <nlohmann/json_fwd.hpp>
 
+#include "control/assist/joint_check.hpp"
+#include "control/sim/faults.hpp"
+
 namespace craneassist::server {
 
 struct ServerConfig {
@@ -37,6 +40,7 @@ struct ServerConfig {
   double joint_feedback_s = 0.2;         // joint readings older than this: joint_feedback_stale
   double joystick_s = 0.2;               // joystick readings older than this: none (joystick_lost while it drives)
   double lidar_s = 0.3;                  // a live LiDAR's last frame older than this: lidar_stale while the crane moves
+  assist::JointCheckConfig joint_check;  // watchdogs.joint_check: the joint readings' plausibility
   double hello_timeout_s = 2.0;          // a connection must say hello within this
   double authority_lease_s = 2.0;        // authority released after this long without heartbeats, or without a pong
   double holder_ping_s = 0.5;            // the authority holder is pinged this often: a holder that stops reading loses authority
@@ -77,6 +81,9 @@ struct ServerConfig {
   std::optional<std::array<double, 7>> sim_start_q;  // sim: start joints (default: the crane's rest pose)
   std::optional<std::array<double, 4>> sim_start_ee; // sim: start as a gripper pose (IK)
   std::uint64_t sim_seed = 1;
+  // Faults the simulated backend injects (control/sim/faults.hpp), times in seconds since
+  // it started: backend.sim.faults, for API tests and demonstrations.
+  std::vector<sim::Fault> sim_faults;
   std::string replay_dir;                // crane: .pcd files played in name order (empty: the live LiDARs)
   double replay_hz = 10;
   // crane: the live LiDARs (Livox SDK 1, server/lidar), one per crane.json mount; exactly one

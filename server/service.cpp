@@ -125,6 +125,14 @@ Service::Service(const ServerConfig& config, ServiceSeams seams) : config_(confi
     const perception::Scene& scene = all.scene;
     p.ground_z = scene.ground_z;
     auto sim = std::make_unique<SimBackend>(p.model, p.perception_config, scene, all.sim_start, config_.sim_seed);
+    if (!config_.sim_faults.empty()) {
+      checkFaults(p.model, config_.sim_faults, "server.backend.sim.faults");
+      sim->setFaults(sim::FaultInjector(config_.sim_faults));
+      for (const sim::Fault& f : config_.sim_faults) {
+        log::write(log::kWarning, "service", "fault injection: %s at %.2f s%s", sim::toString(f.kind), f.t,
+                   f.duration > 0 ? (" for " + std::to_string(f.duration) + " s").c_str() : " to the end");
+      }
+    }
     // The physics thread plays the crane, which is never late: above the control loop.
     if (config_.realtime_priority > 0) sim->setRealtimePriority(config_.realtime_priority + 1);
     p.sim = sim.get();
@@ -180,6 +188,7 @@ Service::Service(const ServerConfig& config, ServiceSeams seams) : config_(confi
   PerceptionWorker* perception = p.perception.get();
   FieldSource field = [perception] { return perception->field(); };
   p.planner = std::make_unique<PlannerWorker>(p.backend->model(), planner_options, field, config_.planner_nice);
+  if (p.sim) p.planner->setFaultHook(p.sim->plannerFaultHook());
 
   LoopSettings loop;
   loop.rate_hz = config_.control_hz;
@@ -187,6 +196,7 @@ Service::Service(const ServerConfig& config, ServiceSeams seams) : config_(confi
   loop.joint_feedback_s = config_.joint_feedback_s;
   loop.joystick_s = config_.joystick_s;
   loop.lidar_s = config_.lidar_s;
+  loop.joint_check = config_.joint_check;
   // The real crane's joystick has an enable (dead-man) button; the simulated backend's
   // tablet has none unless a joystick message brings one, so auto does not wait for it.
   loop.enable_required = p.backend->kind() == "crane";
@@ -198,6 +208,10 @@ Service::Service(const ServerConfig& config, ServiceSeams seams) : config_(confi
                                             [parts](std::shared_ptr<const ControlSnapshot> s) {
                                               parts->network->publish(std::move(s));
                                             });
+  // The perception step places the crane at the joint readings: only at plausible ones,
+  // and none while the loop holds a joint sensor fault.
+  ControlLoop* control = p.control.get();
+  p.perception->guardJoints(config_.joint_check, [control] { return control->jointsTrusted(); });
   protocol::Welcome w;
   w.backend = p.backend->kind();
   w.server = std::string("craneassist ") + CRANEASSIST_VERSION;

@@ -21,6 +21,12 @@ SimBackend::SimBackend(const CraneModel& model, const perception::PerceptionConf
       scan_period_(perception.lidar_frame_period),
       plant_(model_, q0, seed),
       lidars_(perception::simulatedLidars(model_, perception)) {
+  for (const perception::SimulatedLidar& l : lidars_) {
+    lidar_names_.push_back(l.mount().name);
+    for (std::size_t i = 0; i < model_.lidar_mounts.size(); ++i) {
+      if (model_.lidar_mounts[i].name == l.mount().name) lidar_mounts_.push_back(static_cast<int>(i));
+    }
+  }
   q_true_ = q0;
   feedback_.q = q0;
   int box = 1, cylinder = 1;
@@ -69,12 +75,17 @@ void SimBackend::physicsLoop() {
     ActuatedVectorD command;
     bool neutral;
     Eigen::Vector3d force;
+    bool bus_off;
     {
       std::lock_guard lock(state_mutex_);
       command = command_;
       neutral = neutral_;
       force = now < force_until_ ? force_ : Eigen::Vector3d::Zero();
+      bus_off = faults_.busOff(now - time_offset_);
     }
+    // On a dead bus no valve frame reaches the valve controller: its own timeout closes the
+    // spools (taken here as at once).
+    if (bus_off) neutral = true;
     if (neutral) {
       plant_.commandValves(ActuatedVectorD::Zero());
     } else {
@@ -84,11 +95,12 @@ void SimBackend::physicsLoop() {
     // Catch up to real time (after a stall the plant runs the whole gap, in its own steps).
     const double lag = now - time_offset_ - plant_.time();
     if (lag > 0) plant_.advance(lag);
-    const sim::JointMeasurement y = plant_.measure();
+    sim::JointMeasurement y = plant_.measure();
     std::lock_guard lock(state_mutex_);
     q_true_ = plant_.q();
-    if (now >= joints_withheld_until_) {
-      feedback_.stamp = time_offset_ + y.time;
+    if (now >= joints_withheld_until_ && !bus_off) {
+      faults_.corruptJoints(y.time, y.q, y.qd);
+      feedback_.stamp = time_offset_ + y.time + faults_.clockOffset(y.time);
       feedback_.q = y.q;
       feedback_.qd = y.qd;
     }
@@ -124,6 +136,8 @@ JoystickState SimBackend::joystick() {
 
 void SimBackend::setJoystick(const crane::ActuatedVectorD& axes, bool enable) {
   std::lock_guard lock(state_mutex_);
+  // The joystick's frames cross the bus: none arrive while it is off.
+  if (running_.load() && faults_.busOff(serviceTime() - time_offset_)) return;
   joystick_.stamp = serviceTime();
   joystick_.axes = axes;
   joystick_.enable = enable;
@@ -133,6 +147,18 @@ void SimBackend::setJoystick(const crane::ActuatedVectorD& axes, bool enable) {
 
 std::optional<std::vector<perception::PointCloud>> SimBackend::nextScans(double timeout_s) {
   const double deadline = serviceTime() + timeout_s;
+  // perception_stall: the perception thread is held here and gets no frame until the
+  // stall ends (it comes back at each timeout, so that it can still be stopped).
+  for (;;) {
+    std::optional<double> stalled_until;
+    {
+      std::lock_guard lock(state_mutex_);
+      stalled_until = faults_.activeUntil(sim::FaultKind::kPerceptionStall, serviceTime() - time_offset_);
+    }
+    if (!stalled_until) break;
+    if (!running_.load() || serviceTime() >= deadline) return std::nullopt;
+    std::this_thread::sleep_until(toSteady(std::min(deadline, time_offset_ + std::min(*stalled_until, 1e9))));
+  }
   for (;;) {
     if (!running_.load()) return std::nullopt;
     const double now = serviceTime();
@@ -158,7 +184,77 @@ std::optional<std::vector<perception::PointCloud>> SimBackend::nextScans(double 
       std::lock_guard lock(scene_mutex_);
       scene = scene_;
     }
-    return perception::scanAll(lidars_, *scene, q, t);
+    std::vector<perception::PointCloud> scans = perception::scanAll(lidars_, *scene, q, t);
+    std::vector<perception::PointCloud> arrived;
+    {
+      std::lock_guard lock(state_mutex_);
+      for (std::size_t i = 0; i < scans.size(); ++i) {
+        if (!faults_.lidarDropped(t - time_offset_, lidar_mounts_[i])) arrived.push_back(std::move(scans[i]));
+      }
+    }
+    if (arrived.empty()) continue;  // every sensor dropped out: no frame
+    return arrived;
+  }
+}
+
+std::vector<assist::LidarStamp> SimBackend::lidarStamps() {
+  if (!running_.load()) return {};
+  const double now = serviceTime();
+  const double last_tick = std::floor(now / scan_period_) * scan_period_;
+  std::vector<assist::LidarStamp> out;
+  std::lock_guard lock(state_mutex_);
+  for (std::size_t i = 0; i < lidar_names_.size(); ++i) {
+    double stamp = last_tick;
+    for (const sim::Fault& f : faults_.faults()) {
+      if (f.kind != sim::FaultKind::kLidarDropout || (f.sensor >= 0 && f.sensor != lidar_mounts_[i])) continue;
+      if (!f.activeAt(now - time_offset_)) continue;
+      // The last frame before the dropout began.
+      stamp = std::min(stamp, std::floor((time_offset_ + f.t) / scan_period_ - 1e-9) * scan_period_);
+    }
+    out.push_back({lidar_names_[i], stamp});
+  }
+  return out;
+}
+
+void SimBackend::setFaults(sim::FaultInjector faults) {
+  std::lock_guard lock(state_mutex_);
+  faults_ = std::move(faults);
+}
+
+void SimBackend::inject(sim::Fault fault) {
+  std::lock_guard lock(state_mutex_);
+  fault.t = serviceTime() - time_offset_;
+  faults_.add(fault);
+}
+
+bool SimBackend::valvesNeutral() const {
+  std::lock_guard lock(state_mutex_);
+  return neutral_ || (running_.load() && faults_.busOff(serviceTime() - time_offset_));
+}
+
+std::function<void()> SimBackend::plannerFaultHook() {
+  return [this] {
+    bool throws;
+    {
+      std::lock_guard lock(state_mutex_);
+      throws = faults_.plannerThrows(serviceTime() - time_offset_);
+    }
+    if (throws) throw sim::InjectedPlannerFault();
+  };
+}
+
+void checkFaults(const crane::CraneModel& model, const std::vector<sim::Fault>& faults, const std::string& path) {
+  for (std::size_t i = 0; i < faults.size(); ++i) {
+    const sim::Fault& f = faults[i];
+    if (f.kind != sim::FaultKind::kLidarDropout || f.sensor < 0) continue;
+    const std::string p = path + "[" + std::to_string(i) + "].sensor";
+    if (f.sensor >= static_cast<int>(model.lidar_mounts.size())) {
+      throw crane::ConfigError(p + ": the crane has " + std::to_string(model.lidar_mounts.size()) + " lidar_mounts");
+    }
+    if (!model.lidar_mounts[f.sensor].enabled) {
+      throw crane::ConfigError(p + ": lidar_mounts[" + std::to_string(f.sensor) + "] ('" + model.lidar_mounts[f.sensor].name +
+                               "') is not fitted (enabled: false)");
+    }
   }
 }
 

@@ -2,10 +2,16 @@
 // deliberate mismatch) on a physics thread, the simulated Livox Avia scanning the scene
 // on the perception thread at 10 Hz, and the sim-only controls of the protocol: pulls on
 // the gripper and obstacles added or removed while the service runs. Fault injection
-// (joint feedback or scans withheld for a while) exercises the watchdogs.
+// exercises the watchdogs: joint feedback or scans withheld for a while (the API tests'
+// calls), and server.json's backend.sim.faults (control/sim/faults.hpp, times since
+// start()): the perception thread held inside nextScans() (no frame until the stall ends), the planner throwing (through
+// plannerFaultHook()), NaN, inf, frozen or jumping joint readings, a sensor's frames
+// dropping out, the CAN bus off (no readings in, no command out: the valves close), the
+// joint sensors' clock stepping.
 #pragma once
 
 #include <atomic>
+#include <functional>
 #include <memory>
 #include <mutex>
 #include <string>
@@ -14,6 +20,7 @@
 #include <variant>
 #include <vector>
 
+#include "control/sim/faults.hpp"
 #include "control/sim/plant.hpp"
 #include "perception/perception_config.hpp"
 #include "perception/scene.hpp"
@@ -26,6 +33,11 @@ struct SceneObject {
   std::string id;
   std::variant<perception::Box, perception::Cylinder> shape;
 };
+
+// A fault list that a simulated crane of this model can carry out: throws
+// crane::ConfigError naming the entry (`path`: "server.backend.sim.faults") for a
+// lidar_dropout of a mount it does not have or that is not fitted.
+void checkFaults(const crane::CraneModel& model, const std::vector<sim::Fault>& faults, const std::string& path);
 
 class SimBackend final : public Backend {
  public:
@@ -63,6 +75,21 @@ class SimBackend final : public Backend {
   // Fault injection: joint feedback / scans stop arriving for duration_s.
   void withholdJoints(double duration_s);
   void withholdScans(double duration_s);
+  // Before start(): the scheduled faults (sensor indices already checked against the
+  // crane's lidar_mounts: checkFaults).
+  void setFaults(sim::FaultInjector faults);
+  // A fault that begins now (its `t` ignored), beside the scheduled ones; any thread, for
+  // API tests that time a fault against the crane's motion.
+  void inject(sim::Fault fault);
+  // The valves as the simulated valve controller holds them (ground truth, for tests).
+  bool valvesNeutral() const;
+  // The planner worker's hook (PlannerWorker::setFaultHook): throws while planner_throws
+  // is active.
+  std::function<void()> plannerFaultHook();
+  // Each simulated sensor's last frame: the frame clock's last tick, or the last before
+  // an active lidar_dropout of that sensor began. Frames do not wait for the perception
+  // thread (a stalled step is map_stale, not lidar_stale).
+  std::vector<assist::LidarStamp> lidarStamps() override;
 
   // Ground truth, for the sim's own reporting: the true joint state.
   crane::JointVectorD trueJoints() const;
@@ -78,6 +105,8 @@ class SimBackend final : public Backend {
   double scan_period_;          // s, perception.json's lidar.frame_period
   sim::Plant plant_;            // physics thread only (after start)
   std::vector<perception::SimulatedLidar> lidars_;  // one per mount; perception thread only
+  std::vector<std::string> lidar_names_;             // the same sensors' mount names ...
+  std::vector<int> lidar_mounts_;                    // ... and their crane.json mount indices
 
   mutable std::mutex state_mutex_;    // guards the fields below it
   JointFeedback feedback_;
@@ -88,6 +117,7 @@ class SimBackend final : public Backend {
   Eigen::Vector3d force_ = Eigen::Vector3d::Zero();
   double force_until_ = -1;
   double joints_withheld_until_ = -1, scans_withheld_until_ = -1;
+  sim::FaultInjector faults_;         // times: service time - time_offset_
 
   mutable std::mutex scene_mutex_;  // guards objects_ and the published scene pointer
   std::vector<SceneObject> objects_;

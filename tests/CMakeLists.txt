@@ -105,31 +105,31 @@ set_tests_properties(cli.scenario_config_dir_missing_file_is_named PROPERTIES
 add_executable(paper_scenarios_test paper_scenarios_test.cpp)
 target_link_libraries(paper_scenarios_test PRIVATE crane_sim GTest::gtest_main)
 target_compile_definitions(paper_scenarios_test PRIVATE CRANEASSIST_SOURCE_DIR="${CRANEASSIST_ROOT}")
-# One at a time: the MPC's budget is wall-clock time, and two closed loops sharing the
-# two cores would each see a slower solver than the crane would.
-gtest_discover_tests(paper_scenarios_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE LABELS scenario)
+# Two at a time: the scenario runner bounds every solve by its iteration caps, not by the
+# wall clock (RunOptions::wall_clock_budgets), so a run ends the same under any load.
+gtest_discover_tests(paper_scenarios_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600 LABELS scenario)
 
 # The joystick modes in closed loop (operator timelines built in the test).
 add_executable(joystick_scenarios_test joystick_scenarios_test.cpp)
 target_link_libraries(joystick_scenarios_test PRIVATE crane_sim GTest::gtest_main)
 target_compile_definitions(joystick_scenarios_test PRIVATE CRANEASSIST_SOURCE_DIR="${CRANEASSIST_ROOT}")
-gtest_discover_tests(joystick_scenarios_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE LABELS scenario)
+gtest_discover_tests(joystick_scenarios_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600 LABELS scenario)
 
 # The supervisor's watchdogs in closed loop: the shipped watchdog_* scenarios.
 add_executable(watchdog_scenarios_test watchdog_scenarios_test.cpp)
 target_link_libraries(watchdog_scenarios_test PRIVATE crane_sim GTest::gtest_main)
 target_compile_definitions(watchdog_scenarios_test PRIVATE CRANEASSIST_SOURCE_DIR="${CRANEASSIST_ROOT}")
-gtest_discover_tests(watchdog_scenarios_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE LABELS scenario)
+gtest_discover_tests(watchdog_scenarios_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600 LABELS scenario)
 
 # The observed-space scenarios, each checked against its row in deploy/scenarios/README.md.
 add_executable(observed_space_scenarios_test observed_space_scenarios_test.cpp)
 target_link_libraries(observed_space_scenarios_test PRIVATE crane_sim GTest::gtest_main)
 target_compile_definitions(observed_space_scenarios_test PRIVATE CRANEASSIST_SOURCE_DIR="${CRANEASSIST_ROOT}")
-gtest_discover_tests(observed_space_scenarios_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE LABELS scenario)
+gtest_discover_tests(observed_space_scenarios_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600 LABELS scenario)
 
 # The WebSocket API against the simulated crane, through real sockets (tests/api_session_test.cpp, tests/api_motion_test.cpp).
 # One at a time: each test runs the service's control loop in real time on the two cores.
-add_executable(api_test ws_test_client.cpp api_session_test.cpp api_motion_test.cpp api_crane_test.cpp api_process_test.cpp)
+add_executable(api_test ws_test_client.cpp api_session_test.cpp api_motion_test.cpp api_fault_test.cpp api_crane_test.cpp api_process_test.cpp)
 target_link_libraries(api_test PRIVATE craneassist_server craneassist_machine GTest::gtest_main Boost::system Threads::Threads)
 target_compile_definitions(api_test PRIVATE CRANEASSIST_SOURCE_DIR="${CRANEASSIST_ROOT}" CRANEASSIST_BIN="$<TARGET_FILE:craneassist>")
 add_dependencies(api_test craneassist)  # api_process_test runs the binary

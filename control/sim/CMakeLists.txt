@@ -1,4 +1,4 @@
-add_library(crane_sim plant.cpp scenario_file.cpp scenario_runner.cpp svg_plot.cpp)
+add_library(crane_sim faults.cpp plant.cpp scenario_file.cpp scenario_runner.cpp svg_plot.cpp)
 target_link_libraries(crane_sim PUBLIC crane_model perception_scene perception planning assist)
 
 add_executable(crane_sim_test test/plant_test.cpp test/scenario_file_test.cpp test/scenario_runner_test.cpp)

@@ -275,7 +275,7 @@ std::string withoutExceptionTag(const char* what) {
 Scenario parseScenario(const json& j) {
   expectObject(j, kRoot);
   refuseUnknownKeys(j, kRoot, {"name", "crane", "duration", "start", "goal", "scene",
-                               "disturbances", "controller", "operator", "perception"});
+                               "disturbances", "controller", "operator", "perception", "faults"});
   Scenario s;
   s.name = nonEmptyString(required(j, "name", kRoot), kRoot + ".name");
   s.crane_path = nonEmptyString(required(j, "crane", kRoot), kRoot + ".crane");
@@ -311,6 +311,16 @@ Scenario parseScenario(const json& j) {
       else if (policy == "occupied_within_reach") s.unknown_policy = perception::UnknownPolicy::kOccupiedWithinReach;
       else if (policy == "not_known_free") s.unknown_policy = perception::UnknownPolicy::kNotKnownFree;
       else fail(p + ".unknown_policy", "must be \"free\", \"occupied_within_reach\" or \"not_known_free\", got \"" + policy + "\"");
+    }
+  }
+  if (const json* faults = find(j, "faults")) {
+    try {
+      s.faults = parseFaults(*faults, kRoot + ".faults", -1);  // sensor indices: checked against the crane's mounts
+    } catch (const FaultError& e) {
+      throw ScenarioError(e.what());
+    }
+    for (std::size_t i = 0; i < s.faults.size(); ++i) {
+      if (s.faults[i].t > s.duration) fail(index(kRoot + ".faults", i) + ".t", "after the scenario's end (" + seconds(s.duration) + ")");
     }
   }
   if (const json* op = find(j, "operator")) {

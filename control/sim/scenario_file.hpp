@@ -6,6 +6,7 @@
 // times are refused with a ScenarioError that names the field path and the problem.
 #pragma once
 
+#include "control/sim/faults.hpp"
 #include "perception/perception_config.hpp"
 #include "perception/scene.hpp"
 
@@ -72,6 +73,8 @@ struct Scenario {
   // file has no "operator" field (has_operator == false): auto mode towards goal_ee.
   std::vector<OperatorEntry> operator_timeline;
   bool has_operator = false;
+  // Faults injected into the simulation (control/sim/faults.hpp), times in scenario time.
+  std::vector<Fault> faults;
 };
 
 // A scenario that does not follow the format; what() names the field path and the

@@ -68,9 +68,38 @@ assist::SupervisorConfig loadSupervisorLimits(const fs::path& server_json, bool 
   c.heartbeat_s = limit("operator_heartbeat_s");
   c.joint_feedback_s = limit("joint_feedback_s");
   c.joystick_s = limit("joystick_s");
-  c.lidar_s = limit("lidar_s");  // no live LiDAR in a scenario: read for one configuration
+  c.lidar_s = limit("lidar_s");  // the simulated sensors' frames (lidar_dropout)
   c.enable_required = enable_required;
   return c;
+}
+
+// The joint readings' plausibility limits: server.json's watchdogs.joint_check.
+assist::JointCheckConfig loadJointCheck(const fs::path& server_json) {
+  const config::json j = config::readJsonFile(server_json.string(), "server configuration");
+  const std::string path = server_json.string() + ": watchdogs.joint_check";
+  if (!j.is_object() || !j.contains("watchdogs") || !j["watchdogs"].is_object() || !j["watchdogs"].contains("joint_check")) {
+    config::fail(path, "missing");
+  }
+  return assist::parseJointCheckConfig(j["watchdogs"]["joint_check"], path);
+}
+
+// Faults need the whole pipeline, and a dropout must name a sensor the crane has.
+void refuseUnsupportedFaults(const Scenario& s, const CraneModel& model) {
+  if (s.faults.empty()) return;
+  if (!s.mpc) throw ScenarioError("scenario.faults: faults are injected into the assist's pipeline (controller.mpc: true)");
+  for (std::size_t i = 0; i < s.faults.size(); ++i) {
+    const Fault& f = s.faults[i];
+    if (f.kind != FaultKind::kLidarDropout || f.sensor < 0) continue;
+    const std::string p = "scenario.faults[" + std::to_string(i) + "].sensor";
+    if (f.sensor >= static_cast<int>(model.lidar_mounts.size())) {
+      throw ScenarioError(p + ": the crane has " + std::to_string(model.lidar_mounts.size()) + " lidar_mounts (0 to " +
+                          std::to_string(model.lidar_mounts.size() - 1) + ")");
+    }
+    if (!model.lidar_mounts[f.sensor].enabled) {
+      throw ScenarioError(p + ": lidar_mounts[" + std::to_string(f.sensor) + "] ('" + model.lidar_mounts[f.sensor].name +
+                          "') is not fitted (enabled: false)");
+    }
+  }
 }
 
 // The times at which the sticks go from deflected to all neutral: the sway's settling
@@ -210,6 +239,7 @@ ScenarioResult runScenario(const Scenario& s, const RunOptions& options) {
   const auto wall_start = std::chrono::steady_clock::now();
   refuseUnsupported(s);
   const CraneModel model = loadCraneModel(resolveScenarioPath(s.crane_path, options.scenario_file));
+  refuseUnsupportedFaults(s, model);
   const JointVectorD q0 = startConfiguration(model, s);
 
   Plant plant(model, q0);
@@ -238,7 +268,8 @@ ScenarioResult runScenario(const Scenario& s, const RunOptions& options) {
       // counts the solves that took longer than the service's budget.
       if (!options.wall_clock_budgets) mpc_config.budget_ms = kUncutMpcBudgetMs;
       nav_run.emplace(model, perception_config, mpc_config, nav_config,
-                      loadSupervisorLimits(config_dir / "server.json", s.has_operator), s, planner_budget_s);
+                      loadSupervisorLimits(config_dir / "server.json", s.has_operator),
+                      loadJointCheck(config_dir / "server.json"), s, planner_budget_s);
     } else if (s.goal_ee) {
       goal_run.emplace(model, perception_config, s, planner_budget_s);
     }
@@ -268,13 +299,15 @@ ScenarioResult runScenario(const Scenario& s, const RunOptions& options) {
     const double t = plant.time();
     if (t >= next_control - 1e-9) {
       if (nav_run) {
-        if (const std::optional<ActuatedVectorD> u = nav_run->tick(s.scene, plant.q(), plant.measure())) {
+        const std::optional<ActuatedVectorD> u = nav_run->tick(s.scene, plant.q(), plant.measure());
+        if (u) {
           plant.commandVelocities(*u);
         } else {
-          plant.commandValves(ActuatedVectorD::Zero());  // no joint feedback: valves neutral
+          plant.commandValves(ActuatedVectorD::Zero());  // no usable joint feedback, or a dead bus: valves neutral
         }
         Sample sample;
         sample.t = t;
+        sample.valves_neutral = !u;
         sample.q = plant.q();
         sample.qd = plant.state().segment<kJoints>(kJoints);
         sample.grapple = tcpPosition(model, sample.q);

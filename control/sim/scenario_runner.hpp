@@ -49,6 +49,7 @@ struct Sample {
   std::string state;                                  // the navigator's
   std::string stop_reason;                            // its code, empty without one
   double gate = 1;                                    // the navigator's
+  bool valves_neutral = false;                        // the period's command: every valve neutral
 };
 
 struct ScenarioResult {

@@ -382,3 +382,102 @@ TEST(ScenarioFileLoading, RefusesAKeyGivenTwiceInsteadOfKeepingTheLastOne) {
 
 }  // namespace
 }  // namespace craneassist::sim
+
+namespace craneassist::sim {
+namespace {
+
+TEST(ScenarioFaults, EveryKindParsesWithItsFields) {
+  json j = minimal();
+  j["faults"] = json::parse(R"([
+    {"kind": "perception_stall", "t": 1, "duration": 2},
+    {"kind": "planner_throws", "t": 0},
+    {"kind": "joint_nan", "t": 3, "duration": 0.5, "joint": "arm"},
+    {"kind": "joint_inf", "t": 3, "joint": "boom"},
+    {"kind": "joint_frozen", "t": 3, "joint": "slew"},
+    {"kind": "joint_jump", "t": 3, "joint": "telescope", "offset": -0.2},
+    {"kind": "lidar_dropout", "t": 4, "duration": 1, "sensor": 1},
+    {"kind": "lidar_dropout", "t": 4},
+    {"kind": "can_bus_off", "t": 5, "duration": 1},
+    {"kind": "clock_step", "t": 6, "offset": 2.5}
+  ])");
+  const Scenario s = parseScenario(j);
+  ASSERT_EQ(s.faults.size(), 10u);
+  EXPECT_EQ(s.faults[0].kind, FaultKind::kPerceptionStall);
+  EXPECT_DOUBLE_EQ(s.faults[0].duration, 2);
+  EXPECT_DOUBLE_EQ(s.faults[1].duration, 0) << "0: to the end";
+  EXPECT_EQ(s.faults[2].joint, 2);
+  EXPECT_EQ(s.faults[5].joint, 3);
+  EXPECT_DOUBLE_EQ(s.faults[5].offset, -0.2);
+  EXPECT_EQ(s.faults[6].sensor, 1);
+  EXPECT_EQ(s.faults[7].sensor, -1) << "no sensor: every sensor";
+  EXPECT_EQ(s.faults[9].kind, FaultKind::kClockStep);
+  for (const Fault& f : s.faults) EXPECT_STRNE(toString(f.kind), "unknown");
+}
+
+TEST(ScenarioFaults, BadEntriesAreRefusedNamingTheEntryAndTheField) {
+  json j = minimal();
+  j["faults"] = json::parse(R"([{"kind": "joint_melted", "t": 1}])");
+  expectError(j, {"scenario.faults[0].kind", "unknown fault 'joint_melted'", "joint_nan"});
+  j["faults"] = json::parse(R"([{"kind": "joint_nan", "t": 1}])");
+  expectError(j, {"scenario.faults[0].joint", "missing"});
+  j["faults"] = json::parse(R"([{"kind": "joint_nan", "t": 1, "joint": "knee"}])");
+  expectError(j, {"scenario.faults[0].joint", "unknown joint 'knee'", "slew"});
+  j["faults"] = json::parse(R"([{"kind": "perception_stall", "t": 1, "joint": "arm"}])");
+  expectError(j, {"scenario.faults[0].joint", "unknown field for a perception_stall fault"});
+  j["faults"] = json::parse(R"([{"kind": "joint_jump", "t": 1, "joint": "arm"}])");
+  expectError(j, {"scenario.faults[0].offset", "missing"});
+  j["faults"] = json::parse(R"([{"kind": "clock_step", "t": 1, "offset": 0}])");
+  expectError(j, {"scenario.faults[0].offset", "must not be 0"});
+  j["faults"] = json::parse(R"([{"kind": "can_bus_off", "t": -1}])");
+  expectError(j, {"scenario.faults[0].t", ">= 0"});
+  j["faults"] = json::parse(R"([{"kind": "can_bus_off", "t": 11}])");
+  expectError(j, {"scenario.faults[0].t", "after the scenario's end"});
+  j["faults"] = json::parse(R"([{"kind": "lidar_dropout", "t": 1, "sensor": 1.5}])");
+  expectError(j, {"scenario.faults[0].sensor", "lidar_mounts"});
+  j["faults"] = json::parse(R"({"kind": "can_bus_off"})");
+  expectError(j, {"scenario.faults", "expected an array"});
+}
+
+TEST(FaultInjector, CorruptsOnlyTheNamedJointOnlyWhileActiveAndHoldsAFrozenValue) {
+  std::vector<Fault> faults(3);
+  faults[0] = Fault{FaultKind::kJointNan, 1.0, 0.5, 2};
+  faults[1] = Fault{FaultKind::kJointFrozen, 2.0, 1.0, 0};
+  faults[2] = Fault{FaultKind::kJointJump, 3.0, 0.0, 1, -1, 0.25};
+  FaultInjector inj(faults);
+  crane::JointVectorD q = crane::JointVectorD::Constant(0.1), qd = crane::JointVectorD::Constant(0.2);
+  crane::JointVectorD a = q, ad = qd;
+  inj.corruptJoints(0.9, a, ad);
+  EXPECT_EQ(a, q);
+  inj.corruptJoints(1.2, a, ad);
+  EXPECT_TRUE(std::isnan(a[2]) && std::isnan(ad[2]));
+  EXPECT_EQ(a[1], 0.1);
+  a = q, ad = qd;
+  inj.corruptJoints(1.5, a, ad);  // [t, t + duration): over
+  EXPECT_EQ(a, q);
+  inj.corruptJoints(2.0, a, ad);  // frozen at 0.1
+  crane::JointVectorD b = crane::JointVectorD::Constant(0.7), bd = qd;
+  inj.corruptJoints(2.5, b, bd);
+  EXPECT_EQ(b[0], 0.1) << "held at its value at the onset";
+  EXPECT_EQ(bd[0], 0.0);
+  EXPECT_EQ(b[3], 0.7);
+  b = crane::JointVectorD::Constant(0.7);
+  inj.corruptJoints(10.0, b, bd);  // the jump lasts to the end
+  EXPECT_DOUBLE_EQ(b[1], 0.95);
+  EXPECT_EQ(b[0], 0.7);
+}
+
+TEST(FaultInjector, ClockStepsAddUpFromTheirOnsetAndDropoutsNameTheirSensor) {
+  FaultInjector inj({Fault{FaultKind::kClockStep, 1.0, 0, -1, -1, 2.0}, Fault{FaultKind::kClockStep, 5.0, 0, -1, -1, -0.5},
+                     Fault{FaultKind::kLidarDropout, 2.0, 1.0, -1, 1}, Fault{FaultKind::kPerceptionStall, 3.0, 0.0}});
+  EXPECT_DOUBLE_EQ(inj.clockOffset(0.5), 0);
+  EXPECT_DOUBLE_EQ(inj.clockOffset(1.0), 2.0);
+  EXPECT_DOUBLE_EQ(inj.clockOffset(6.0), 1.5);
+  EXPECT_FALSE(inj.lidarDropped(2.5, 0));
+  EXPECT_TRUE(inj.lidarDropped(2.5, 1));
+  EXPECT_FALSE(inj.lidarDropped(3.0, 1));
+  EXPECT_FALSE(inj.activeUntil(FaultKind::kPerceptionStall, 2.9));
+  EXPECT_TRUE(std::isinf(*inj.activeUntil(FaultKind::kPerceptionStall, 3.5)));
+}
+
+}  // namespace
+}  // namespace craneassist::sim
