@@ -78,6 +78,27 @@ if(CRANEASSIST_FUZZ)
   add_subdirectory(fuzz)
 endif()
 
+# Unity builds for the libraries (CMAKE_UNITY_BUILD=ON; the sanitizer builds use it, so
+# that CI has the time to run them): their sources are compiled a batch at a time, each
+# header parsed once per batch. The executables (the tests above all, whose helpers share
+# names across files by design) stay one file at a time.
+function(craneassist_unity_for_libraries_only dir)
+  get_property(targets DIRECTORY ${dir} PROPERTY BUILDSYSTEM_TARGETS)
+  foreach(t IN LISTS targets)
+    get_target_property(type ${t} TYPE)
+    if(type STREQUAL "EXECUTABLE")
+      set_target_properties(${t} PROPERTIES UNITY_BUILD OFF)
+    endif()
+  endforeach()
+  get_property(subdirs DIRECTORY ${dir} PROPERTY SUBDIRECTORIES)
+  foreach(sub IN LISTS subdirs)
+    craneassist_unity_for_libraries_only(${sub})
+  endforeach()
+endfunction()
+if(CMAKE_UNITY_BUILD)
+  craneassist_unity_for_libraries_only(${CMAKE_CURRENT_SOURCE_DIR})
+endif()
+
 # Installation (an integrator's `cmake --install build`): the executable, the shipped
 # configs, scenes, scenarios, web files and protocol schemas under share/craneassist/
 # (where `craneassist` looks when it is not run from a checkout), the systemd unit.

@@ -29,6 +29,10 @@ export TSAN_OPTIONS="halt_on_error=1:second_deadlock_stack=1:suppressions=$supp/
 start=$(date +%s)
 stage() { echo "deploy/sanitize.sh: $1 ($(( $(date +%s) - start )) s in)"; }
 
+# Both builds: -O1 (the sanitizers' own cost dominates at run time; -O3 only lengthens the
+# compile) and the libraries as unity builds (CMakeLists.txt), for CI's time.
+fast_build=(-DCMAKE_UNITY_BUILD=ON -DCMAKE_UNITY_BUILD_BATCH_SIZE=16 "-DCMAKE_CXX_FLAGS_RELEASE=-O1 -DNDEBUG")
+
 # The targets the threaded tests need (api_process_test runs the binary).
 tsan_targets=(server_test can_test lidar_test machine_test api_test security_test craneassist)
 
@@ -38,7 +42,7 @@ configure_asan() {
     exit 1
   fi
   CXX=clang++ cmake -S . -B build-asan -DCMAKE_BUILD_TYPE=Release -DCRANEASSIST_SANITIZE=address \
-    -DCRANEASSIST_FUZZ=ON -DCRANEASSIST_FUZZ_SECONDS="$FUZZ_SECONDS" >/dev/null
+    -DCRANEASSIST_FUZZ=ON -DCRANEASSIST_FUZZ_SECONDS="$FUZZ_SECONDS" "${fast_build[@]}" >/dev/null
   cmake --build build-asan -j "$JOBS"
   stage "ASan + UBSan build done"
 }
@@ -57,7 +61,8 @@ run_address() {
 
 run_fuzz() {
   [ -d build-asan/fuzz ] || configure_asan
-  (cd build-asan && ctest --output-on-failure -L fuzz --timeout $((FUZZ_SECONDS * 3 + 120)))
+  # Two targets at a time (each is one process on one core).
+  (cd build-asan && ctest --output-on-failure -j "$JOBS" -L fuzz --timeout $((FUZZ_SECONDS * 3 + 120)))
   # Executions per target, as libFuzzer's final statistics give them.
   for log in build-asan/Testing/Temporary/LastTest.log; do
     awk '/^[0-9]+\/[0-9]+ Test: fuzz\./ { name = $3 } /stat::number_of_executed_units/ { print "deploy/sanitize.sh: " name ": " $2 " executions" }' "$log"
@@ -66,7 +71,7 @@ run_fuzz() {
 }
 
 run_thread() {
-  cmake -S . -B build-tsan -DCMAKE_BUILD_TYPE=Release -DCRANEASSIST_SANITIZE=thread >/dev/null
+  cmake -S . -B build-tsan -DCMAKE_BUILD_TYPE=Release -DCRANEASSIST_SANITIZE=thread "${fast_build[@]}" >/dev/null
   cmake --build build-tsan -j "$JOBS" --target "${tsan_targets[@]}"
   stage "TSan build done"
   (cd build-tsan && ctest --output-on-failure -j 1 --timeout 900 -L threaded)

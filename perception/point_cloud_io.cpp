@@ -26,7 +26,7 @@
 namespace craneassist::perception {
 namespace {
 
-[[noreturn]] void fail(const std::string& path, const std::string& problem) {
+[[noreturn]] void failIn(const std::string& path, const std::string& problem) {
   throw PointCloudError(path + ": " + problem);
 }
 
@@ -44,9 +44,9 @@ bool isPcd(const std::string& path) {
 // Opens `path` for reading or fails with a message naming it.
 std::ifstream openForReading(const std::string& path) {
   std::error_code ec;
-  if (std::filesystem::is_directory(path, ec)) fail(path, "is a directory, not a point-cloud file");
+  if (std::filesystem::is_directory(path, ec)) failIn(path, "is a directory, not a point-cloud file");
   std::ifstream in(path);
-  if (!in) fail(path, "cannot open file");
+  if (!in) failIn(path, "cannot open file");
   return in;
 }
 
@@ -163,8 +163,8 @@ TextContent readText(const std::string& path, bool headers, double limit) {
         finiteNumbers(splitBlanks(line), 3, "three numbers 'x y z'", line, path, line_number, limit);
     content.points.emplace_back(v[0], v[1], v[2]);
   }
-  if (in.bad()) fail(path, "read error after line " + std::to_string(line_number));
-  if (content.points.empty()) fail(path, "no points");
+  if (in.bad()) failIn(path, "read error after line " + std::to_string(line_number));
+  if (content.points.empty()) failIn(path, "no points");
   return content;
 }
 
@@ -181,32 +181,32 @@ PcdContent readPcd(const std::string& path) {
   pcl::PCLPointCloud2 header;
   pcl::PointCloud<pcl::PointXYZ> cloud;
   try {
-    if (reader.readHeader(path, header) < 0) fail(path, "cannot read the PCD header");
+    if (reader.readHeader(path, header) < 0) failIn(path, "cannot read the PCD header");
     for (const char* name : {"x", "y", "z"}) {
       const auto field = std::find_if(header.fields.begin(), header.fields.end(),
                                       [&](const pcl::PCLPointField& f) { return f.name == name; });
       if (field == header.fields.end())
-        fail(path, std::string("not a PCD file with fields x y z (no field '") + name + "')");
+        failIn(path, std::string("not a PCD file with fields x y z (no field '") + name + "')");
       if (field->datatype != pcl::PCLPointField::FLOAT32 || field->count != 1)
-        fail(path, std::string("PCD field '") + name + "' must be one float (TYPE F, SIZE 4, COUNT 1)");
+        failIn(path, std::string("PCD field '") + name + "' must be one float (TYPE F, SIZE 4, COUNT 1)");
     }
-    if (static_cast<std::uint64_t>(header.width) * header.height == 0) fail(path, "no points");
-    if (pcl::io::loadPCDFile<pcl::PointXYZ>(path, cloud) < 0) fail(path, "cannot read the PCD data");
+    if (static_cast<std::uint64_t>(header.width) * header.height == 0) failIn(path, "no points");
+    if (pcl::io::loadPCDFile<pcl::PointXYZ>(path, cloud) < 0) failIn(path, "cannot read the PCD data");
   } catch (const PointCloudError&) {
     throw;
   } catch (const pcl::PCLException& e) {
-    fail(path, std::string("cannot read PCD: ") + e.what());
+    failIn(path, std::string("cannot read PCD: ") + e.what());
   } catch (const std::exception& e) {
     // PCL's header parser lets the standard library's conversions throw through it (a
     // malformed HEIGHT gave std::out_of_range; found by fuzz_point_cloud).
-    fail(path, std::string("cannot read the PCD header: ") + e.what());
+    failIn(path, std::string("cannot read the PCD header: ") + e.what());
   }
   PcdContent content;
   content.origin = cloud.sensor_origin_.head<3>().cast<double>();
   content.points.reserve(cloud.size());
   for (const pcl::PointXYZ& p : cloud.points)
     if (std::isfinite(p.x) && std::isfinite(p.y) && std::isfinite(p.z)) content.points.emplace_back(p.x, p.y, p.z);
-  if (content.points.empty()) fail(path, "no points");
+  if (content.points.empty()) failIn(path, "no points");
   return content;
 }
 
@@ -221,15 +221,15 @@ void writePcd(const std::string& path, const PointCloud& cloud) {
                                        static_cast<float>(cloud.origin.z()), 0.0f);
   out.sensor_orientation_ = Eigen::Quaternionf::Identity();
   try {
-    if (pcl::io::savePCDFileBinary(path, out) < 0) fail(path, "cannot write PCD file");
+    if (pcl::io::savePCDFileBinary(path, out) < 0) failIn(path, "cannot write PCD file");
   } catch (const pcl::PCLException& e) {
-    fail(path, std::string("cannot write PCD file: ") + e.what());
+    failIn(path, std::string("cannot write PCD file: ") + e.what());
   }
 }
 
 void writeText(const std::string& path, const PointCloud& cloud) {
   std::FILE* file = std::fopen(path.c_str(), "w");
-  if (!file) fail(path, "cannot open file for writing");
+  if (!file) failIn(path, "cannot open file for writing");
   bool ok = std::fprintf(file, "# craneassist point cloud: x y z a line, world frame, m\n") > 0;
   ok = ok && std::fprintf(file, "# origin %.17g %.17g %.17g\n# stamp %.17g\n", cloud.origin.x(), cloud.origin.y(),
                           cloud.origin.z(), cloud.stamp) > 0;
@@ -240,7 +240,7 @@ void writeText(const std::string& path, const PointCloud& cloud) {
                       static_cast<double>(p.z())) > 0;
   }
   ok = (std::fclose(file) == 0) && ok;
-  if (!ok) fail(path, "write error");
+  if (!ok) failIn(path, "write error");
 }
 
 }  // namespace
@@ -267,7 +267,7 @@ PointCloud readPointCloud(const std::string& path) {
 }
 
 void writePointCloud(const std::string& path, const PointCloud& cloud) {
-  if (cloud.points.empty()) fail(path, "refusing to write an empty cloud (it would not read back)");
+  if (cloud.points.empty()) failIn(path, "refusing to write an empty cloud (it would not read back)");
   if (isPcd(path)) writePcd(path, cloud);
   else writeText(path, cloud);
 }

@@ -25,7 +25,7 @@
 namespace craneassist::server {
 
 namespace fs = std::filesystem;
-namespace net = boost::asio;
+namespace asio = boost::asio;
 
 namespace {
 
@@ -125,9 +125,9 @@ struct CraneBackend::Can {
   void armRead() {
     if (read_armed || !descriptor) return;
     read_armed = true;
-    descriptor->async_wait(net::posix::stream_descriptor::wait_read, [this](const boost::system::error_code& ec) {
+    descriptor->async_wait(asio::posix::stream_descriptor::wait_read, [this](const boost::system::error_code& ec) {
       read_armed = false;
-      if (ec == net::error::operation_aborted) return;
+      if (ec == asio::error::operation_aborted) return;
       if (ec) {
         noteFailure("wait on the CAN socket: " + ec.message());
         return;  // the next tick waits again
@@ -313,8 +313,8 @@ struct CraneBackend::Can {
   bool sway_measured = false;
   std::array<Slot, can::kJointSlots> slots{};
   bool holds_command = false;  // a command went to the link since the last neutral
-  std::optional<net::posix::stream_descriptor> descriptor;
-  std::optional<net::steady_timer> timer;
+  std::optional<asio::posix::stream_descriptor> descriptor;
+  std::optional<asio::steady_timer> timer;
   SteadyClock::time_point next_tick;
   bool read_armed = false;
   // what was last logged, and the socket's failure tracking
@@ -327,7 +327,7 @@ struct CraneBackend::Can {
   // ---- the shared half ----
   std::mutex mutex;
   lidar::JointHistory* history = nullptr;  // the backend's: each new complete reading
-  net::io_context* io = nullptr;  // set while attached
+  asio::io_context* io = nullptr;  // set while attached
   bool wake_posted = false;       // a service() is queued on the loop
   Request request = Request::kNone;
   can::ValveCommand pending;
@@ -342,7 +342,7 @@ struct CraneBackend::Can {
     pending = command;
     if (io && !wake_posted) {
       wake_posted = true;
-      net::post(*io, [this] { service(false); });
+      asio::post(*io, [this] { service(false); });
     }
   }
 };
@@ -403,7 +403,7 @@ void CraneBackend::attach(boost::asio::io_context& io) {
   c.io = &io;
   if (c.request != Can::Request::kNone) {
     c.wake_posted = true;
-    net::post(io, [&c] { c.service(false); });
+    asio::post(io, [&c] { c.service(false); });
   }
 }
 
@@ -434,7 +434,7 @@ void CraneBackend::stop() {
     c.request = Can::Request::kNeutral;
     if (!c.wake_posted) {
       c.wake_posted = true;
-      net::post(*c.io, [&c] { c.service(false); });
+      asio::post(*c.io, [&c] { c.service(false); });
     }
   } else {
     // no loop drives the link: this thread is the only one touching it

@@ -206,9 +206,19 @@ set_tests_properties(bench.lidar_check PROPERTIES RUN_SERIAL TRUE TIMEOUT 120 LA
 add_test(NAME lidar.sim_and_dump
          COMMAND sh -c "$0 lidar-sim --address 127.0.0.6 --discovery-port 45123 --seconds 6 >/dev/null 2>&1 & sleep 0.3; \
 $0 lidar-dump --discovery-port 45123 --cmd-port 0 --data-port 0 --seconds 4; wait" $<TARGET_FILE:craneassist>)
+# Under a sanitizer the simulated device sends at half its rate (its pacing is the wall
+# clock's), so there the streaming is judged without the rate, and by the sanitizer.
+set(lidar_rate_avia "2[45][0-9][0-9]")
+set(lidar_rate_mid360 "2[01][0-9][0-9]")
+set(lidar_fail "error")
+if(NOT CRANEASSIST_SANITIZE STREQUAL "")
+  set(lidar_rate_avia "[0-9]+")
+  set(lidar_rate_mid360 "[0-9]+")
+  set(lidar_fail "error|Sanitizer|runtime error:")
+endif()
 set_tests_properties(lidar.sim_and_dump PROPERTIES RUN_SERIAL TRUE TIMEOUT 60
-  PASS_REGULAR_EXPRESSION "4 s: sampling 127\\.0\\.0\\.6 \\(0TFDG3U99101431\\) \\| 2[45][0-9][0-9] packets/s, [0-9]+ points/s \\| lost 0, corrupt 0, unknown type 0, foreign 0, reordered 0"
-  FAIL_REGULAR_EXPRESSION "error")
+  PASS_REGULAR_EXPRESSION "4 s: sampling 127\\.0\\.0\\.6 \\(0TFDG3U99101431\\) \\| ${lidar_rate_avia} packets/s, [0-9]+ points/s \\| lost 0, corrupt 0, unknown type 0, foreign 0, reordered 0"
+  FAIL_REGULAR_EXPRESSION "${lidar_fail}")
 
 # The same for the Mid-360 (the shipped crane's boom Mid-360, described though not fitted),
 # over the Livox SDK 2 protocol: detected at its address, configured, streaming 200 000
@@ -217,8 +227,8 @@ add_test(NAME lidar.sim_and_dump_mid360
          COMMAND sh -c "$0 lidar-sim --mount boom_mid360 --address 127.0.0.7 --seconds 6 >/dev/null 2>&1 & sleep 0.3; \
 $0 lidar-dump --model mid360 --detection-target 127.0.0.7 --discovery-port 0 --cmd-port 0 --data-port 0 --seconds 4; wait" $<TARGET_FILE:craneassist>)
 set_tests_properties(lidar.sim_and_dump_mid360 PROPERTIES RUN_SERIAL TRUE TIMEOUT 60
-  PASS_REGULAR_EXPRESSION "4 s: sampling 127\\.0\\.0\\.7 \\(47MDL9T0020193\\) \\| 2[01][0-9][0-9] packets/s, [0-9]+ points/s \\| lost 0, corrupt 0, unknown type 0, foreign 0, reordered 0"
-  FAIL_REGULAR_EXPRESSION "error")
+  PASS_REGULAR_EXPRESSION "4 s: sampling 127\\.0\\.0\\.7 \\(47MDL9T0020193\\) \\| ${lidar_rate_mid360} packets/s, [0-9]+ points/s \\| lost 0, corrupt 0, unknown type 0, foreign 0, reordered 0"
+  FAIL_REGULAR_EXPRESSION "${lidar_fail}")
 
 # `craneassist serve` as a process: SIGTERM ends it cleanly, a broken config names the field,
 # a control rate that is not the MPC's step is refused naming both,

@@ -201,8 +201,8 @@ TEST_F(Security, ThirtyViewersFloodingTheWorstFramesDoNotDelayTheOperatorsAcks) 
   start();
   auto op = join("operator");
   ASSERT_TRUE(op);
-  std::atomic<bool> stop{false};
-  std::thread flood([&] {
+  // A jthread: an assertion that ends the test early still stops and joins the flood.
+  std::jthread flood([&](std::stop_token stop) {
     std::vector<std::unique_ptr<RawWs>> viewers;
     for (int i = 0; i < 30; ++i) {
       auto v = std::make_unique<RawWs>(sourceAddress(10, i), port());
@@ -216,7 +216,7 @@ TEST_F(Security, ThirtyViewersFloodingTheWorstFramesDoNotDelayTheOperatorsAcks) 
     const std::string nested = R"({"type":"stop","id":"x","a":)" + std::string(depth, '[') + std::string(depth, ']') + "}";
     const std::string frame = wsFrame(nested.substr(0, config_.viewer_message_bytes - 8));
     std::string drain(65536, '\0');
-    while (!stop) {
+    while (!stop.stop_requested()) {
       for (auto& v : viewers) {
         ::send(v->fd, frame.data(), frame.size(), MSG_NOSIGNAL | MSG_DONTWAIT);
         while (::recv(v->fd, drain.data(), drain.size(), MSG_DONTWAIT) > 0) {
@@ -236,7 +236,7 @@ TEST_F(Security, ThirtyViewersFloodingTheWorstFramesDoNotDelayTheOperatorsAcks) 
     ack_ms.push_back(1000 * secondsSince(t));
     op->pump(0.1);
   }
-  stop = true;
+  flood.request_stop();
   flood.join();
   std::sort(ack_ms.begin(), ack_ms.end());
   const double p99 = ack_ms[static_cast<std::size_t>(0.99 * (ack_ms.size() - 1))];

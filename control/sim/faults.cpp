@@ -34,11 +34,11 @@ constexpr KindInfo kKinds[] = {
     {FaultKind::kClockStep, "clock_step", false, false, true},
 };
 
-[[noreturn]] void fail(const std::string& path, const std::string& problem) { throw FaultError(path + ": " + problem); }
+[[noreturn]] void refuse(const std::string& path, const std::string& problem) { throw FaultError(path + ": " + problem); }
 
 double finiteNumber(const json& e, const std::string& key, const std::string& path) {
   const json& v = e.at(key);
-  if (!v.is_number() || !std::isfinite(v.get<double>())) fail(path + "." + key, "must be a finite number");
+  if (!v.is_number() || !std::isfinite(v.get<double>())) refuse(path + "." + key, "must be a finite number");
   return v.get<double>();
 }
 
@@ -52,13 +52,13 @@ const char* toString(FaultKind kind) {
 }
 
 std::vector<Fault> parseFaults(const json& j, const std::string& path, int sensor_count) {
-  if (!j.is_array()) fail(path, std::string("expected an array of faults, got ") + j.type_name());
+  if (!j.is_array()) refuse(path, std::string("expected an array of faults, got ") + j.type_name());
   std::vector<Fault> out;
   for (std::size_t i = 0; i < j.size(); ++i) {
     const std::string p = path + "[" + std::to_string(i) + "]";
     const json& e = j[i];
-    if (!e.is_object()) fail(p, std::string("expected an object, got ") + e.type_name());
-    if (!e.contains("kind") || !e["kind"].is_string()) fail(p + ".kind", "missing (a string)");
+    if (!e.is_object()) refuse(p, std::string("expected an object, got ") + e.type_name());
+    if (!e.contains("kind") || !e["kind"].is_string()) refuse(p + ".kind", "missing (a string)");
     const std::string name = e["kind"].get<std::string>();
     const KindInfo* info = nullptr;
     std::string names;
@@ -66,25 +66,25 @@ std::vector<Fault> parseFaults(const json& j, const std::string& path, int senso
       names += (names.empty() ? "" : ", ") + std::string(k.name);
       if (name == k.name) info = &k;
     }
-    if (!info) fail(p + ".kind", "unknown fault '" + name + "' (known: " + names + ")");
+    if (!info) refuse(p + ".kind", "unknown fault '" + name + "' (known: " + names + ")");
     std::set<std::string> allowed = {"kind", "t", "duration"};
     if (info->joint) allowed.insert("joint");
     if (info->sensor) allowed.insert("sensor");
     if (info->offset) allowed.insert("offset");
     for (auto it = e.begin(); it != e.end(); ++it) {
-      if (!allowed.count(it.key())) fail(p + "." + it.key(), "unknown field for a " + name + " fault");
+      if (!allowed.count(it.key())) refuse(p + "." + it.key(), "unknown field for a " + name + " fault");
     }
     Fault f;
     f.kind = info->kind;
-    if (!e.contains("t")) fail(p + ".t", "missing (the onset, s)");
+    if (!e.contains("t")) refuse(p + ".t", "missing (the onset, s)");
     f.t = finiteNumber(e, "t", p);
-    if (f.t < 0) fail(p + ".t", "must be >= 0 s");
+    if (f.t < 0) refuse(p + ".t", "must be >= 0 s");
     if (e.contains("duration")) {
       f.duration = finiteNumber(e, "duration", p);
-      if (f.duration < 0) fail(p + ".duration", "must be >= 0 s (0: until the end)");
+      if (f.duration < 0) refuse(p + ".duration", "must be >= 0 s (0: until the end)");
     }
     if (info->joint) {
-      if (!e.contains("joint") || !e["joint"].is_string()) fail(p + ".joint", "missing (a joint name: slew, boom, ...)");
+      if (!e.contains("joint") || !e["joint"].is_string()) refuse(p + ".joint", "missing (a joint name: slew, boom, ...)");
       const std::string joint = e["joint"].get<std::string>();
       for (int k = 0; k < crane::kJoints; ++k) {
         if (joint == crane::kJointNames[k]) f.joint = k;
@@ -92,21 +92,21 @@ std::vector<Fault> parseFaults(const json& j, const std::string& path, int senso
       if (f.joint < 0) {
         std::string known;
         for (const char* n : crane::kJointNames) known += (known.empty() ? "" : ", ") + std::string(n);
-        fail(p + ".joint", "unknown joint '" + joint + "' (known: " + known + ")");
+        refuse(p + ".joint", "unknown joint '" + joint + "' (known: " + known + ")");
       }
     }
     if (info->sensor && e.contains("sensor")) {
       const json& s = e["sensor"];
       if (!s.is_number_integer() || s.get<long long>() < 0 || (sensor_count >= 0 && s.get<long long>() >= sensor_count)) {
-        fail(p + ".sensor", sensor_count >= 0 ? "must be the index of a lidar_mounts entry, 0 to " + std::to_string(sensor_count - 1)
+        refuse(p + ".sensor", sensor_count >= 0 ? "must be the index of a lidar_mounts entry, 0 to " + std::to_string(sensor_count - 1)
                                               : "must be the index of a lidar_mounts entry (a whole number >= 0)");
       }
       f.sensor = static_cast<int>(s.get<long long>());
     }
     if (info->offset) {
-      if (!e.contains("offset")) fail(p + ".offset", f.kind == FaultKind::kClockStep ? "missing (s)" : "missing (rad or m)");
+      if (!e.contains("offset")) refuse(p + ".offset", f.kind == FaultKind::kClockStep ? "missing (s)" : "missing (rad or m)");
       f.offset = finiteNumber(e, "offset", p);
-      if (f.offset == 0) fail(p + ".offset", "must not be 0 (no fault)");
+      if (f.offset == 0) refuse(p + ".offset", "must not be 0 (no fault)");
     }
     out.push_back(f);
   }

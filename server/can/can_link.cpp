@@ -5,8 +5,6 @@
 namespace craneassist::can {
 namespace {
 
-int messageSlot(Axis a) { return static_cast<int>(a) < 2 ? 0 : 1; }
-
 std::string fmtS(double s) {
   char buf[32];
   std::snprintf(buf, sizeof buf, "%.3f s", s);

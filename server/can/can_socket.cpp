@@ -14,9 +14,10 @@
 #include <unistd.h>
 
 namespace craneassist::can {
-namespace {
 
 std::string errnoText(const std::string& what, int err) { return what + " failed: " + std::strerror(err); }
+
+namespace {
 
 // std::system_error keeps the errno for the caller (code()); what() reads
 // "<call> failed: <strerror>", the same text as errnoText.

@@ -15,6 +15,9 @@
 
 namespace craneassist::can {
 
+// "<what> failed: <strerror(err)>", the errno text every failure of this module carries.
+std::string errnoText(const std::string& what, int err);
+
 // What an error frame (CAN_ERR_FLAG) says, decoded from <linux/can/error.h>.
 struct BusError {
   bool bus_off = false;

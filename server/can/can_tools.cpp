@@ -26,8 +26,6 @@ double monotonicSeconds() {
   return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
 }
 
-std::string errnoText(const std::string& what, int err) { return what + " failed: " + std::strerror(err); }
-
 // Waits until one of `fds` is ready or `timeout_s` has passed (< 0: no timeout). EINTR
 // counts as a timeout: the caller looks at its clock and its descriptors again.
 int waitFor(pollfd* fds, nfds_t n, double timeout_s) {

@@ -217,9 +217,9 @@ void encodeAxis(double value, std::uint8_t* b) {
   b[1] = static_cast<std::uint8_t>(position >> 2);
 }
 
-int messageSlot(Axis a) { return static_cast<int>(a) < 2 ? 0 : 1; }
-
 }  // namespace
+
+int messageSlot(Axis a) { return static_cast<int>(a) < 2 ? 0 : 1; }
 
 can_frame encodeJoystick(const FrameMap& map, int joystick, std::uint32_t pgn, const JoystickMessage& body) {
   can_frame f{};

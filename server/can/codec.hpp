@@ -60,6 +60,10 @@ struct Decoded {
 // Decodes one data frame (not an error frame) with the map.
 Decoded decodeFrame(const FrameMap& map, const can_frame& frame);
 // Decodes a joystick message body (BJM1 or EJM1) from the given joystick.
+// Which of a joystick's two messages carries the axis: 0 for the stick's X and Y (BJM1),
+// 1 for the grip's axes and the rotation (EJM1).
+int messageSlot(Axis a);
+
 JoystickReading decodeJoystick(const FrameMap& map, int joystick, std::uint32_t pgn, const can_frame& frame);
 SensorReading decodeSensor(const FrameMap& map, int sensor_frame, const can_frame& frame);
 // The inverse of decodeSensor, for the machine's side of the bus (a simulated crane, a

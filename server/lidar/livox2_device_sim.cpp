@@ -9,6 +9,7 @@
 #include <boost/asio/steady_timer.hpp>
 
 #include "server/lidar/livox2_protocol.hpp"
+#include "server/lidar/udp_link.hpp"
 
 namespace craneassist::lidar {
 
@@ -18,7 +19,6 @@ using Clock = std::chrono::steady_clock;
 namespace l2 = livox2;
 
 namespace {
-constexpr auto kSendTick = std::chrono::milliseconds(2);
 constexpr std::uint8_t kNotSupported = 0x20;
 }  // namespace
 
@@ -218,7 +218,7 @@ struct Livox2DeviceSim::Io {
       if (work == l2::WorkState::kSampling && imu_to && imu_on) sendImu(t);
       else next_imu = t;
     }
-    timer.expires_after(kSendTick);
+    timer.expires_after(udp_link::kDeviceSendTick);
     timer.async_wait([this](const boost::system::error_code& ec) {
       if (!ec) tick();
     });

@@ -13,6 +13,7 @@
 #include "server/clock.hpp"
 #include "server/lidar/frame_assembler.hpp"
 #include "server/lidar/livox2_protocol.hpp"
+#include "server/lidar/udp_link.hpp"
 
 namespace craneassist::lidar {
 
@@ -22,9 +23,6 @@ using server::serviceTime;
 namespace l2 = livox2;
 
 namespace {
-constexpr double kTick = 0.05;  // s: the state machine's timer
-constexpr std::size_t kDatagramMax = 1500;
-constexpr int kDataBufferBytes = 8 << 20;  // 3 s of a Mid-360's 2.8 MB/s
 
 std::array<std::uint8_t, 4> octets(const std::string& ip) { return net::ip::make_address_v4(ip).to_bytes(); }
 }  // namespace
@@ -43,7 +41,7 @@ struct Livox2Driver::Io {
     bind(push, "push", s.push_port);
     bind(point, "point data", s.point_port);
     bind(imu, "IMU", s.imu_port);
-    rcvbuf = enlargeReceiveBuffer(point.native_handle(), kDataBufferBytes);
+    rcvbuf = enlargeReceiveBuffer(point.native_handle(), udp_link::kDataBufferBytes);
     if (s.detection_port != 0 || s.device_ip.empty()) {
       detection.emplace(io);
       detection->open(udp::v4());
@@ -65,7 +63,7 @@ struct Livox2Driver::Io {
   std::optional<udp::socket> detection;  // also where detection ACKs come back
   net::steady_timer timer;
   FrameAssembler assembler;
-  std::array<std::uint8_t, kDatagramMax> cmd_buf{}, push_buf{}, point_buf{}, imu_buf{}, det_buf{};
+  std::array<std::uint8_t, udp_link::kDatagramMax> cmd_buf{}, push_buf{}, point_buf{}, imu_buf{}, det_buf{};
   udp::endpoint cmd_from, push_from, point_from, imu_from, det_from, detection_to;
   std::optional<udp::endpoint> device;  // its command endpoint
   std::string serial;
@@ -167,13 +165,13 @@ struct Livox2Driver::Io {
       last_query = now;
     }
     if (s != LinkState::kSearching && now - last_heard > settings.lost_after_s) lose(now);
-    timer.expires_after(std::chrono::duration_cast<net::steady_timer::duration>(std::chrono::duration<double>(kTick)));
+    timer.expires_after(std::chrono::duration_cast<net::steady_timer::duration>(std::chrono::duration<double>(udp_link::kDriverTick)));
     timer.async_wait([this](const boost::system::error_code& ec) {
       if (!ec) tick();
     });
   }
 
-  void readControl(udp::socket& sock, std::array<std::uint8_t, kDatagramMax>& buf, udp::endpoint& from) {
+  void readControl(udp::socket& sock, std::array<std::uint8_t, udp_link::kDatagramMax>& buf, udp::endpoint& from) {
     sock.async_receive_from(net::buffer(buf), from, [this, &sock, &buf, &from](const boost::system::error_code& ec, std::size_t n) {
       if (ec == net::error::operation_aborted) return;
       if (!ec) onControl(std::span(buf.data(), n), from);
@@ -181,7 +179,7 @@ struct Livox2Driver::Io {
     });
   }
 
-  void readData(udp::socket& sock, std::array<std::uint8_t, kDatagramMax>& buf, udp::endpoint& from) {
+  void readData(udp::socket& sock, std::array<std::uint8_t, udp_link::kDatagramMax>& buf, udp::endpoint& from) {
     sock.async_receive_from(net::buffer(buf), from, [this, &sock, &buf, &from](const boost::system::error_code& ec, std::size_t n) {
       if (ec == net::error::operation_aborted) return;
       if (!ec) onData(std::span(buf.data(), n), from);

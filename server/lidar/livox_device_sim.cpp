@@ -8,15 +8,14 @@
 #include <boost/asio/ip/udp.hpp>
 #include <boost/asio/steady_timer.hpp>
 
+#include "server/lidar/udp_link.hpp"
+
 namespace craneassist::lidar {
 
 namespace net = boost::asio;
 using udp = net::ip::udp;
 using Clock = std::chrono::steady_clock;
 
-namespace {
-constexpr auto kSendTick = std::chrono::milliseconds(2);  // packets go out in bursts of ~5 per tick
-}
 
 struct LivoxDeviceSim::Io {
   Io(net::io_context& io, LivoxDeviceSim& owner)
@@ -147,7 +146,7 @@ struct LivoxDeviceSim::Io {
       }
       if (sampling && host_data) sendDue(t);
     }
-    timer.expires_after(kSendTick);
+    timer.expires_after(udp_link::kDeviceSendTick);
     timer.async_wait([this](const boost::system::error_code& ec) {
       if (!ec) tick();
     });

@@ -15,6 +15,7 @@
 #include "server/clock.hpp"
 #include "server/lidar/frame_assembler.hpp"
 #include "server/lidar/livox_protocol.hpp"
+#include "server/lidar/udp_link.hpp"
 
 namespace craneassist::lidar {
 
@@ -31,15 +32,6 @@ const char* toString(LinkState s) {
   }
   return "searching";
 }
-
-namespace {
-constexpr double kTick = 0.05;            // s: the state machine's timer
-constexpr std::size_t kDatagramMax = 1500;
-// 2.5 MB/s arrive from an Avia: 8 MiB holds 3 s of packets while the thread is kept from
-// reading (a default 208 KiB holds 80 ms).
-constexpr int kDataBufferBytes = 8 << 20;
-
-}  // namespace
 
 std::uint16_t freeUdpPort() {
   net::io_context io;
@@ -71,7 +63,7 @@ struct LivoxDriver::Io {
     };
     bind(cmd, "command", s.cmd_port, false);
     bind(data, "data", s.data_port, false);
-    rcvbuf = enlargeReceiveBuffer(data.native_handle(), kDataBufferBytes);
+    rcvbuf = enlargeReceiveBuffer(data.native_handle(), udp_link::kDataBufferBytes);
     if (s.discovery_port != 0) {
       discovery.emplace(io);
       bind(*discovery, "discovery", s.discovery_port, true);  // several drivers listen to one broadcast port
@@ -86,7 +78,7 @@ struct LivoxDriver::Io {
   udp::socket cmd, data;
   std::optional<udp::socket> discovery;
   net::steady_timer timer;
-  std::array<std::uint8_t, kDatagramMax> cmd_buf{}, data_buf{}, disc_buf{};
+  std::array<std::uint8_t, udp_link::kDatagramMax> cmd_buf{}, data_buf{}, disc_buf{};
   udp::endpoint cmd_from, data_from, disc_from;
   std::optional<udp::endpoint> device;  // where commands go
   int rcvbuf = 0;
@@ -167,7 +159,7 @@ struct LivoxDriver::Io {
         assembler.reset();
       }
     }
-    timer.expires_after(std::chrono::duration_cast<net::steady_timer::duration>(std::chrono::duration<double>(kTick)));
+    timer.expires_after(std::chrono::duration_cast<net::steady_timer::duration>(std::chrono::duration<double>(udp_link::kDriverTick)));
     timer.async_wait([this](const boost::system::error_code& ec) {
       if (!ec) tick();
     });

@@ -20,7 +20,6 @@ namespace websocket = beast::websocket;
 using tcp = boost::asio::ip::tcp;
 
 namespace {
-constexpr const char* kServerName = "craneassist";
 
 template <class Response>
 void secureHeaders(Response& res) {

@@ -44,7 +44,6 @@ Text errorText(const std::string& code, const std::string& message) {
 }
 
 constexpr double kTick_s = 0.1;          // lease checks, pings, coalesced events
-constexpr double kPendingGrace_s = 0.25;  // a connection refused before its hello: its answer, then closed
 
 }  // namespace
 

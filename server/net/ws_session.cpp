@@ -20,9 +20,7 @@ namespace asio = boost::asio;
 using tcp = asio::ip::tcp;
 
 namespace {
-constexpr const char* kServerName = "craneassist";
 constexpr std::size_t kHolderQueueFactor = 4;  // the holder's queue may grow to this many times the limit
-constexpr double kPendingGrace_s = 0.25;        // a refused connection's answer, then the socket is closed
 
 std::chrono::steady_clock::duration seconds(double s) {
   return std::chrono::duration_cast<std::chrono::steady_clock::duration>(std::chrono::duration<double>(s));

@@ -36,6 +36,12 @@
 
 namespace craneassist::server::net {
 
+// The Server header of every HTTP and WebSocket answer.
+inline constexpr const char* kServerName = "craneassist";
+// A connection refused (before or at its hello) gets this long for its answer to go out,
+// then the socket is closed.
+inline constexpr double kPendingGrace_s = 0.25;
+
 using Text = std::shared_ptr<const std::string>;
 inline Text makeText(std::string s) { return std::make_shared<const std::string>(std::move(s)); }
 
