@@ -54,6 +54,27 @@ TEST(ServerConfig, ShippedFileLoadsWithItsDocumentedDefaults) {
   EXPECT_DOUBLE_EQ(c.velocity_filter_s, 0.05);
 }
 
+TEST(ServerConfig, TheJointCheckAndTheSimulatedFaultsAreReadAndABadEntryIsNamed) {
+  const ServerConfig c = loadServerConfig(kConfigDir + "/server.json");
+  EXPECT_DOUBLE_EQ(c.joint_check.frozen_s, 0.5);
+  EXPECT_DOUBLE_EQ(c.joint_check.jump_margin, 0.05);
+  EXPECT_TRUE(c.sim_faults.empty()) << "the shipped simulation injects nothing";
+  nlohmann::json j = shipped();
+  j["backend"]["sim"]["faults"] = nlohmann::json::parse(R"([{"kind": "joint_jump", "t": 5, "joint": "arm", "offset": 0.2}])");
+  const ServerConfig f = parseServerConfig(j, kConfigDir);
+  ASSERT_EQ(f.sim_faults.size(), 1u);
+  EXPECT_EQ(f.sim_faults[0].joint, crane::kArm);
+  j["backend"]["sim"]["faults"][0]["joint"] = "wrist";
+  EXPECT_NE(errorOf(j).find("server.backend.sim.faults[0].joint: unknown joint 'wrist'"), std::string::npos) << errorOf(j);
+  j = shipped();
+  j["watchdogs"]["joint_check"]["jump_rate_factor"] = 0.5;
+  EXPECT_NE(errorOf(j).find("server.watchdogs.joint_check.jump_rate_factor: must be at least 1"), std::string::npos)
+      << errorOf(j);
+  j = shipped();
+  j["watchdogs"]["joint_check"]["frozen_after"] = 1;
+  EXPECT_NE(errorOf(j).find("frozen_after: unknown field"), std::string::npos) << errorOf(j);
+}
+
 TEST(ServerConfig, AWebRootThatHoldsTheConfigurationIsRefused) {
   // The web root is served over HTTP: a root above the configuration would serve the
   // tokens (the hole an absolute request path once opened).
