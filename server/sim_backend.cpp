@@ -205,11 +205,9 @@ std::vector<assist::LidarStamp> SimBackend::lidarStamps() {
   std::lock_guard lock(state_mutex_);
   for (std::size_t i = 0; i < lidar_names_.size(); ++i) {
     double stamp = last_tick;
-    for (const sim::Fault& f : faults_.faults()) {
-      if (f.kind != sim::FaultKind::kLidarDropout || (f.sensor >= 0 && f.sensor != lidar_mounts_[i])) continue;
-      if (!f.activeAt(now - time_offset_)) continue;
-      // The last frame before the dropout began.
-      stamp = std::min(stamp, std::floor((time_offset_ + f.t) / scan_period_ - 1e-9) * scan_period_);
+    // Silent: the last frame before the dropout began.
+    if (const std::optional<double> since = faults_.dropoutSince(now - time_offset_, lidar_mounts_[i])) {
+      stamp = std::floor((time_offset_ + *since) / scan_period_ - 1e-9) * scan_period_;
     }
     out.push_back({lidar_names_[i], stamp});
   }

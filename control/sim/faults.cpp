@@ -1,5 +1,6 @@
 #include "control/sim/faults.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <set>
@@ -117,10 +118,7 @@ void FaultInjector::corruptJoints(double time, crane::JointVectorD& q, crane::Jo
   for (std::size_t i = 0; i < faults_.size(); ++i) {
     const Fault& f = faults_[i];
     if (f.joint < 0) continue;
-    if (!f.activeAt(time)) {
-      if (f.kind == FaultKind::kJointFrozen && time < f.t) frozen_[i].reset();
-      continue;
-    }
+    if (!f.activeAt(time)) continue;
     switch (f.kind) {
       case FaultKind::kJointNan:
         q[f.joint] = std::numeric_limits<double>::quiet_NaN();
@@ -130,8 +128,8 @@ void FaultInjector::corruptJoints(double time, crane::JointVectorD& q, crane::Jo
         q[f.joint] = std::numeric_limits<double>::infinity();
         break;
       case FaultKind::kJointFrozen:
-        if (!frozen_[i]) frozen_[i] = std::pair{q[f.joint], 0.0};
-        q[f.joint] = frozen_[i]->first;
+        if (!frozen_[i]) frozen_[i] = q[f.joint];
+        q[f.joint] = *frozen_[i];
         qd[f.joint] = 0;
         break;
       case FaultKind::kJointJump:
@@ -151,11 +149,13 @@ double FaultInjector::clockOffset(double time) const {
   return offset;
 }
 
-bool FaultInjector::lidarDropped(double time, int sensor) const {
+std::optional<double> FaultInjector::dropoutSince(double time, int sensor) const {
+  std::optional<double> since;
   for (const Fault& f : faults_) {
-    if (f.kind == FaultKind::kLidarDropout && (f.sensor < 0 || f.sensor == sensor) && f.activeAt(time)) return true;
+    if (f.kind != FaultKind::kLidarDropout || (f.sensor >= 0 && f.sensor != sensor) || !f.activeAt(time)) continue;
+    since = std::min(since.value_or(f.t), f.t);
   }
-  return false;
+  return since;
 }
 
 bool FaultInjector::any(FaultKind kind, double time) const {

@@ -95,7 +95,9 @@ class FaultInjector {
   bool perceptionStalled(double time) const { return any(FaultKind::kPerceptionStall, time); }
   bool plannerThrows(double time) const { return any(FaultKind::kPlannerThrows, time); }
   bool busOff(double time) const { return any(FaultKind::kCanBusOff, time); }
-  bool lidarDropped(double time, int sensor) const;
+  bool lidarDropped(double time, int sensor) const { return dropoutSince(time, sensor).has_value(); }
+  // The onset of the earliest lidar_dropout of `sensor` active at `time`; nullopt: none.
+  std::optional<double> dropoutSince(double time, int sensor) const;
   // The end of the active faults of `kind` at `time` (for a stall that blocks its thread);
   // nullopt when none is active, +inf for one without an end.
   std::optional<double> activeUntil(FaultKind kind, double time) const;
@@ -104,7 +106,7 @@ class FaultInjector {
   bool any(FaultKind kind, double time) const;
 
   std::vector<Fault> faults_;
-  std::vector<std::optional<std::pair<double, double>>> frozen_;  // per fault: the held (q, qd)
+  std::vector<std::optional<double>> frozen_;  // per fault: the reading it holds (joint_frozen)
 };
 
 }  // namespace craneassist::sim
