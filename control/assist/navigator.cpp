@@ -63,6 +63,14 @@ std::optional<UnobservedBlocker> unobservedBlocker(const crane::CraneModel& mode
   return UnobservedBlocker{best_link, where};
 }
 
+bool standsInSeenObstacle(const crane::CraneModel& model, const perception::DistanceFieldSnapshot& field,
+                          const crane::JointVectorD& q) {
+  const crane::SphereSet<double> spheres = crane::collisionSpheres(model, q);
+  const auto clearances =
+      crane::linkClearances(spheres, [&](const Eigen::Vector3d& p) { return field.occupiedDistance(p); });
+  return std::any_of(clearances.begin(), clearances.end(), [](const crane::LinkClearance& c) { return c.value < 0; });
+}
+
 StopReason stopReason(StopCode code, const std::string& detail) {
   StopReason r{code, stopText(code)};
   if (!detail.empty()) r.text += " " + detail;
@@ -319,7 +327,15 @@ CycleOutput Navigator::autoCycle(const CycleInput& in, const StateVectorD& x) {
       state_ = NavigatorState::kMoving;
       reason_.reset();
     } else if (replan_) {
-      blockedStop("Re-planning from here found no path (" + a.error_message + ").", x, in);
+      const std::string why = "Re-planning from here found no path (" + a.error_message + ").";
+      // A goal that stands inside an obstacle a sensor has seen is blocked by that obstacle,
+      // whatever unobserved space lies nearer on the way.
+      if (a.error_code == StopCode::kNoCollisionFreePath && a.goal_joints && in.field &&
+          standsInSeenObstacle(model_, *in.field, *a.goal_joints)) {
+        beginStop(StopCode::kBlockedByObstacle, why, x);
+      } else {
+        blockedStop(why, x, in);
+      }
     } else if (const auto b = a.error_code == StopCode::kNoCollisionFreePath && a.goal_joints && in.field
                                   ? unobservedBlocker(model_, *in.field, *a.goal_joints)
                                   : std::nullopt) {

@@ -63,6 +63,10 @@ bool linkHeldByUnobserved(const crane::CraneModel& model, const perception::Dist
 std::optional<UnobservedBlocker> unobservedBlocker(const crane::CraneModel& model,
                                                    const perception::DistanceFieldSnapshot& field,
                                                    const crane::JointVectorD& q);
+// Whether some link's sphere at q lies inside occupied space that a sensor has seen (the
+// occupied field alone, unobserved space aside).
+bool standsInSeenObstacle(const crane::CraneModel& model, const perception::DistanceFieldSnapshot& field,
+                          const crane::JointVectorD& q);
 
 // Short of the plan's end, "no progress" is judged on the plan's progress tau over a
 // window: blocked when tau advanced less than rate * window. Held at a border the MPC's

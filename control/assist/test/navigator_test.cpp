@@ -340,6 +340,40 @@ TEST(Navigator, APlannerFailureWithTheGoalInUnobservedSpaceStopsWithUnobservedSp
   }
 }
 
+TEST(Navigator, HeldAtUnobservedSpaceWithTheGoalInsideASeenObstacleItStopsBlockedByThatObstacle) {
+  // The crane is held at the unobserved wall half way; re-planning from there fails because
+  // the goal configuration stands inside a box a sensor has seen (a truck parked on the drop
+  // point). The reason is the obstacle, not the unobserved space on the way. With the goal
+  // clear the same failed re-plan stops with unobserved_space.
+  JointVectorD goal_q = start();
+  goal_q[kSlew] = 1.2;
+  const Eigen::Vector3d tip = tcpPosition(defaultCrane(), goal_q);
+  const perception::Scene wall = wallHalfWay();
+  for (const bool goal_in_box : {true, false}) {
+    Loop loop;
+    loop.field = observedField(wall, goal_in_box ? boxScene({{tip, Eigen::Vector3d(1.0, 1.0, 1.0), 0.0, 0.0}}) : boxScene());
+    loop.nav.setGoal(poseAt(1.2));
+    NavigatorStatus st;
+    int answered = 0;
+    for (int i = 0; i < 300 && st.state != NavigatorState::kStopped; ++i) {
+      const CycleOutput out = loop.step();
+      st = out.status;
+      if (!out.plan_request) continue;
+      if (answered++ == 0) {
+        loop.nav.planAnswer({out.plan_request->id, true, slewPlan(1.2, 4.0), StopCode::kNoCollisionFreePath, "", std::nullopt});
+      } else {
+        loop.nav.planAnswer({out.plan_request->id, false, nullptr, StopCode::kNoCollisionFreePath,
+                             "the goal configuration is in collision", goal_q});
+      }
+    }
+    EXPECT_GT(answered, 1) << "never re-planned";
+    ASSERT_TRUE(st.stop_reason);
+    EXPECT_STREQ(toString(st.stop_reason->code), goal_in_box ? "blocked_by_obstacle" : "unobserved_space")
+        << st.stop_reason->text;
+    EXPECT_LT(loop.x[kSlew], 0.6);
+  }
+}
+
 // Rest-to-rest cubic in slew from the joints `from` to `slew` over `duration`.
 std::shared_ptr<const planning::CubicSpline> slewPlanFrom(const JointVectorD& from, double slew, double duration) {
   planning::CubicSpline::Coefficients c = planning::CubicSpline::Coefficients::Zero();
