@@ -17,14 +17,15 @@ target_link_libraries(craneassist_runtime PUBLIC Boost::system Threads::Threads)
 # network's own files (net/ws_session, net/http_session, net/hub; compile time), Asio
 # besides by ws_server.cpp, io_thread.cpp and crane_backend.cpp (the CAN socket on its own I/O thread).
 add_library(craneassist_server
-  server_config.cpp configuration.cpp paths.cpp sim_backend.cpp crane_backend.cpp planner_worker.cpp perception_worker.cpp
+  server_config.cpp tokens.cpp configuration.cpp paths.cpp sim_backend.cpp crane_backend.cpp planner_worker.cpp perception_worker.cpp
   control_loop.cpp net/static_files.cpp net/admission.cpp net/ws_session.cpp net/http_session.cpp net/hub.cpp net/hub_fanout.cpp net/hub_simulation.cpp net/command_gate.cpp
   lidar_scans.cpp replay_scans.cpp ws_server.cpp service.cpp)
 target_link_libraries(craneassist_server PUBLIC craneassist_runtime craneassist_lidar_io protocol assist crane_sim perception planning mpc craneassist_can Boost::system Threads::Threads)
+target_link_libraries(craneassist_server PRIVATE OpenSSL::Crypto)
 target_compile_definitions(craneassist_server PRIVATE CRANEASSIST_VERSION="${PROJECT_VERSION}"
                                                       CRANEASSIST_SOURCE_DIR="${CRANEASSIST_ROOT}")
 
-add_executable(craneassist main.cpp cli_input.cpp edf_command.cpp plan_command.cpp coverage_command.cpp lidar_commands.cpp
+add_executable(craneassist main.cpp cli_input.cpp token_command.cpp edf_command.cpp plan_command.cpp coverage_command.cpp lidar_commands.cpp
                            machine_sim_command.cpp)
 target_compile_definitions(craneassist PRIVATE CRANEASSIST_SOURCE_DIR="${CRANEASSIST_ROOT}")
 target_link_libraries(craneassist PRIVATE craneassist_server craneassist_can craneassist_lidar_io craneassist_machine crane_sim perception planning craneassist_bench craneassist_bench_server CLI11::CLI11)

@@ -111,6 +111,7 @@ nlohmann::ordered_json describeConfiguration(const Configuration& c) {
   j["server"] = {{"backend", s.backend}, {"bind_address", s.bind_address}, {"port", s.port},
                  {"web_root", s.web_root}, {"control_hz", s.control_hz}, {"status_hz", s.status_hz},
                  {"operator_tokens", s.operator_tokens.size()}, {"viewer_tokens", s.viewer_tokens.size()},
+                 {"plain_tokens", plainTokenCount(s.operator_tokens) + plainTokenCount(s.viewer_tokens)},
                  {"watchdogs_s", {{"operator_heartbeat", s.operator_heartbeat_s}, {"joint_feedback", s.joint_feedback_s},
                                   {"joystick", s.joystick_s}, {"authority_lease", s.authority_lease_s},
                                   {"shutdown_timeout", s.shutdown_timeout_s}}},

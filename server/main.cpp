@@ -29,6 +29,7 @@
 #include "server/coverage_command.hpp"
 #include "server/edf_command.hpp"
 #include "server/plan_command.hpp"
+#include "server/token_command.hpp"
 #include "server/paths.hpp"
 #include "server/service.hpp"
 
@@ -274,6 +275,19 @@ int main(int argc, char** argv) {
   serve->add_option("--log-level", serve_log_level, "debug, info, warning or error; overrides the config's")
       ->check(CLI::IsMember({"debug", "info", "warning", "error"}));
 
+  server::TokenAddOptions token_add_options;
+  CLI::App* token_command = app.add_subcommand("token", "The tokens that open the operator and viewer roles");
+  token_command->require_subcommand(1);
+  CLI::App* token_add = token_command->add_subcommand(
+      "add", "Make a new token, print it once on stdout and write only its salted hash into the configuration");
+  token_add->add_option("--role", token_add_options.role, "operator or viewer")
+      ->required()
+      ->check(CLI::IsMember({"operator", "viewer"}));
+  token_add->add_option("--config", token_add_options.config_file, "server.json to add it to (rewritten in place)")
+      ->required()
+      ->check(CLI::ExistingFile);
+  token_add->add_option("--label", token_add_options.label, "Whom it is for (\"cab tablet 2\"), kept beside the hash");
+
   server::ServeOptions config_options;
   CLI::App* config_command = app.add_subcommand("config", "The service's configuration");
   config_command->require_subcommand(1);
@@ -383,6 +397,7 @@ int main(int argc, char** argv) {
       std::printf("%s\n", server::describeConfiguration(c).dump(2).c_str());
       return 0;
     }
+    if (*token_add) return server::runTokenAddCommand(token_add_options);
     if (*can_dump) return can::runCanDumpCommand(can_dump_command);
     if (*can_sim) return can::runCanSimCommand(can_sim_command);
     if (*lidar_sim) return server::runLidarSimCommand(lidar_sim_options);

@@ -69,16 +69,23 @@ ServerConfig parseServerConfig(const nlohmann::json& j, const std::string& base_
   {
     const nlohmann::json& t = r.at("tokens");
     Reader tr(t, r.pathOf("tokens"));
-    c.operator_tokens = stringList(tr, "operator", false);
-    c.viewer_tokens = stringList(tr, "viewer", true);
-    for (const auto& list : {c.operator_tokens, c.viewer_tokens}) {
-      for (const std::string& token : list) {
-        if (token.size() < 16) fail(r.pathOf("tokens"), "every token must have at least 16 characters");
+    auto tokens = [&](const std::string& role, bool allow_empty) {
+      const nlohmann::json& v = tr.at(role);
+      if (!v.is_array()) fail(tr.pathOf(role), "must be an array of tokens");
+      std::vector<StoredToken> out;
+      for (std::size_t i = 0; i < v.size(); ++i) {
+        out.push_back(parseStoredToken(v[i], tr.pathOf(role) + "[" + std::to_string(i) + "]"));
       }
-    }
-    for (const std::string& a : c.operator_tokens) {
-      for (const std::string& b : c.viewer_tokens) {
-        if (a == b) fail(r.pathOf("tokens"), "a token must not open both roles");
+      if (out.empty() && !allow_empty) fail(tr.pathOf(role), "must not be empty");
+      return out;
+    };
+    c.operator_tokens = tokens("operator", false);
+    c.viewer_tokens = tokens("viewer", true);
+    // A plain token must not open the other role too (two hashed ones cannot be compared;
+    // token add makes them from random bytes).
+    for (const auto& [mine, other] : {std::pair{&c.operator_tokens, &c.viewer_tokens}, std::pair{&c.viewer_tokens, &c.operator_tokens}}) {
+      for (const StoredToken& t : *mine) {
+        if (t.plain && tokenOpens(*other, *t.plain)) fail(r.pathOf("tokens"), "a token must not open both roles");
       }
     }
   }

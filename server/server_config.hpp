@@ -13,6 +13,7 @@
 
 #include "control/assist/joint_check.hpp"
 #include "control/sim/faults.hpp"
+#include "server/tokens.hpp"
 
 namespace craneassist::server {
 
@@ -26,8 +27,8 @@ struct ServerConfig {
   // the port actually bound); a request without Origin is a non-browser client.
   std::vector<std::string> allowed_origins;
   std::string web_root;                  // static files served over HTTP (resolved to an absolute path)
-  // Roles: the tokens that open each role.
-  std::vector<std::string> operator_tokens, viewer_tokens;
+  // Roles: the tokens that open each role (hashed, or plain demo tokens; tokens.hpp).
+  std::vector<StoredToken> operator_tokens, viewer_tokens;
 
   // Rates.
   double control_hz = 10;                // the control loop

@@ -244,6 +244,13 @@ void Service::start() {
   p.started = true;
   log::write(log::kInfo, "service", "starting on the %s backend (crane '%s')", p.backend->kind().c_str(),
              p.model.name.c_str());
+  const std::size_t plain = plainTokenCount(config_.operator_tokens) + plainTokenCount(config_.viewer_tokens);
+  if (plain > 0) {
+    log::write(log::kWarning, "service",
+               "%zu of the configured tokens are stored in plain text (%s): anyone who reads the file holds them; "
+               "`craneassist token add` makes tokens that are stored only as salted hashes",
+               plain, config_.backend == "sim" ? "the simulation's demo tokens" : "on a real crane, replace them");
+  }
   p.backend->start();
   if (p.can_io) p.can_io->start();
   if (p.lidar_io) p.lidar_io->start();

@@ -105,6 +105,36 @@ TEST_F(Api, WrongTokenGetsBadTokenAndIsClosed) {
   }
 }
 
+TEST_F(Api, HashedTokensOpenTheirRoleOnlyAndTheConfigurationHoldsNoneInClearText) {
+  // As `craneassist token add` leaves a real crane's file: every token stored as a salted
+  // hash. The holder's token opens its role; the other role's, a near miss, and the hash
+  // itself (what someone who read the file would try) open nothing.
+  const std::string op_token = server::newToken(), viewer_token = server::newToken();
+  server::StoredToken op_hash = server::hashedToken(op_token, "cab tablet");
+  start([&](ServerConfig& c) {
+    c.operator_tokens = {op_hash};
+    c.viewer_tokens = {server::hashedToken(viewer_token, "office")};
+  });
+  EXPECT_EQ(server::plainTokenCount(config_.operator_tokens) + server::plainTokenCount(config_.viewer_tokens), 0u);
+  auto hello = [&](const std::string& role, const std::string& token) {
+    WsTestClient c;
+    EXPECT_TRUE(c.connect(kHost, port()).ok);
+    c.send(msg::hello(role, token));
+    const std::optional<json> reply = c.waitFor(
+        [](const json& m) { return m.at("type") == "welcome" || m.at("type") == "error"; }, 3.0);
+    return reply ? reply->at("type").get<std::string>() + (reply->contains("code") ? ":" + reply->at("code").get<std::string>() : "")
+                 : std::string("nothing");
+  };
+  EXPECT_EQ(hello("operator", op_token), "welcome");
+  EXPECT_EQ(hello("viewer", viewer_token), "welcome");
+  EXPECT_EQ(hello("operator", viewer_token), "error:bad_token");
+  EXPECT_EQ(hello("viewer", op_token), "error:bad_token");
+  std::string near_miss = op_token;
+  near_miss.back() = near_miss.back() == 'A' ? 'B' : 'A';
+  EXPECT_EQ(hello("operator", near_miss), "error:bad_token");
+  EXPECT_EQ(hello("operator", server::storedTokenJson(op_hash).at("sha256").get<std::string>()), "error:bad_token");
+}
+
 TEST_F(Api, CommandBeforeHelloGetsHelloRequiredAndIsClosed) {
   start();
   WsTestClient c;

@@ -233,8 +233,8 @@ class Api : public ::testing::Test {
   }
 
   int port() const { return service_->port(); }
-  const std::string& operatorToken() const { return config_.operator_tokens.front(); }
-  const std::string& viewerToken() const { return config_.viewer_tokens.front(); }
+  std::string operatorToken() const { return server::firstPlainToken(config_.operator_tokens); }
+  std::string viewerToken() const { return server::firstPlainToken(config_.viewer_tokens); }
 
   // A connected client that said hello and got its welcome (stored in *welcome).
   std::unique_ptr<WsTestClient> join(const std::string& role, json* welcome = nullptr) {

@@ -26,7 +26,7 @@ TEST_F(Security, HttpServesOnlyFilesUnderTheWebRootAndNeverTheConfiguration) {
   start([&](ServerConfig& c) { c.web_root = root.string(); });
 
   const std::string config_file = kRoot + "/deploy/config/server.json";
-  const std::string token = config_.operator_tokens.front();
+  const std::string token = server::firstPlainToken(config_.operator_tokens);
   const std::vector<std::string> attacks = {
       "//etc/passwd", "//" + config_file.substr(1), "/" + config_file, "/../deploy/config/server.json",
       "/%2e%2e/%2e%2e/deploy/config/server.json", "/%252e%252e/etc/passwd", "/..%5c..%5cetc%5cpasswd",
@@ -83,7 +83,7 @@ TEST_F(Security, ThousandsOfConnectResetCyclesLeaveNoDescriptorOrMemoryBehind) {
   settle();
   const std::size_t fds0 = openDescriptors();
   const double rss0 = rssMiB();
-  const std::string hello = json({{"type", "hello"}, {"role", "viewer"}, {"token", config_.viewer_tokens.front()}}).dump();
+  const std::string hello = json({{"type", "hello"}, {"role", "viewer"}, {"token", server::firstPlainToken(config_.viewer_tokens)}}).dump();
   for (int i = 0; i < 6000; ++i) {
     const std::string source = sourceAddress(13, i % 100);
     switch (i % 3) {
@@ -129,7 +129,7 @@ TEST_F(Security, AHundredViewersThatNeverReadAreClosedAndTheOperatorIsNot) {
       msg::subscribe("all", {{"status", {{"rate_hz", hz}}}, {"horizon", {{"rate_hz", hz}}},
                              {"map", {{"rate_hz", hz}, {"radius", 12}}}, {"edf_slice", {{"rate_hz", hz}, {"z", 1.0}}}})
           .dump();
-  const std::string hello = json({{"type", "hello"}, {"role", "viewer"}, {"token", config_.viewer_tokens.front()}}).dump();
+  const std::string hello = json({{"type", "hello"}, {"role", "viewer"}, {"token", server::firstPlainToken(config_.viewer_tokens)}}).dump();
   std::vector<std::unique_ptr<RawWs>> silent;
   for (int i = 0; i < 100; ++i) {
     auto ws = std::make_unique<RawWs>(sourceAddress(14, i), port());
@@ -346,7 +346,7 @@ TEST_F(Security, ViewersCanNeverTakeTheSlotsKeptForOperators) {
     ConnectOptions o;
     o.source = sourceAddress(5, i % 10);
     if (!v->connect(kHost, port(), o).ok) continue;
-    v->send(msg::hello("viewer", config_.viewer_tokens.front()));
+    v->send(msg::hello("viewer", server::firstPlainToken(config_.viewer_tokens)));
     if (v->next("welcome", 2.0)) {
       viewers.push_back(std::move(v));
     } else if (v->nextRefusal("server_full", 0.5)) {

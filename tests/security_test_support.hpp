@@ -259,7 +259,7 @@ class Security : public ::testing::Test {
       if (why) *why = "connect: " + r.error;
       return nullptr;
     }
-    c->send(msg::hello(role, role == "operator" ? config_.operator_tokens.front() : config_.viewer_tokens.front()));
+    c->send(msg::hello(role, role == "operator" ? server::firstPlainToken(config_.operator_tokens) : server::firstPlainToken(config_.viewer_tokens)));
     if (!c->next("welcome", timeout_s)) {
       if (why) {
         const auto err = c->next("error", 0.1);

@@ -31,7 +31,7 @@ TEST_F(Security, ViewersFloodingStopsNeitherDisconnectTheOperatorNorStopTheCrane
       ConnectOptions o;
       o.source = sourceAddress(8, i);
       if (!v->connect(kHost, port(), o).ok) continue;
-      v->send(msg::hello("viewer", config_.viewer_tokens.front()));
+      v->send(msg::hello("viewer", server::firstPlainToken(config_.viewer_tokens)));
       if (v->next("welcome", 2.0)) viewers.push_back(std::move(v));
     }
     int n = 0;
@@ -104,7 +104,7 @@ TEST_F(Security, AnOperatorThatStopsReadingLosesAuthorityWithinTheLeaseAndTheCra
   auto viewer = join("viewer");
   ASSERT_TRUE(viewer);
   ASSERT_NO_FATAL_FAILURE(waitForMap(*viewer));
-  NonReadingOperator silent(port(), config_.operator_tokens.front(), msg::goal("g1", 4.0, 2.5, 1.5, 0.0));
+  NonReadingOperator silent(port(), server::firstPlainToken(config_.operator_tokens), msg::goal("g1", 4.0, 2.5, 1.5, 0.0));
   const auto holding = viewer->waitFor(
       [](const json& m) { return m.at("type") == "status" && !m.at("authority_holder").get<std::string>().empty(); },
       3.0);
@@ -180,7 +180,7 @@ TEST_F(Security, APingFloodIsClosedAndNeverAnsweredBeyondTheFrameLimit) {
   start();
   RawWs ws(sourceAddress(9, 0), port());
   ASSERT_TRUE(ws.upgraded);
-  ws.send(json({{"type", "hello"}, {"role", "viewer"}, {"token", config_.viewer_tokens.front()}}).dump());
+  ws.send(json({{"type", "hello"}, {"role", "viewer"}, {"token", server::firstPlainToken(config_.viewer_tokens)}}).dump());
   readUntil(ws.fd, "welcome", 2.0);
   std::string pings;
   for (int i = 0; i < 5000; ++i) pings += wsFrame("p", 0x9);
@@ -207,7 +207,7 @@ TEST_F(Security, ThirtyViewersFloodingTheWorstFramesDoNotDelayTheOperatorsAcks) 
     for (int i = 0; i < 30; ++i) {
       auto v = std::make_unique<RawWs>(sourceAddress(10, i), port());
       if (!v->upgraded) continue;
-      v->send(json({{"type", "hello"}, {"role", "viewer"}, {"token", config_.viewer_tokens.front()}}).dump());
+      v->send(json({{"type", "hello"}, {"role", "viewer"}, {"token", server::firstPlainToken(config_.viewer_tokens)}}).dump());
       int nonblocking = 1;
       ::ioctl(v->fd, FIONBIO, &nonblocking);
       viewers.push_back(std::move(v));
@@ -262,7 +262,7 @@ TEST_F(Security, HealthTellsNamesAndAddressesOnlyToAValidToken) {
   EXPECT_EQ(anonymous.body.find("127.0.0.1"), std::string::npos) << anonymous.body;
 
   const HttpAnswer known =
-      httpRequest(port(), "GET /health HTTP/1.1", "Authorization: Bearer " + config_.viewer_tokens.front() + "\r\n");
+      httpRequest(port(), "GET /health HTTP/1.1", "Authorization: Bearer " + server::firstPlainToken(config_.viewer_tokens) + "\r\n");
   ASSERT_EQ(known.status, 200);
   const json k = json::parse(known.body);
   EXPECT_NE(k.at("authority_holder").get<std::string>().find("127.0.0.1"), std::string::npos) << known.body;

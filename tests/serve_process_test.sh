@@ -13,6 +13,9 @@
 #   serve_process_test.sh config_check CRANEASSIST REPO_ROOT WORK_DIR
 #     `config check` prints the shipped configuration resolved (exit 0), and names the file
 #     and the field of a broken mpc.json and of a check across files (exit 2).
+#   serve_process_test.sh token_add  CRANEASSIST REPO_ROOT WORK_DIR
+#     `token add` prints a new token once, writes only its hash (with the label) and keeps
+#     the file's permissions; a wrong role or a broken file leaves the file as it was.
 #   serve_process_test.sh no_can     CRANEASSIST REPO_ROOT WORK_DIR
 #     the crane backend on a CAN interface that exists nowhere ("nosuchcan7", from a copy of
 #     can.json in WORK_DIR): exit code 2 with a message naming the interface and the errno.
@@ -83,6 +86,7 @@ sigterm)
   [ "$code" -eq 0 ] || { cat "$log" >&2; fail "exit code $code after SIGTERM, expected 0"; }
   grep -q "SIGTERM" "$log" || { cat "$log" >&2; fail "the log does not mention SIGTERM"; }
   grep -qi "shut" "$log" || { cat "$log" >&2; fail "the log does not mention the shutdown"; }
+  grep -q "stored in plain text (the simulation's demo tokens)" "$log" || { cat "$log" >&2; fail "no warning about the plain demo tokens"; }
   echo "serve: listening on $port, SIGTERM, exit 0 after $((waited / 10)).$((waited % 10)) s"
   ;;
 bad_config)
@@ -159,6 +163,34 @@ config_check)
   grep -q "navigator_short_stale.json: navigator.map_stale_s (0.15.* s) must be at least two LiDAR frame periods" "$out" ||
     { cat "$out" >&2; fail "the message does not name the check across files"; }
   echo "config check with map_stale_s 0.15: exit 2: $(head -1 "$out")"
+  ;;
+token_add)
+  # A new viewer token: printed once on stdout, only its hash in the file, which still loads
+  # and now holds one viewer token more; a wrong role and a broken file change nothing.
+  cfg="$work/server_token_add.json"
+  shipped_server_config "$cfg"
+  chmod 600 "$cfg"
+  before=$("$cli" config check "$cfg" --sim | sed -n 's/.*"viewer_tokens": \([0-9]*\).*/\1/p')
+  token=$("$cli" token add --role viewer --config "$cfg" --label "ctest office" 2> "$work/token_add.stderr")
+  code=$?
+  [ "$code" -eq 0 ] || { cat "$work/token_add.stderr" >&2; fail "token add: exit $code"; }
+  [ ${#token} -eq 43 ] || fail "token add printed '$token', not a 43-character token"
+  grep -q -- "$token" "$cfg" && fail "the token itself was written into the file"
+  grep -q '"label": "ctest office"' "$cfg" || fail "the label is not beside the hash"
+  grep -q "shown this once" "$work/token_add.stderr" || fail "token add does not say the token is shown once"
+  after=$("$cli" config check "$cfg" --sim | sed -n 's/.*"viewer_tokens": \([0-9]*\).*/\1/p')
+  [ "$after" -eq $((before + 1)) ] || fail "viewer tokens $before before, $after after"
+  [ "$(stat -c %a "$cfg")" = "600" ] || fail "the file's permissions changed to $(stat -c %a "$cfg")"
+  cp "$cfg" "$work/token_add_copy.json"
+  "$cli" token add --role admin --config "$cfg" > /dev/null 2>&1 && fail "token add accepted --role admin"
+  cmp -s "$cfg" "$work/token_add_copy.json" || fail "a refused role changed the file"
+  broken="$work/server_token_broken.json"
+  shipped_server_config "$broken" 's|"port": 8080|"port": "x"|'
+  cp "$broken" "$work/token_broken_copy.json"
+  out=$("$cli" token add --role viewer --config "$broken" 2>&1) && fail "token add wrote into a broken file"
+  echo "$out" | grep -q "server.port" || fail "token add on a broken file does not name the field: $out"
+  cmp -s "$broken" "$work/token_broken_copy.json" || fail "token add changed a broken file"
+  echo "token add: a 43-character token printed, its hash and label written, viewer tokens $before -> $after"
   ;;
 *)
   fail "unknown mode '$mode'"

@@ -298,9 +298,9 @@ Report benchServer(const std::string& config_file, const std::string& scene_file
 
   net::io_context ioc(1);
   const std::string viewer_hello =
-      nlohmann::json({{"type", "hello"}, {"role", "viewer"}, {"token", config.viewer_tokens.front()}}).dump();
+      nlohmann::json({{"type", "hello"}, {"role", "viewer"}, {"token", server::firstPlainToken(config.viewer_tokens)}}).dump();
   const std::string operator_hello =
-      nlohmann::json({{"type", "hello"}, {"role", "operator"}, {"token", config.operator_tokens.front()}}).dump();
+      nlohmann::json({{"type", "hello"}, {"role", "operator"}, {"token", server::firstPlainToken(config.operator_tokens)}}).dump();
   const std::string subscribe_all =
       R"({"type":"subscribe","id":"sub","streams":{"status":{"rate_hz":10},"horizon":{"rate_hz":5},)"
       R"("reference":{"rate_hz":1},"map":{"rate_hz":1,"radius":12},"edf_slice":{"rate_hz":1,"z":1.0}}})";

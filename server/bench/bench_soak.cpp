@@ -147,7 +147,7 @@ double slopePerHour(const std::vector<std::pair<double, double>>& samples) {  //
 
 Report benchSoak(const SoakOptions& o) {
   const server::ServerConfig config = server::loadServerConfig(o.config_file);
-  const std::string viewer_token = config.viewer_tokens.front(), operator_token = config.operator_tokens.front();
+  const std::string viewer_token = server::firstPlainToken(config.viewer_tokens), operator_token = server::firstPlainToken(config.operator_tokens);
   const int port = freeLoopbackPort();
   const std::string log_path = "/tmp/craneassist_soak_" + std::to_string(::getpid()) + ".log";
   const pid_t pid = spawnService(o, port, log_path);

@@ -22,23 +22,6 @@ using CloseCode = WsSession::CloseCode;
 
 // Compares every byte of the longer string whatever the contents, so the time taken does
 // not tell how much of a token was right.
-bool constantTimeEqual(std::string_view a, std::string_view b) {
-  const std::size_t n = std::max(a.size(), b.size());
-  unsigned char diff = a.size() == b.size() ? 0 : 1;
-  for (std::size_t i = 0; i < n; ++i) {
-    const unsigned char x = i < a.size() ? static_cast<unsigned char>(a[i]) : 0;
-    const unsigned char y = i < b.size() ? static_cast<unsigned char>(b[i]) : 0;
-    diff |= static_cast<unsigned char>(x ^ y);
-  }
-  return diff == 0;
-}
-
-bool tokenMatches(const std::vector<std::string>& tokens, const std::string& token) {
-  bool any = false;
-  for (const std::string& t : tokens) any = constantTimeEqual(t, token) || any;  // no early exit
-  return any;
-}
-
 Text errorText(const std::string& code, const std::string& message) {
   return makeText(protocol::errorJson({code, message}));
 }
@@ -94,7 +77,8 @@ std::vector<std::shared_ptr<WsSession>> Hub::live() const {
 }
 
 bool Hub::tokenValid(const std::string& token) const {
-  return tokenMatches(config_.operator_tokens, token) || tokenMatches(config_.viewer_tokens, token);
+  const bool op = tokenOpens(config_.operator_tokens, token), viewer = tokenOpens(config_.viewer_tokens, token);
+  return op || viewer;
 }
 
 // ---- sessions --------------------------------------------------------------------------
@@ -294,7 +278,7 @@ void Hub::hello(WsSession& s, const protocol::Hello& h) {
     return;
   }
   const bool op = h.role == protocol::Role::kOperator;
-  if (!tokenMatches(op ? config_.operator_tokens : config_.viewer_tokens, h.token)) {
+  if (!tokenOpens(op ? config_.operator_tokens : config_.viewer_tokens, h.token)) {
     const HelloFailure f = admission_.helloFailed(s.address, serviceTime());
     if (f.log) {
       if (f.suppressed > 0) {

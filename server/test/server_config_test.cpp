@@ -2,6 +2,7 @@
 // refused with the field's path, before anything starts.
 #include <filesystem>
 #include <fstream>
+#include <set>
 
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
@@ -128,13 +129,74 @@ TEST(ServerConfig, AnUnknownFieldIsRefusedNotIgnored) {
 TEST(ServerConfig, ShortOrSharedTokensAreRefused) {
   nlohmann::json j = shipped();
   j["tokens"]["operator"] = {"short"};
-  EXPECT_NE(errorOf(j).find("server.tokens: every token must have at least 16 characters"), std::string::npos);
+  EXPECT_NE(errorOf(j).find("server.tokens.operator[0]: a token must have at least 16 characters"), std::string::npos) << errorOf(j);
   j = shipped();
   j["tokens"]["viewer"] = j["tokens"]["operator"];
   EXPECT_NE(errorOf(j).find("must not open both roles"), std::string::npos);
   j = shipped();
   j["tokens"]["operator"] = nlohmann::json::array();
   EXPECT_NE(errorOf(j).find("server.tokens.operator: must not be empty"), std::string::npos);
+}
+
+TEST(ServerConfig, HashedTokensAreReadBesidePlainOnesAndABadHashIsNamed) {
+  const std::string token = newToken();
+  nlohmann::json j = shipped();
+  j["tokens"]["viewer"].push_back(storedTokenJson(hashedToken(token, "office")));
+  const ServerConfig c = parseServerConfig(j, kConfigDir);
+  ASSERT_EQ(c.viewer_tokens.size(), 2u);
+  EXPECT_EQ(plainTokenCount(c.viewer_tokens), 1u);
+  EXPECT_EQ(c.viewer_tokens[1].label, "office");
+  EXPECT_TRUE(tokenOpens(c.viewer_tokens, token));
+  EXPECT_FALSE(tokenOpens(c.operator_tokens, token));
+  // A plain token of one role that the other role's hash opens: refused.
+  j = shipped();
+  j["tokens"]["viewer"].push_back(storedTokenJson(hashedToken(j["tokens"]["operator"][0].get<std::string>(), "")));
+  EXPECT_NE(errorOf(j).find("must not open both roles"), std::string::npos) << errorOf(j);
+  const auto bad = [&](const char* field, const nlohmann::json& value) {
+    nlohmann::json k = shipped();
+    nlohmann::json entry = storedTokenJson(hashedToken(token, "x"));
+    entry[field] = value;
+    k["tokens"]["operator"].push_back(entry);
+    return errorOf(k);
+  };
+  EXPECT_NE(bad("salt", "abc").find("server.tokens.operator[1].salt: must be 32 hexadecimal digits"), std::string::npos);
+  EXPECT_NE(bad("sha256", std::string(64, 'g')).find("server.tokens.operator[1].sha256: must be 64 hexadecimal digits"),
+            std::string::npos);
+  EXPECT_NE(bad("hash", "x").find("server.tokens.operator[1].hash: unknown field"), std::string::npos) << bad("hash", "x");
+  nlohmann::json k = shipped();
+  k["tokens"]["operator"].push_back(42);
+  EXPECT_NE(errorOf(k).find("server.tokens.operator[1]: must be a token"), std::string::npos) << errorOf(k);
+}
+
+TEST(Tokens, NewTokensAreDistinct43CharacterBase64UrlAndOnlyTheExactTokenOpensItsHash) {
+  std::set<std::string> seen;
+  for (int i = 0; i < 200; ++i) {
+    const std::string t = newToken();
+    ASSERT_EQ(t.size(), 43u);
+    EXPECT_EQ(t.find_first_not_of("ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789-_"), std::string::npos) << t;
+    EXPECT_TRUE(seen.insert(t).second) << "a token came twice";
+  }
+  const std::string t = newToken();
+  const StoredToken a = hashedToken(t, ""), b = hashedToken(t, "");
+  EXPECT_NE(a.salt, b.salt) << "one salt per token";
+  EXPECT_NE(a.sha256, b.sha256) << "the same token hashed twice looks different";
+  const std::vector<StoredToken> stored{plainToken("cab-operator-token-change-me"), a};
+  EXPECT_TRUE(tokenOpens(stored, t));
+  EXPECT_TRUE(tokenOpens(stored, "cab-operator-token-change-me"));
+  EXPECT_FALSE(tokenOpens(stored, t.substr(0, 42)));
+  EXPECT_FALSE(tokenOpens(stored, t + "x"));
+  EXPECT_FALSE(tokenOpens(stored, "cab-operator-token-change-mE"));
+  EXPECT_FALSE(tokenOpens(stored, ""));
+  EXPECT_FALSE(tokenOpens({}, t));
+  // Round trip through JSON: the same salt and hash, and no clear text.
+  const nlohmann::json j = storedTokenJson(a);
+  EXPECT_EQ(j.dump().find(t), std::string::npos);
+  const StoredToken back = parseStoredToken(j, "t");
+  EXPECT_EQ(back.salt, a.salt);
+  EXPECT_EQ(back.sha256, a.sha256);
+  EXPECT_TRUE(tokenOpens({back}, t));
+  EXPECT_THROW(firstPlainToken({a}), std::runtime_error);
+  EXPECT_EQ(firstPlainToken(stored), "cab-operator-token-change-me");
 }
 
 TEST(ServerConfig, MissingFilesAndBadBackendAreNamed) {

@@ -2,7 +2,7 @@
 import './style.css';
 import { makeConnection, findToken, storeToken, fmt, stopReasonText, REFUSAL_WORDS } from './protocol.js';
 import { CraneView } from './view3d.js';
-import { initTheme, renderBanner, EventList, promptToken } from './common.js';
+import { initTheme, renderBanner, EventList, promptToken, askAgain } from './common.js';
 
 const $ = (id) => document.getElementById(id);
 const TOKEN_KEY = 'craneassist.operatorToken';
@@ -60,13 +60,12 @@ let conn = null;
 async function start() {
   let token = findToken(TOKEN_KEY);
   if (!token) { token = await promptToken($('tokenPrompt')); storeToken(TOKEN_KEY, token); }
-  else if (new URLSearchParams(location.search).get('token')) storeToken(TOKEN_KEY, token);
   conn = makeConnection({
     role: 'operator', token, client: 'cab display',
     onState: (s, reason) => {
       app.connState = s; app.connReason = reason;
       if (s !== 'connected') app.lostAt = performance.now();
-      if (s === 'refused') { try { localStorage.removeItem(TOKEN_KEY); } catch { /* none */ } }
+      if (s === 'refused') askAgain(TOKEN_KEY, $('tokenPrompt'));
       events.addLocal('connection', s === 'connected' ? 'connected' : `${s}${reason ? ': ' + reason : ''}`);
       render();
     },

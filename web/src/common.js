@@ -1,5 +1,5 @@
 // Pieces both pages share: theme, the status banner, the event list, the token prompt.
-import { stopReasonText } from './protocol.js';
+import { stopReasonText, forgetToken, storeToken } from './protocol.js';
 
 export function initTheme(button) {
   let theme = 'day';
@@ -85,4 +85,10 @@ export function promptToken(el) {
       resolve(input.value.trim());
     });
   });
+}
+
+// A refused token: forgotten, asked for again, and the page starts over with the new one.
+export function askAgain(key, promptEl) {
+  forgetToken(key);
+  promptToken(promptEl).then((token) => { storeToken(key, token); location.reload(); });
 }

@@ -5,7 +5,7 @@ import uPlot from 'uplot';
 import 'uplot/dist/uPlot.min.css';
 import { makeConnection, findToken, storeToken, fmt } from './protocol.js';
 import { CraneView } from './view3d.js';
-import { initTheme, renderBanner, EventList, promptToken } from './common.js';
+import { initTheme, renderBanner, EventList, promptToken, askAgain } from './common.js';
 
 const $ = (id) => document.getElementById(id);
 const TOKEN_KEY = 'craneassist.viewerToken';
@@ -103,7 +103,11 @@ async function start() {
   conn = makeConnection({
     role: 'viewer', token, client: 'dashboard',
     subscribe: { reference: { rate_hz: 1 }, horizon: { rate_hz: 5 }, map: { rate_hz: 1, radius: 20 } },
-    onState: (s, reason) => { app.connState = s; app.connReason = reason; events.addLocal('connection', s + (reason ? ': ' + reason : '')); render(); },
+    onState: (s, reason) => {
+      app.connState = s; app.connReason = reason;
+      if (s === 'refused') askAgain(TOKEN_KEY, $('tokenPrompt'));
+      events.addLocal('connection', s + (reason ? ': ' + reason : '')); render();
+    },
     onMessage: (m) => {
       switch (m.type) {
         case 'welcome': app.welcome = m; view.setCrane(m.crane); break;

@@ -346,15 +346,29 @@ export function makeConnection(opts) {
   return new Connection(opts);
 }
 
-// The token: ?token= in the URL, else localStorage under `key`, else null (show a prompt).
+// The token is kept in this tab's sessionStorage: asked once, gone when the tab closes. It
+// is never read from the address (a URL ends up in the history, in bookmarks and in proxy
+// logs): a ?token= left there is taken out of the address and not used, and a copy an older
+// version kept in localStorage is deleted.
 export function findToken(key) {
-  const q = new URLSearchParams(location.search).get('token');
-  if (q) return q;
-  try { return localStorage.getItem(key); } catch { return null; }
+  dropTokenFromAddress();
+  try { localStorage.removeItem(key); } catch { /* private mode */ }
+  try { return sessionStorage.getItem(key); } catch { return null; }
 }
 
 export function storeToken(key, token) {
-  try { localStorage.setItem(key, token); } catch { /* private mode */ }
+  try { sessionStorage.setItem(key, token); } catch { /* private mode: asked again on reload */ }
+}
+
+export function forgetToken(key) {
+  try { sessionStorage.removeItem(key); } catch { /* none */ }
+}
+
+function dropTokenFromAddress() {
+  const url = new URL(location.href);
+  if (!url.searchParams.has('token')) return;
+  url.searchParams.delete('token');
+  history.replaceState(history.state, '', url.pathname + url.search + url.hash);
 }
 
 export function fmt(x, digits = 2) {

@@ -108,6 +108,15 @@ const waitFor = (page, fn, arg, timeout, what) => page.waitForFunction(fn, arg, 
   throw new Error(`${what}: timed out after ${timeout} ms (page: ${JSON.stringify(s)})`);
 });
 
+// Opens a page and types its token into the page's prompt, as a person would: tokens are
+// never put into URLs.
+async function login(page, url, token) {
+  await page.goto(url);
+  await page.locator('#tokenInput').waitFor({ state: 'visible', timeout: 10000 });
+  await page.fill('#tokenInput', token);
+  await page.press('#tokenInput', 'Enter');
+}
+
 // The 3D view scaled down to w × h pixels, as RGBA values (read in Node).
 async function viewPixels(page, w, h) {
   return page.evaluate(([w, h]) => {
@@ -201,7 +210,26 @@ async function main() {
     });
 
     await test('cab loads, connects as operator and shows the crane', async () => {
+      // A token put into the address is taken out of it and not used: the page asks.
       await cab.goto(`${server.base}/?token=${OPERATOR}`);
+      await cab.locator('#tokenInput').waitFor({ state: 'visible', timeout: 10000 });
+      assert(!cab.url().includes('token'), `the token stayed in the address: ${cab.url()}`);
+      await sleep(500);
+      assert(!(await cab.evaluate(() => craneassist.connected)), 'connected with a token from the address');
+      // A wrong token is refused and asked for again; the right one connects.
+      await cab.fill('#tokenInput', 'not-the-operator-token-0123');
+      await cab.press('#tokenInput', 'Enter');
+      await cab.locator('#tokenInput').waitFor({ state: 'visible', timeout: 10000 });
+      await login(cab, `${server.base}/`, OPERATOR);
+      await waitFor(cab, () => craneassist.connected && craneassist.welcome && craneassist.lastStatus && craneassist.skeleton && craneassist.horizon, null, 10000, 'connected with status and horizon');
+      // Asked once: a reload connects without asking, the token kept in this tab's
+      // sessionStorage only.
+      await cab.reload();
+      await waitFor(cab, () => craneassist.connected && craneassist.lastStatus, null, 10000, 'connected again after a reload');
+      assert(!(await cab.locator('#tokenPrompt').isVisible()), 'asked for the token again after a reload');
+      const kept = await cab.evaluate(() => ({ session: Object.values(sessionStorage), local: Object.values(localStorage) }));
+      assert(kept.session.includes(OPERATOR), 'the token is not in sessionStorage');
+      assert(!kept.local.some((v) => String(v).includes(OPERATOR)), 'the token was kept in localStorage');
       await waitFor(cab, () => craneassist.connected && craneassist.welcome && craneassist.lastStatus && craneassist.skeleton && craneassist.horizon, null, 10000, 'connected with status and horizon');
       const px = await viewPixels(cab, 64, 40);
       const colours = new Set();
@@ -334,7 +362,7 @@ async function main() {
     await test('dashboard: plots update, event list, no command controls, injected command refused', async () => {
       // Opened only now (two software-rendered pages would share the CPU with the server);
       // the cab's commands below give its event list something to show.
-      await dash.goto(`${server.base}/dashboard?token=${VIEWER}`);
+      await login(dash, `${server.base}/dashboard`, VIEWER);
       await waitFor(dash, () => craneassist.connected && craneassist.lastStatus, null, 10000, 'dashboard connected');
       for (let i = 0; i < 5 && (await cab.locator('#obstacleList button').count()) > 0; i++) { await cab.locator('#obstacleList button').first().tap(); await sleep(300); }
       await cab.tap('#theme');
@@ -434,7 +462,7 @@ async function main() {
       const page = await ctx.newPage();
       page.on('pageerror', (e) => consoleErrors.push(`cab (observed space): ${e.message}`));
       try {
-        await page.goto(`${server2.base}/?token=${OPERATOR}`);
+        await login(page, `${server2.base}/`, OPERATOR);
         await waitFor(page, () => craneassist.connected && craneassist.lastStatus && craneassist.skeleton, null, 10000, 'connected');
         await sleep(1500);  // the sensors map the yard
         await page.tap('#sliceToggle');
