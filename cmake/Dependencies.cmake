@@ -46,9 +46,10 @@ craneassist_require(Boost_FOUND "Boost 1.74 (Beast, Asio, system)" "libboost-dev
 
 find_package(Threads REQUIRED)
 
-# libcrypto: the tokens' salted hashes and their random bytes (server/tokens.cpp).
-find_package(OpenSSL 3 QUIET COMPONENTS Crypto)
-craneassist_require(OPENSSL_FOUND "OpenSSL 3 (libcrypto)" libssl-dev)
+# OpenSSL: TLS on the service's port (Beast's ssl_stream), the tokens' salted hashes and
+# their random bytes.
+find_package(OpenSSL 3 QUIET COMPONENTS SSL Crypto)
+craneassist_require(OPENSSL_FOUND "OpenSSL 3 (libssl, libcrypto)" libssl-dev)
 
 find_package(GTest QUIET)
 craneassist_require(GTest_FOUND "GoogleTest" libgtest-dev)

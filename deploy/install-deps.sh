@@ -14,7 +14,7 @@ packages=(
   libgtest-dev libgmock-dev
   libbenchmark-dev
   libcli11-dev
-  libssl-dev
+  libssl-dev openssl
   libompl-dev
   chromium
   clang libclang-rt-14-dev

@@ -21,7 +21,8 @@ add_library(craneassist_server
   control_loop.cpp net/static_files.cpp net/admission.cpp net/ws_session.cpp net/http_session.cpp net/hub.cpp net/hub_fanout.cpp net/hub_simulation.cpp net/command_gate.cpp
   lidar_scans.cpp replay_scans.cpp ws_server.cpp service.cpp)
 target_link_libraries(craneassist_server PUBLIC craneassist_runtime craneassist_lidar_io protocol assist crane_sim perception planning mpc craneassist_can Boost::system Threads::Threads)
-target_link_libraries(craneassist_server PRIVATE OpenSSL::Crypto)
+# OpenSSL: TLS on the listener (net/flex_stream.hpp, ws_server.cpp) and the tokens' hashes.
+target_link_libraries(craneassist_server PUBLIC OpenSSL::SSL OpenSSL::Crypto)
 target_compile_definitions(craneassist_server PRIVATE CRANEASSIST_VERSION="${PROJECT_VERSION}"
                                                       CRANEASSIST_SOURCE_DIR="${CRANEASSIST_ROOT}")
 

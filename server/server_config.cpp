@@ -2,6 +2,7 @@
 
 #include <filesystem>
 
+#include <boost/asio/ip/address.hpp>
 #include <boost/asio/ip/address_v4.hpp>
 #include <nlohmann/json.hpp>
 
@@ -66,6 +67,21 @@ ServerConfig parseServerConfig(const nlohmann::json& j, const std::string& base_
   c.port = static_cast<int>(count(r, "port", 0, 65535));
   c.allowed_origins = stringList(r, "allowed_origins", true);
   c.web_root = resolve(base_dir, r.string("web_root"));
+  if (r.has("tls")) {
+    Reader tr(r.at("tls"), r.pathOf("tls"));
+    c.tls_certificate = existingFile(tr, "certificate", base_dir);
+    c.tls_private_key = existingFile(tr, "private_key", base_dir);
+  } else {
+    // Plain HTTP carries the tokens and every command in clear: only where no other
+    // machine can listen.
+    boost::system::error_code ec;
+    const boost::asio::ip::address a = boost::asio::ip::make_address(c.bind_address, ec);
+    if (ec) fail(r.pathOf("bind_address"), "must be an IP address (got '" + c.bind_address + "')");
+    if (!a.is_loopback()) {
+      fail(r.pathOf("tls"), "missing: plain HTTP is allowed only on a loopback bind_address (127.0.0.1, ::1), not on '" +
+                                c.bind_address + "'; give a certificate and its key (deploy/make-cert.sh makes one)");
+    }
+  }
   {
     const nlohmann::json& t = r.at("tokens");
     Reader tr(t, r.pathOf("tokens"));
@@ -277,7 +293,7 @@ void checkWebRootHoldsNoConfiguration(const ServerConfig& c, const std::string& 
       {"this configuration", config_file},     {"backend.crane", c.crane_file},
       {"backend.mpc", c.mpc_file},             {"backend.navigator", c.navigator_file},
       {"backend.perception", c.perception_file}, {"backend.crane_io.can_config", c.can_config_file},
-      {"backend.sim.scene", c.scene_file}};
+      {"backend.sim.scene", c.scene_file},     {"tls.private_key", c.tls_private_key}};
   for (const auto& [what, file] : files) {
     if (!file.empty() && net::isInside(file, c.web_root)) {
       fail("server.web_root", "must not hold configuration files, but " + std::string(what) + " ('" + file +

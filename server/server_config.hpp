@@ -27,6 +27,10 @@ struct ServerConfig {
   // the port actually bound); a request without Origin is a non-browser client.
   std::vector<std::string> allowed_origins;
   std::string web_root;                  // static files served over HTTP (resolved to an absolute path)
+  // TLS (HTTPS and WSS on the one port): PEM files, absolute after loading. Both empty:
+  // plain HTTP, which only a loopback bind_address may serve.
+  std::string tls_certificate, tls_private_key;
+  bool tls() const { return !tls_certificate.empty(); }
   // Roles: the tokens that open each role (hashed, or plain demo tokens; tokens.hpp).
   std::vector<StoredToken> operator_tokens, viewer_tokens;
 

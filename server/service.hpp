@@ -44,6 +44,7 @@ struct NetworkStats {
   std::uint64_t accepted = 0, refused = 0, closed_slow = 0, closed_flooding = 0;
   std::uint64_t evicted = 0;             // connections closed to make room (oldest HTTP / pending at the cap)
   std::uint64_t hello_failures = 0;      // hellos with a token that opened nothing
+  std::uint64_t tls_failures = 0;        // TLS handshakes that failed or timed out (plain HTTP to the HTTPS port among them)
   std::uint64_t accept_backoffs = 0;     // episodes of accept() failing for want of descriptors
   std::uint64_t frames_in = 0, frames_out = 0, bytes_out = 0;
   std::uint64_t client_events_coalesced = 0;  // client-caused events summed up instead of broadcast

@@ -13,6 +13,7 @@
 
 #include <boost/asio/ip/tcp.hpp>
 #include <boost/asio/post.hpp>
+#include <boost/asio/ssl/context.hpp>
 #include <boost/asio/steady_timer.hpp>
 #include <boost/asio/strand.hpp>
 
@@ -22,6 +23,8 @@
 #include "server/net/hub.hpp"
 #include "server/net/static_files.hpp"
 #include "server/realtime.hpp"
+
+#include <openssl/ssl.h>
 
 namespace craneassist::server {
 
@@ -36,7 +39,7 @@ namespace {
 std::vector<std::string> effectiveOrigins(const ServerConfig& c, int port) {
   std::vector<std::string> out = c.allowed_origins;
   const auto add = [&](const std::string& host) {
-    const std::string o = "http://" + host + ":" + std::to_string(port);
+    const std::string o = std::string(c.tls() ? "https://" : "http://") + host + ":" + std::to_string(port);
     if (std::find(out.begin(), out.end(), o) == out.end()) out.push_back(o);
   };
   error_code ec;
@@ -67,6 +70,25 @@ std::size_t raiseOpenFileLimit(std::size_t wanted) {
     if (setrlimit(RLIMIT_NOFILE, &raised) == 0) rl = raised;
   }
   return rl.rlim_cur == RLIM_INFINITY ? wanted : static_cast<std::size_t>(rl.rlim_cur);
+}
+
+// The listener's TLS: TLS 1.2 and 1.3 only, the certificate chain and its key from the
+// configured PEM files, the key checked against the certificate.
+std::unique_ptr<asio::ssl::context> tlsContext(const ServerConfig& c) {
+  auto ctx = std::make_unique<asio::ssl::context>(asio::ssl::context::tls_server);
+  ctx->set_options(asio::ssl::context::default_workarounds | asio::ssl::context::no_sslv2 |
+                   asio::ssl::context::no_sslv3 | asio::ssl::context::no_tlsv1 | asio::ssl::context::no_tlsv1_1 |
+                   asio::ssl::context::single_dh_use);
+  error_code ec;
+  ctx->use_certificate_chain_file(c.tls_certificate, ec);
+  if (ec) throw std::runtime_error("server.tls.certificate: cannot load '" + c.tls_certificate + "': " + ec.message());
+  ctx->use_private_key_file(c.tls_private_key, asio::ssl::context::pem, ec);
+  if (ec) throw std::runtime_error("server.tls.private_key: cannot load '" + c.tls_private_key + "': " + ec.message());
+  if (SSL_CTX_check_private_key(ctx->native_handle()) != 1) {
+    throw std::runtime_error("server.tls.private_key: '" + c.tls_private_key + "' is not the key of '" +
+                             c.tls_certificate + "'");
+  }
+  return ctx;
 }
 
 bool outOfDescriptors(const error_code& ec) {
@@ -136,6 +158,7 @@ struct NetworkServer::Impl {
   net::StaticFiles files;
   std::vector<std::string> origins;
   net::HttpShared shared;
+  std::unique_ptr<asio::ssl::context> tls;
   std::thread thread;
   int port = 0;
   std::atomic<bool> running{false};
@@ -168,6 +191,10 @@ void NetworkServer::start() {
                im.ctx.config.web_root.c_str());
   }
   const ServerConfig& cfg = im.ctx.config;
+  if (cfg.tls()) {
+    im.tls = tlsContext(cfg);
+    im.shared.tls = im.tls.get();
+  }
   const std::size_t needed = cfg.max_sessions + cfg.max_pending_hello + cfg.max_http_connections + 64;
   const std::size_t limit = raiseOpenFileLimit(cfg.open_files);
   if (limit < needed) {
@@ -191,8 +218,9 @@ void NetworkServer::start() {
     }
   });
   setRealtimePriority(im.thread, im.ctx.config.network_realtime_priority, "network");
-  log::write(log::kInfo, "network", "listening on %s:%d (WebSocket /ws, web files from %s)",
-             im.ctx.config.bind_address.c_str(), im.port, im.ctx.config.web_root.c_str());
+  log::write(log::kInfo, "network", "listening on %s:%d (%s, WebSocket /ws, web files from %s)",
+             im.ctx.config.bind_address.c_str(), im.port,
+             cfg.tls() ? "HTTPS and WSS only" : "plain HTTP, loopback only", im.ctx.config.web_root.c_str());
 }
 
 int NetworkServer::port() const { return impl_->port; }

@@ -135,6 +135,47 @@ TEST_F(Api, HashedTokensOpenTheirRoleOnlyAndTheConfigurationHoldsNoneInClearText
   EXPECT_EQ(hello("operator", server::storedTokenJson(op_hash).at("sha256").get<std::string>()), "error:bad_token");
 }
 
+TEST_F(Api, OverTlsTheRolesWorkAsOverPlainTcpAndPlainTextGetsNothing) {
+  // HTTPS and WSS with the certificate deploy/make-cert.sh makes: a viewer is welcomed and
+  // gets status, the operator's goal is acked and the crane moves; /health answers over
+  // HTTPS only. A plain WebSocket or a client that does not trust the certificate gets no
+  // upgrade, and their failed handshakes are counted.
+  start(useTls);
+  connect_.tls_ca = testCertificate().certificate;
+  json welcome;
+  auto viewer = join("viewer", &welcome);
+  ASSERT_TRUE(viewer->isOpen());
+  EXPECT_EQ(welcome.at("role"), "viewer");
+  ASSERT_TRUE(viewer->next("status", 2.0).has_value()) << "no status over TLS";
+  auto op = join("operator");
+  ASSERT_TRUE(op->isOpen());
+  waitForMap(*op);
+  op->send(msg::goal("tls1", 4.0, 2.5, 1.5, 0.0));
+  const std::optional<json> ack = op->ack("tls1", 3.0);
+  ASSERT_TRUE(ack.has_value());
+  EXPECT_TRUE(ack->at("ok").get<bool>()) << ack->dump();
+  EXPECT_TRUE(readStatusesUntil(*op, [](const json& s) { return s.at("state") == "moving"; }, 10.0).matched);
+  op->send(msg::stop("tls2"));
+  EXPECT_TRUE(op->ack("tls2", 3.0).has_value());
+
+  WsTestClient plain;
+  const ConnectResult p = plain.connect(kHost, port());
+  EXPECT_FALSE(p.ok) << "a plain WebSocket was upgraded on the TLS port";
+  ConnectOptions untrusting;
+  untrusting.tls_ca = kRoot + "/tests/data/untrusted_ca.pem";
+  WsTestClient stranger;
+  const ConnectResult u = stranger.connect(kHost, port(), untrusting);
+  EXPECT_FALSE(u.ok) << "a certificate nobody signed for this client was accepted";
+  EXPECT_NE(u.error.find("TLS handshake"), std::string::npos) << u.error;
+  // The service went on serving both sessions throughout.
+  EXPECT_TRUE(viewer->next("status", 2.0).has_value());
+  EXPECT_TRUE(op->isOpen());
+  // The counters reach the stats with the next control cycle.
+  const Clock::time_point t0 = Clock::now();
+  while (service_->network().tls_failures < 2 && secondsSince(t0) < 2.0) viewer->pump(0.05);
+  EXPECT_GE(service_->network().tls_failures, 2u);
+}
+
 TEST_F(Api, CommandBeforeHelloGetsHelloRequiredAndIsClosed) {
   start();
   WsTestClient c;

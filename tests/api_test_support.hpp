@@ -235,11 +235,13 @@ class Api : public ::testing::Test {
   int port() const { return service_->port(); }
   std::string operatorToken() const { return server::firstPlainToken(config_.operator_tokens); }
   std::string viewerToken() const { return server::firstPlainToken(config_.viewer_tokens); }
+  // How join() connects (tls_ca set: over WSS).
+  ConnectOptions connect_;
 
   // A connected client that said hello and got its welcome (stored in *welcome).
   std::unique_ptr<WsTestClient> join(const std::string& role, json* welcome = nullptr) {
     auto c = std::make_unique<WsTestClient>();
-    const ConnectResult r = c->connect(kHost, port());
+    const ConnectResult r = c->connect(kHost, port(), connect_);
     EXPECT_TRUE(r.ok) << r.error;
     if (!r.ok) return c;
     c->send(msg::hello(role, role == "operator" ? operatorToken() : viewerToken()));

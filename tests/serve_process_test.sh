@@ -16,6 +16,9 @@
 #   serve_process_test.sh token_add  CRANEASSIST REPO_ROOT WORK_DIR
 #     `token add` prints a new token once, writes only its hash (with the label) and keeps
 #     the file's permissions; a wrong role or a broken file leaves the file as it was.
+#   serve_process_test.sh tls        CRANEASSIST REPO_ROOT WORK_DIR
+#     deploy/make-cert.sh's files; a key that is not the certificate's stops serve (exit 2),
+#     plain HTTP on a non-loopback bind_address is refused by config check.
 #   serve_process_test.sh no_can     CRANEASSIST REPO_ROOT WORK_DIR
 #     the crane backend on a CAN interface that exists nowhere ("nosuchcan7", from a copy of
 #     can.json in WORK_DIR): exit code 2 with a message naming the interface and the errno.
@@ -191,6 +194,28 @@ token_add)
   echo "$out" | grep -q "server.port" || fail "token add on a broken file does not name the field: $out"
   cmp -s "$broken" "$work/token_broken_copy.json" || fail "token add changed a broken file"
   echo "token add: a 43-character token printed, its hash and label written, viewer tokens $before -> $after"
+  ;;
+tls)
+  # deploy/make-cert.sh's certificate and key: serve answers /health over HTTPS (the
+  # browser-facing fingerprint printed), refuses a key that is not the certificate's
+  # (exit 2 naming server.tls.private_key), and off loopback refuses to serve plain HTTP.
+  "$root/deploy/make-cert.sh" --out "$work/tls_a" --name 127.0.0.1 --days 2 > "$work/make_cert.out" 2>&1 ||
+    { cat "$work/make_cert.out" >&2; fail "make-cert.sh failed"; }
+  grep -q "SHA256 Fingerprint\|sha256 Fingerprint" "$work/make_cert.out" || fail "make-cert.sh printed no fingerprint"
+  [ "$(stat -c %a "$work/tls_a/craneassist.key")" = "600" ] || fail "the key is not 0600"
+  "$root/deploy/make-cert.sh" --out "$work/tls_b" --name 127.0.0.1 --days 2 > /dev/null 2>&1 || fail "make-cert.sh failed"
+  cfg="$work/server_tls_bad_key.json"
+  shipped_server_config "$cfg" "s|\"web_root\"|\"tls\": {\"certificate\": \"$work/tls_a/craneassist.crt\", \"private_key\": \"$work/tls_b/craneassist.key\"}, \"web_root\"|"
+  out="$work/serve_tls_bad_key.out"
+  timeout 60 "$cli" serve --config "$cfg" --sim --port 0 > "$out" 2>&1
+  code=$?
+  [ "$code" -eq 2 ] || { cat "$out" >&2; fail "serve with a foreign key: exit $code, expected 2"; }
+  grep -q "server.tls.private_key: .*\(is not the key of\|key values mismatch\)" "$out" || { cat "$out" >&2; fail "the message does not name the key"; }
+  cfg="$work/server_open_plain.json"
+  shipped_server_config "$cfg" 's|"bind_address": "127.0.0.1"|"bind_address": "0.0.0.0"|'
+  "$cli" config check "$cfg" > "$out" 2>&1 && fail "config check accepted plain HTTP on 0.0.0.0"
+  grep -q "server.tls: missing: plain HTTP is allowed only on a loopback" "$out" || { cat "$out" >&2; fail "no word on plain HTTP"; }
+  echo "tls: make-cert.sh key 0600 with its fingerprint; a foreign key: exit 2; plain HTTP on 0.0.0.0 refused"
   ;;
 *)
   fail "unknown mode '$mode'"

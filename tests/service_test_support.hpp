@@ -2,7 +2,12 @@
 // run it (open yard, any free port, a short shutdown), the loopback host, and the clock.
 #pragma once
 
+#include <unistd.h>
+
 #include <chrono>
+#include <cstdlib>
+#include <filesystem>
+#include <stdexcept>
 #include <string>
 
 #include "server/server_config.hpp"
@@ -23,6 +28,34 @@ inline server::ServerConfig shippedTestConfig() {
   c.scene_file = kRoot + "/deploy/scenes/yard_open.json";
   c.shutdown_timeout_s = 5;
   return c;
+}
+
+// A certificate and key for 127.0.0.1 and localhost, made once per test process by the
+// shipped deploy/make-cert.sh (so the script is what the TLS tests trust).
+struct TestCertificate {
+  std::string certificate, private_key;
+};
+inline const TestCertificate& testCertificate() {
+  static const TestCertificate files = [] {
+    const std::string dir = (std::filesystem::temp_directory_path() /
+                             ("craneassist-test-tls-" + std::to_string(::getpid()))).string();
+    const std::string command = "bash '" + kRoot + "/deploy/make-cert.sh' --out '" + dir +
+                                "' --name 127.0.0.1 --name localhost --days 2 > /dev/null";
+    if (std::system(command.c_str()) != 0) throw std::runtime_error("deploy/make-cert.sh failed: " + command);
+    static const std::string made = dir;
+    std::atexit([] {
+      std::error_code ec;
+      std::filesystem::remove_all(made, ec);
+    });
+    return TestCertificate{dir + "/craneassist.crt", dir + "/craneassist.key"};
+  }();
+  return files;
+}
+
+// The shipped test configuration serving HTTPS and WSS with the test certificate.
+inline void useTls(server::ServerConfig& c) {
+  c.tls_certificate = testCertificate().certificate;
+  c.tls_private_key = testCertificate().private_key;
 }
 
 }  // namespace craneassist::tests

@@ -7,6 +7,8 @@
 #include <boost/beast/core/buffers_to_string.hpp>
 #include <boost/beast/http/field.hpp>
 #include <boost/beast/websocket/error.hpp>
+#include <boost/asio/ssl/host_name_verification.hpp>
+#include <openssl/ssl.h>
 
 namespace craneassist::tests {
 
@@ -79,7 +81,18 @@ ConnectResult WsTestClient::connect(const std::string& host, int port, const Con
     }
   }
 
-  ws_ = std::make_unique<Ws>(ioc_);
+  tls_.reset();
+  if (options.tls_ca) {
+    tls_ = std::make_unique<asio::ssl::context>(asio::ssl::context::tls_client);
+    error_code ec;
+    tls_->load_verify_file(*options.tls_ca, ec);
+    if (ec) {
+      result.error = "TLS: cannot load " + *options.tls_ca + ": " + ec.message();
+      return result;
+    }
+    tls_->set_verify_mode(asio::ssl::verify_peer);
+  }
+  ws_ = std::make_unique<Ws>(server::net::FlexStream(tcp::socket(ioc_), tls_.get()));
   auto& socket = beast::get_lowest_layer(*ws_).socket();
   {
     error_code ec;
@@ -119,6 +132,32 @@ ConnectResult WsTestClient::connect(const std::string& host, int port, const Con
   {
     error_code ec;
     socket.set_option(tcp::no_delay(true), ec);
+  }
+
+  // TLS handshake: the certificate must be the expected one's and name this host.
+  if (tls_) {
+    auto& tls = ws_->next_layer().tls();
+    error_code address_ec;
+    asio::ip::make_address(host, address_ec);
+    if (address_ec) SSL_set_tlsext_host_name(tls.native_handle(), host.c_str());  // SNI for a name, not an address
+    tls.set_verify_callback(asio::ssl::host_name_verification(host));
+    done = false;
+    ++pending_;
+    tls.async_handshake(asio::ssl::stream_base::client, [&](error_code ec) {
+      --pending_;
+      step_ec = ec;
+      done = true;
+    });
+    if (!runUntil([&] { return done; }, deadline)) {
+      result.error = "TLS handshake timed out";
+      teardown();
+      return result;
+    }
+    if (step_ec) {
+      result.error = "TLS handshake: " + step_ec.message();
+      teardown();
+      return result;
+    }
   }
 
   // WebSocket handshake.

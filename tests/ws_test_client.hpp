@@ -27,9 +27,11 @@
 #include <boost/asio/ip/tcp.hpp>
 #include <boost/asio/steady_timer.hpp>
 #include <boost/beast/core/flat_buffer.hpp>
-#include <boost/beast/core/tcp_stream.hpp>
+#include <boost/asio/ssl/context.hpp>
 #include <boost/beast/websocket/stream.hpp>
 #include <nlohmann/json.hpp>
+
+#include "server/net/flex_stream.hpp"
 
 namespace craneassist::tests {
 
@@ -41,6 +43,9 @@ struct ConnectOptions {
   std::optional<int> receive_buffer_bytes;     // SO_RCVBUF before connecting (a slow reader's small window)
   std::optional<std::string> source;           // the client's own address (127.0.0.x: another machine on loopback)
   double timeout_s = 5;
+  // WSS: the certificate (PEM) the server's must be or be signed by; the server's name or
+  // address is checked against it as a browser does. Empty: plain ws://.
+  std::optional<std::string> tls_ca;
 };
 
 struct ConnectResult {
@@ -108,7 +113,7 @@ class WsTestClient {
   void close(double timeout_s = 2);
 
  private:
-  using Ws = boost::beast::websocket::stream<boost::beast::tcp_stream>;
+  using Ws = boost::beast::websocket::stream<server::net::FlexStream>;
   struct Outgoing {
     std::string data;
     bool binary = false;
@@ -128,6 +133,7 @@ class WsTestClient {
   void teardown();
 
   boost::asio::io_context ioc_;
+  std::unique_ptr<boost::asio::ssl::context> tls_;
   std::unique_ptr<Ws> ws_;
   boost::asio::steady_timer heartbeat_timer_;
   boost::beast::flat_buffer read_buffer_;

@@ -22,16 +22,18 @@ using tcp = boost::asio::ip::tcp;
 namespace {
 
 template <class Response>
-void secureHeaders(Response& res) {
+void secureHeaders(Response& res, bool tls) {
   res.set(http::field::server, kServerName);
   res.set("X-Content-Type-Options", "nosniff");
   res.set("X-Frame-Options", "DENY");            // the cab is never framed by another page
-  res.set("Referrer-Policy", "no-referrer");     // page URLs carry ?token=
+  res.set("Referrer-Policy", "no-referrer");     // nothing of the page's address leaves it
+  // Once a browser has seen the cab over HTTPS it refuses a plain-HTTP impostor for a year.
+  if (tls) res.set(http::field::strict_transport_security, "max-age=31536000");
 }
 }  // namespace
 
 HttpSession::HttpSession(tcp::socket&& socket, const HttpShared& shared, std::string address, std::string peer)
-    : stream_(std::move(socket)), delay_(stream_.get_executor()), shared_(shared), address_(std::move(address)),
+    : stream_(std::move(socket), shared.tls), delay_(stream_.get_executor()), shared_(shared), address_(std::move(address)),
       peer_(std::move(peer)) {}
 
 void HttpSession::start() {
@@ -41,16 +43,35 @@ void HttpSession::start() {
     if (auto self = weak.lock()) {
       self->ticket_ = 0;
       beast::error_code ec;
-      self->stream_.socket().close(ec);
+      beast::get_lowest_layer(self->stream_).socket().close(ec);
     }
   });
   if (ticket_ == 0) {
     log::write(log::kDebug, "network", "%s: connection refused (the address holds its share)", peer_.c_str());
     beast::error_code ec;
-    stream_.socket().close(ec);
+    beast::get_lowest_layer(stream_).socket().close(ec);
     return;
   }
   ++shared_.hub.stats().accepted;
+  if (!stream_.isTls()) {
+    doRead();
+    return;
+  }
+  // The TLS handshake within the request timeout: a client that opens the socket and says
+  // nothing (or speaks plain HTTP) holds its slot no longer than one that sends no request.
+  beast::get_lowest_layer(stream_).expires_after(std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+      std::chrono::duration<double>(shared_.hub.config().http_request_timeout_s)));
+  stream_.tls().async_handshake(boost::asio::ssl::stream_base::server,
+                                beast::bind_front_handler(&HttpSession::onHandshake, shared_from_this()));
+}
+
+void HttpSession::onHandshake(beast::error_code ec) {
+  if (ec || ticket_ == 0) {
+    ++shared_.hub.stats().tls_failures;
+    log::write(log::kDebug, "network", "%s: TLS handshake failed: %s", peer_.c_str(), ec.message().c_str());
+    end();
+    return;
+  }
   doRead();
 }
 
@@ -58,15 +79,15 @@ void HttpSession::end() {
   if (ticket_ != 0) shared_.hub.admission().leave(ticket_);
   ticket_ = 0;
   beast::error_code ec;
-  stream_.socket().shutdown(tcp::socket::shutdown_both, ec);
-  stream_.socket().close(ec);
+  beast::get_lowest_layer(stream_).socket().shutdown(tcp::socket::shutdown_both, ec);
+  beast::get_lowest_layer(stream_).socket().close(ec);
 }
 
 void HttpSession::doRead() {
   parser_.emplace();
   parser_->header_limit(8 * 1024);
   parser_->body_limit(1024);
-  stream_.expires_after(std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+  beast::get_lowest_layer(stream_).expires_after(std::chrono::duration_cast<std::chrono::steady_clock::duration>(
       std::chrono::duration<double>(shared_.hub.config().http_request_timeout_s)));
   http::async_read(stream_, buffer_, *parser_, beast::bind_front_handler(&HttpSession::onRead, shared_from_this()));
 }
@@ -117,7 +138,7 @@ void HttpSession::upgrade(Request req) {
     return;
   }
   ticket_ = 0;  // the WebSocket session owns the slot now
-  auto session = std::make_shared<WsSession>(stream_.release_socket(), hub, hub.nextId(), address_, peer_, ticket);
+  auto session = std::make_shared<WsSession>(std::move(stream_), hub, hub.nextId(), address_, peer_, ticket);
   *evictable = session;
   session->run(std::move(req));
 }
@@ -135,7 +156,7 @@ void HttpSession::send(std::shared_ptr<Response> res) {
 
 void HttpSession::respondText(const Request& req, unsigned status, const std::string& body, const std::string& type) {
   auto res = std::make_shared<http::response<http::string_body>>(static_cast<http::status>(status), req.version());
-  secureHeaders(*res);
+  secureHeaders(*res, stream_.isTls());
   res->set(http::field::content_type, type);
   res->set(http::field::cache_control, "no-store");
   res->keep_alive(req.keep_alive() && status == 200);
@@ -196,7 +217,7 @@ void HttpSession::serve(const Request& req) {
   const auto size = body.size();
   if (req.method() == http::verb::head) {
     auto res = std::make_shared<http::response<http::empty_body>>(http::status::ok, req.version());
-    secureHeaders(*res);
+    secureHeaders(*res, stream_.isTls());
     res->set(http::field::content_type, file->mime);
     res->content_length(size);
     res->keep_alive(req.keep_alive());
@@ -205,7 +226,7 @@ void HttpSession::serve(const Request& req) {
   }
   auto res = std::make_shared<http::response<http::file_body>>(std::piecewise_construct, std::make_tuple(std::move(body)),
                                                                std::make_tuple(http::status::ok, req.version()));
-  secureHeaders(*res);
+  secureHeaders(*res, stream_.isTls());
   res->set(http::field::content_type, file->mime);
   res->content_length(size);
   res->keep_alive(req.keep_alive());

@@ -1,4 +1,4 @@
-// One HTTP connection: GET/HEAD of the web pages (static_files.hpp), /health, and the
+// One HTTP connection, over TLS (HTTPS) or, on a loopback bind only, plain: GET/HEAD of the web pages (static_files.hpp), /health, and the
 // WebSocket upgrade on /ws, which hands the socket to a WsSession. Network thread only.
 // A request must arrive within http_request_timeout_s (the first, and each next one on a
 // kept-alive connection); headers are capped at 8 KiB and bodies at 1 KiB.
@@ -12,11 +12,11 @@
 #include <boost/asio/ip/tcp.hpp>
 #include <boost/asio/steady_timer.hpp>
 #include <boost/beast/core/flat_buffer.hpp>
-#include <boost/beast/core/tcp_stream.hpp>
 #include <boost/beast/http/parser.hpp>
 #include <boost/beast/http/string_body.hpp>
 
 #include "server/net/admission.hpp"
+#include "server/net/flex_stream.hpp"
 #include "server/net/static_files.hpp"
 
 namespace craneassist::server::net {
@@ -28,6 +28,7 @@ struct HttpShared {
   Hub& hub;
   const StaticFiles& files;
   const std::vector<std::string>& allowed_origins;
+  boost::asio::ssl::context* tls = nullptr;  // null: plain HTTP (a loopback bind only)
 };
 
 class HttpSession : public std::enable_shared_from_this<HttpSession> {
@@ -38,6 +39,7 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
 
  private:
   using Request = boost::beast::http::request<boost::beast::http::string_body>;
+  void onHandshake(boost::beast::error_code ec);
   void doRead();
   void onRead(boost::beast::error_code ec, std::size_t bytes);
   void upgrade(Request req);
@@ -49,7 +51,7 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
   void send(std::shared_ptr<Response> res);
   void end();  // the connection is over: its admission slot is freed
 
-  boost::beast::tcp_stream stream_;
+  FlexStream stream_;
   boost::beast::flat_buffer buffer_;
   std::optional<boost::beast::http::request_parser<boost::beast::http::string_body>> parser_;
   boost::asio::steady_timer delay_;

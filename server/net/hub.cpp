@@ -472,7 +472,7 @@ std::string Hub::health(bool detailed) const {
     const NetworkStats n = statsNow();
     j["events"] = {{"control", n.control_events}, {"client_coalesced", n.client_events_coalesced}};
     j["connections"] = {{"accepted", n.accepted},         {"refused", n.refused},
-                        {"closed_slow", n.closed_slow},   {"closed_flooding", n.closed_flooding},
+                        {"closed_slow", n.closed_slow},   {"closed_flooding", n.closed_flooding}, {"tls_failures", n.tls_failures},
                         {"evicted", n.evicted},           {"hello_failures", n.hello_failures}};
   }
   return j.dump();

@@ -27,7 +27,7 @@ std::chrono::steady_clock::duration seconds(double s) {
 }
 }  // namespace
 
-WsSession::WsSession(tcp::socket&& socket, Hub& hub, std::uint64_t session_id, std::string peer_address,
+WsSession::WsSession(FlexStream&& stream, Hub& hub, std::uint64_t session_id, std::string peer_address,
                      std::string peer_name, Admission::Ticket admission_ticket)
     : id(session_id),
       name("s" + std::to_string(session_id)),
@@ -35,7 +35,7 @@ WsSession::WsSession(tcp::socket&& socket, Hub& hub, std::uint64_t session_id, s
       peer(std::move(peer_name)),
       ticket(admission_ticket),
       commands(hub.config().commands_per_s, hub.config().command_burst),
-      ws_(std::move(socket)),
+      ws_(std::move(stream)),
       hub_(hub),
       hello_timer_(ws_.get_executor()),
       read_timer_(ws_.get_executor()),

@@ -25,13 +25,13 @@
 
 #include <boost/asio/steady_timer.hpp>
 #include <boost/beast/core/flat_buffer.hpp>
-#include <boost/beast/core/tcp_stream.hpp>
 #include <boost/beast/http/message.hpp>
 #include <boost/beast/http/string_body.hpp>
 #include <boost/beast/websocket/stream.hpp>
 
 #include "protocol/messages.hpp"
 #include "server/net/admission.hpp"
+#include "server/net/flex_stream.hpp"
 #include "server/net/token_bucket.hpp"
 
 namespace craneassist::server::net {
@@ -61,7 +61,7 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
   using Request = boost::beast::http::request<boost::beast::http::string_body>;
   using CloseCode = boost::beast::websocket::close_code;
 
-  WsSession(boost::asio::ip::tcp::socket&& socket, Hub& hub, std::uint64_t id, std::string address, std::string peer,
+  WsSession(FlexStream&& stream, Hub& hub, std::uint64_t id, std::string address, std::string peer,
             Admission::Ticket ticket);
   void run(Request request);
 
@@ -114,7 +114,7 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
   void onHelloTimeout(boost::beast::error_code ec);
   void finish();
 
-  boost::beast::websocket::stream<boost::beast::tcp_stream> ws_;
+  boost::beast::websocket::stream<FlexStream> ws_;
   boost::beast::flat_buffer buffer_;
   Hub& hub_;
   boost::asio::steady_timer hello_timer_, read_timer_;

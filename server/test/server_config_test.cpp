@@ -199,6 +199,29 @@ TEST(Tokens, NewTokensAreDistinct43CharacterBase64UrlAndOnlyTheExactTokenOpensIt
   EXPECT_EQ(firstPlainToken(stored), "cab-operator-token-change-me");
 }
 
+TEST(ServerConfig, PlainHttpOnlyOnLoopbackAndTlsNeedsBothFiles) {
+  nlohmann::json j = shipped();
+  ASSERT_FALSE(j.contains("tls")) << "the shipped file serves plain HTTP on loopback";
+  EXPECT_FALSE(parseServerConfig(j, kConfigDir).tls());
+  for (const char* open : {"0.0.0.0", "192.168.4.1", "::"}) {
+    j["bind_address"] = open;
+    EXPECT_NE(errorOf(j).find("server.tls: missing: plain HTTP is allowed only on a loopback bind_address"), std::string::npos)
+        << open << ": " << errorOf(j);
+  }
+  j["bind_address"] = "::1";
+  EXPECT_EQ(errorOf(j), "");
+  // Any files will do for the parser (the listener loads and checks them at start).
+  j["bind_address"] = "0.0.0.0";
+  j["tls"] = {{"certificate", "crane.json"}, {"private_key", "mpc.json"}};
+  const ServerConfig c = parseServerConfig(j, kConfigDir);
+  EXPECT_TRUE(c.tls());
+  EXPECT_EQ(c.tls_certificate, kConfigDir + "/crane.json");
+  j["tls"]["private_key"] = "no-such.key";
+  EXPECT_NE(errorOf(j).find("server.tls.private_key: no such file"), std::string::npos) << errorOf(j);
+  j["tls"] = {{"certificate", "crane.json"}};
+  EXPECT_NE(errorOf(j).find("server.tls.private_key: missing"), std::string::npos) << errorOf(j);
+}
+
 TEST(ServerConfig, MissingFilesAndBadBackendAreNamed) {
   nlohmann::json j = shipped();
   j["backend"]["crane"] = "no_such_crane.json";
