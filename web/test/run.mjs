@@ -2,8 +2,9 @@
 // Debian's Chromium against `craneassist serve --sim` on a free port with a temporary
 // config. Usage: node web/test/run.mjs [--bin PATH] [--keep]. Needs web/dist (npx vite build).
 // Screenshots go to artifacts/screenshots/. Exit code 0 when every test passes.
-import { spawn } from 'node:child_process';
+import { spawn, execFileSync } from 'node:child_process';
 import fs from 'node:fs';
+import https from 'node:https';
 import net from 'node:net';
 import os from 'node:os';
 import path from 'node:path';
@@ -46,13 +47,31 @@ async function freePort() {
   throw new Error(`no free port in ${PORT_MIN}-${PORT_MAX}`);
 }
 
-// A copy of deploy/config/server.json with absolute paths, this port and its origin.
-function writeConfig(dir, port, perceptionFile) {
+// A certificate for 127.0.0.1 from the shipped deploy/make-cert.sh, in `dir`.
+function makeCertificate(dir) {
+  execFileSync('bash', [path.join(REPO, 'deploy/make-cert.sh'), '--out', dir, '--name', '127.0.0.1', '--name', 'localhost', '--days', '2'], { stdio: 'ignore' });
+  return { certificate: path.join(dir, 'craneassist.crt'), private_key: path.join(dir, 'craneassist.key') };
+}
+
+// GET over HTTPS trusting only `ca` (the test's certificate); resolves with the status.
+function httpsStatus(url, ca) {
+  return new Promise((resolve, reject) => {
+    const req = https.get(url, { ca }, (res) => { res.resume(); resolve(res.statusCode); });
+    req.on('error', reject);
+    req.setTimeout(2000, () => req.destroy(new Error('timeout')));
+  });
+}
+
+// A copy of deploy/config/server.json with absolute paths, this port and its origin; with
+// `tls` ({certificate, private_key}) it serves HTTPS and WSS only.
+function writeConfig(dir, port, perceptionFile, tls) {
   const cfgDir = path.join(REPO, 'deploy/config');
   const c = JSON.parse(fs.readFileSync(path.join(cfgDir, 'server.json'), 'utf8'));
   const abs = (p) => (path.isAbsolute(p) ? p : path.resolve(cfgDir, p));
   c.port = port;
-  c.allowed_origins = [`http://127.0.0.1:${port}`, `http://localhost:${port}`];
+  const scheme = tls ? 'https' : 'http';
+  c.allowed_origins = [`${scheme}://127.0.0.1:${port}`, `${scheme}://localhost:${port}`];
+  if (tls) c.tls = tls;
   c.web_root = DIST;
   for (const k of ['crane', 'mpc', 'navigator', 'perception']) if (c.backend[k]) c.backend[k] = abs(c.backend[k]);
   if (perceptionFile) c.backend.perception = perceptionFile;
@@ -67,15 +86,18 @@ function writeConfig(dir, port, perceptionFile) {
   return file;
 }
 
-async function startServer(dir, perceptionFile, scene = SCENE) {
+async function startServer(dir, perceptionFile, scene = SCENE, tls = null) {
   const port = await freePort();
-  const config = writeConfig(dir, port, perceptionFile);
+  const config = writeConfig(dir, port, perceptionFile, tls);
   const out = fs.openSync(path.join(dir, `server-${port}.log`), 'w');
   const proc = spawn(BIN, ['serve', '--config', config, '--sim', '--scene', scene, '--port', String(port)], { stdio: ['ignore', out, out] });
-  const base = `http://127.0.0.1:${port}`;
+  const base = `${tls ? 'https' : 'http'}://127.0.0.1:${port}`;
+  const ca = tls ? fs.readFileSync(tls.certificate) : null;
   for (let i = 0; i < 100; i++) {
     if (proc.exitCode !== null) throw new Error(`server exited with ${proc.exitCode}: ${fs.readFileSync(path.join(dir, `server-${port}.log`), 'utf8').slice(-2000)}`);
-    try { const r = await fetch(`${base}/health`); if (r.ok) break; } catch { /* not yet */ }
+    try {
+      if (tls ? (await httpsStatus(`${base}/health`, ca)) === 200 : (await fetch(`${base}/health`)).ok) break;
+    } catch { /* not yet */ }
     await sleep(100);
   }
   log(`server pid ${proc.pid} on ${base}`);
@@ -176,15 +198,20 @@ async function main() {
   let server = null, browser = null, cabPage = null;
   const consoleErrors = [];
   try {
-    server = await startServer(dir);
+    // The main server over HTTPS and WSS (the certificate deploy/make-cert.sh makes; the
+    // browser is told to accept it, Node checks it); the observed-space one below over plain
+    // HTTP on loopback, the other mode the service has.
+    const tls = makeCertificate(path.join(dir, 'tls'));
+    server = await startServer(dir, undefined, SCENE, tls);
+    server.tls = tls;
     browser = await chromium.launch({
       executablePath: CHROMIUM,
       args: ['--headless', '--no-sandbox', '--disable-gpu', '--no-first-run', '--disable-background-networking', '--use-gl=swiftshader', '--enable-unsafe-swiftshader'],
     });
-    const cabCtx = await browser.newContext({ viewport: { width: 1280, height: 800 }, hasTouch: true });
+    const cabCtx = await browser.newContext({ viewport: { width: 1280, height: 800 }, hasTouch: true, ignoreHTTPSErrors: true });
     const cab = await cabCtx.newPage();
     cabPage = cab;
-    const dashCtx = await browser.newContext({ viewport: { width: 1440, height: 900 } });
+    const dashCtx = await browser.newContext({ viewport: { width: 1440, height: 900 }, ignoreHTTPSErrors: true });
     const dash = await dashCtx.newPage();
     for (const [name, p] of [['cab', cab], ['dashboard', dash]]) {
       p.on('pageerror', (e) => consoleErrors.push(`${name}: ${e.message}`));
@@ -214,6 +241,7 @@ async function main() {
       await cab.goto(`${server.base}/?token=${OPERATOR}`);
       await cab.locator('#tokenInput').waitFor({ state: 'visible', timeout: 10000 });
       assert(!cab.url().includes('token'), `the token stayed in the address: ${cab.url()}`);
+      assert(cab.url().startsWith('https://'), `the cab is not served over HTTPS: ${cab.url()}`);
       await sleep(500);
       assert(!(await cab.evaluate(() => craneassist.connected)), 'connected with a token from the address');
       // A wrong token is refused and asked for again; the right one connects.
