@@ -4,7 +4,7 @@ target_link_libraries(craneassist_bench PUBLIC crane_model perception planning p
 target_include_directories(craneassist_bench PRIVATE ${DYNAMICEDT3D_INCLUDE_DIRS} ${OCTOMAP_INCLUDE_DIRS})
 target_link_libraries(craneassist_bench PRIVATE ${DYNAMICEDT3D_LIBRARIES} ${OCTOMAP_LIBRARIES})
 add_library(craneassist_bench_server bench/bench_server.cpp bench/valve_peer.cpp bench/wake_probe.cpp bench/bench_lidar.cpp
-            bench/bench_lidar_pipeline.cpp bench/bench_soak.cpp bench/soak_client.cpp)
+            bench/bench_lidar_pipeline.cpp bench/bench_soak.cpp bench/soak_client.cpp bench/bench_certificate.cpp)
 target_link_libraries(craneassist_bench_server PUBLIC craneassist_server craneassist_lidar_io craneassist_machine)
 
 # The threads' runtime: the log, SCHED_FIFO, the I/O thread of its own (for the CAN and the

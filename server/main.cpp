@@ -75,6 +75,7 @@ struct ServerBenchOptions {
   int realtime_priority = -1;  // -1: the config's
   std::string backend = "sim";  // or "crane": over the CAN seam
   double soak_minutes = 30;      // bench soak
+  bool tls = false;              // bench server over TLS
 };
 
 // `bench --check`: the figures with a target, met or not; 1 when a machine-independent
@@ -140,7 +141,7 @@ int runBenchCommand(const std::string& name, bool json, bool check, const std::s
                                      server_options.seconds,
                                      server_options.realtime_priority >= 0 ? server_options.realtime_priority
                                                                            : c.realtime_priority,
-                                     server_options.backend));
+                                     server_options.backend, server_options.tls));
   }
   if (name == "soak") {  // not in "all": it runs for minutes
     std::fprintf(stderr, "craneassist bench: soak (the service as a process under a yard's traffic, %.1f min) ...\n",
@@ -201,6 +202,9 @@ int main(int argc, char** argv) {
                     "server: sim (the simulated crane) or crane (the real crane's backend, its CAN bus a socketpair to a "
                     "valve controller in the benchmark; adds the valve frames' period and jitter)")
       ->check(CLI::IsMember({"sim", "crane"}));
+  bench->add_flag("--tls", server_bench.tls,
+                  "server: every client over TLS (HTTPS/WSS, a certificate made for the run): what TLS costs the "
+                  "handshakes and the acks; run it beside a plain one");
   bench->add_flag("--json", bench_json, "Print one flat JSON object, figure name -> number");
   bool bench_check = false;
   bench->add_flag("--check", bench_check,

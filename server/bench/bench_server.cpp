@@ -9,6 +9,7 @@
 #include <fstream>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <string>
 #include <thread>
 #include <vector>
@@ -32,12 +33,14 @@
 #include "perception/scene.hpp"
 #include "perception/simulated_lidar.hpp"
 #include "perception/stopwatch.hpp"
+#include "server/bench/bench_certificate.hpp"
 #include "server/bench/valve_peer.hpp"
 #include "server/bench/wake_probe.hpp"
 #include "server/configuration.hpp"
 #include "server/control_loop.hpp"
 #include "server/planner_worker.hpp"
 #include "server/realtime.hpp"
+#include "server/net/flex_stream.hpp"
 #include "server/service.hpp"
 
 namespace craneassist::bench {
@@ -58,11 +61,14 @@ class Client : public std::enable_shared_from_this<Client> {
  public:
   // `source`: the client's own loopback address (each dashboard is its own machine, and
   // the service limits what one address may hold).
-  Client(net::io_context& ioc, int port, std::string source, std::string hello, std::string subscribe, bool op)
-      : ws_(net::make_strand(ioc)), timer_(ws_.get_executor()), port_(port), source_(std::move(source)),
-        hello_(std::move(hello)), subscribe_(std::move(subscribe)), operator_(op) {}
+  // `tls`: the client's TLS context (WSS), or null for plain ws://.
+  Client(net::io_context& ioc, int port, std::string source, std::string hello, std::string subscribe, bool op,
+         net::ssl::context* tls = nullptr)
+      : ws_(server::net::FlexStream(tcp::socket(net::make_strand(ioc)), tls)), timer_(ws_.get_executor()), port_(port),
+        source_(std::move(source)), hello_(std::move(hello)), subscribe_(std::move(subscribe)), operator_(op) {}
 
   void start() {
+    started_ = Clock::now();
     beast::error_code bind_ec;
     auto& socket = beast::get_lowest_layer(ws_).socket();
     socket.open(tcp::v4(), bind_ec);
@@ -75,12 +81,20 @@ class Client : public std::enable_shared_from_this<Client> {
                                                  beast::error_code nodelay_ec;
                                                  beast::get_lowest_layer(self->ws_).socket().set_option(
                                                      tcp::no_delay(true), nodelay_ec);
-                                                 self->ws_.async_handshake("127.0.0.1", "/ws",
-                                                                           [self](beast::error_code ec2) {
-                                                                             if (ec2) return self->fail("handshake", ec2);
-                                                                             self->opened();
-                                                                           });
+                                                 if (!self->ws_.next_layer().isTls()) return self->upgrade();
+                                                 self->ws_.next_layer().tls().async_handshake(
+                                                     net::ssl::stream_base::client, [self](beast::error_code ec2) {
+                                                       if (ec2) return self->fail("TLS handshake", ec2);
+                                                       self->upgrade();
+                                                     });
                                                });
+  }
+  void upgrade() {
+    ws_.async_handshake("127.0.0.1", "/ws", [self = shared_from_this()](beast::error_code ec) {
+      if (ec) return self->fail("handshake", ec);
+      self->connect_ms = perception::msSince(self->started_);
+      self->opened();
+    });
   }
 
   void sendGoal(const std::string& id, double x, double y, double z) {
@@ -114,6 +128,7 @@ class Client : public std::enable_shared_from_this<Client> {
     });
   }
 
+  double connect_ms = -1;           // TCP connect + TLS + WebSocket handshakes; -1 until open
   std::atomic<long> status_count{0};
   std::atomic<long> frames{0};
   std::atomic<long> bytes{0};
@@ -185,7 +200,8 @@ class Client : public std::enable_shared_from_this<Client> {
     });
   }
 
-  websocket::stream<beast::tcp_stream> ws_;
+  websocket::stream<server::net::FlexStream> ws_;
+  Clock::time_point started_;
   net::steady_timer timer_;
   beast::flat_buffer buffer_;
   std::deque<std::string> out_;
@@ -250,7 +266,7 @@ Phase bareThreadJitter(int priority, double period, double seconds) {
 }  // namespace
 
 Report benchServer(const std::string& config_file, const std::string& scene_file, int viewers, double seconds,
-                   int realtime_priority, const std::string& backend) {
+                   int realtime_priority, const std::string& backend, bool tls) {
   server::ServeOptions o;
   o.config_file = config_file;
   o.sim = true;
@@ -283,6 +299,16 @@ Report benchServer(const std::string& config_file, const std::string& scene_file
     peer = std::make_unique<ValvePeer>(all.crane, *all.can, bus[1], sim_all.sim_start,
                                        std::max({config.can_realtime_priority, config.realtime_priority, 1}) + 1);
   }
+  std::optional<BenchCertificate> certificate;
+  std::unique_ptr<net::ssl::context> client_tls;
+  if (tls) {
+    certificate = writeBenchCertificate();
+    config.tls_certificate = certificate->certificate;
+    config.tls_private_key = certificate->private_key;
+    client_tls = std::make_unique<net::ssl::context>(net::ssl::context::tls_client);
+    client_tls->load_verify_file(certificate->certificate);
+    client_tls->set_verify_mode(net::ssl::verify_peer);
+  }
   server::Service service(config, seams);
   service.start();
   std::unique_ptr<WakeProbe> can_probe;
@@ -307,13 +333,14 @@ Report benchServer(const std::string& config_file, const std::string& scene_file
   std::vector<std::shared_ptr<Client>> clients;
   for (int i = 0; i < viewers; ++i) {
     const std::string source = "127.0.1." + std::to_string(i % 250 + 1);
-    clients.push_back(std::make_shared<Client>(ioc, port, source, viewer_hello, subscribe_all, false));
+    clients.push_back(std::make_shared<Client>(ioc, port, source, viewer_hello, subscribe_all, false, client_tls.get()));
     clients.back()->start();
   }
   // The operator is its own machine (the cab's tablet): its own client thread, so that its
   // acks are not read behind the 100 viewers' traffic in the benchmark's client.
   net::io_context op_ioc(1);
-  auto op = std::make_shared<Client>(op_ioc, port, "127.0.0.1", operator_hello, R"({"type":"subscribe","id":"sub","streams":{"status":{"rate_hz":10}}})", true);
+  auto op = std::make_shared<Client>(op_ioc, port, "127.0.0.1", operator_hello, R"({"type":"subscribe","id":"sub","streams":{"status":{"rate_hz":10}}})", true,
+                                     client_tls.get());
   op->start();
   std::thread io([&] { ioc.run(); });
   std::thread op_io([&] { op_ioc.run(); });
@@ -358,7 +385,8 @@ Report benchServer(const std::string& config_file, const std::string& scene_file
   net::io_context flood_ioc(1);
   std::vector<std::shared_ptr<Client>> flooders;
   for (int i = 0; i < attackers; ++i) {
-    flooders.push_back(std::make_shared<Client>(flood_ioc, port, "127.0.2." + std::to_string(i + 1), viewer_hello, "", false));
+    flooders.push_back(
+        std::make_shared<Client>(flood_ioc, port, "127.0.2." + std::to_string(i + 1), viewer_hello, "", false, client_tls.get()));
     flooders.back()->flood(nested);
     flooders.back()->start();
   }
@@ -384,6 +412,8 @@ Report benchServer(const std::string& config_file, const std::string& scene_file
   if (peer) peer->stop();
   if (can_probe) can_probe->stop();
   if (!replay_dir.empty()) std::filesystem::remove_all(replay_dir);
+  if (certificate) std::filesystem::remove_all(certificate->dir);
+  std::vector<double> connects;
 
   // Status delivery per viewer over the loaded window (1 s margins at both ends).
   double rate_min = 1e9, rate_sum = 0;
@@ -397,6 +427,7 @@ Report benchServer(const std::string& config_file, const std::string& scene_file
     rate_min = std::min(rate_min, rate);
     rate_sum += rate;
     bytes += c->bytes.load();
+    if (c->connect_ms >= 0) connects.push_back(c->connect_ms);
   }
   if (clients.empty()) rate_min = 0;
 
@@ -410,6 +441,10 @@ Report benchServer(const std::string& config_file, const std::string& scene_file
   const std::vector<double> flood_goal_acks = split(op->ack_ms, op->ack_mark, true);
   const std::vector<double> flood_mode_acks = split(op->mode_ack_ms, op->mode_ack_mark, true);
   Report r;
+  r.add("tls", tls ? 1 : 0, "1: every connection over TLS (HTTPS/WSS, ECDSA P-256), 0: plain loopback");
+  r.add("connect_ms_p50", perception::percentile(connects, 0.5),
+        "a viewer's TCP connect + TLS + WebSocket handshakes, all viewers connecting at once");
+  r.add("connect_ms_p99", perception::percentile(connects, 0.99), "");
   r.add("ack_ms_p50", perception::percentile(goal_acks, 0.5), "goal sent -> its ack, under load (loopback)");
   r.add("ack_ms_p99", perception::percentile(goal_acks, 0.99), "target <= 20 ms");
   r.add("ack_count", static_cast<double>(goal_acks.size()), "goals acknowledged during the loaded phase");

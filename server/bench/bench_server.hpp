@@ -14,7 +14,9 @@ namespace craneassist::bench {
 // backend "crane": the same on the real crane's backend, its CAN bus a socketpair whose far
 // end (ValvePeer) plays the valve controller, the sensors and the joysticks, its scans
 // replayed from files written from the yard; adds the valve frames' period and jitter.
+// tls: every client over TLS (a certificate made for the run): what TLS costs the handshake
+// and the acks.
 Report benchServer(const std::string& config_file, const std::string& scene_file, int viewers, double seconds,
-                   int realtime_priority, const std::string& backend = "sim");
+                   int realtime_priority, const std::string& backend = "sim", bool tls = false);
 
 }  // namespace craneassist::bench
