@@ -51,6 +51,10 @@ find_package(Threads REQUIRED)
 find_package(OpenSSL 3 QUIET COMPONENTS SSL Crypto)
 craneassist_require(OPENSSL_FOUND "OpenSSL 3 (libssl, libcrypto)" libssl-dev)
 
+# SQLite: the black box (server/blackbox.cpp).
+find_package(SQLite3 QUIET)
+craneassist_require(SQLite3_FOUND "SQLite 3" libsqlite3-dev)
+
 find_package(GTest QUIET)
 craneassist_require(GTest_FOUND "GoogleTest" libgtest-dev)
 

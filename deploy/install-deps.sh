@@ -15,6 +15,7 @@ packages=(
   libbenchmark-dev
   libcli11-dev
   libssl-dev openssl
+  libsqlite3-dev
   libompl-dev
   chromium
   clang libclang-rt-14-dev

@@ -10,4 +10,6 @@ deploy/build.sh
 # The web files (cab display, dashboard): npm packages pinned by web/package-lock.json,
 # built by Vite into web/dist/ (the server's web_root).
 (cd web && npm ci --no-audit --no-fund && npx vite build)
-exec build/server/craneassist serve --sim "$@"
+# The demo's black box beside the build (`build/server/craneassist log --path build/blackbox.db`);
+# on the crane it is server.json's blackbox.path.
+exec build/server/craneassist serve --sim --blackbox "${CRANEASSIST_BLACKBOX:-build/blackbox.db}" "$@"

@@ -17,12 +17,12 @@ target_link_libraries(craneassist_runtime PUBLIC Boost::system Threads::Threads)
 # network's own files (net/ws_session, net/http_session, net/hub; compile time), Asio
 # besides by ws_server.cpp, io_thread.cpp and crane_backend.cpp (the CAN socket on its own I/O thread).
 add_library(craneassist_server
-  server_config.cpp tokens.cpp configuration.cpp paths.cpp sim_backend.cpp crane_backend.cpp planner_worker.cpp perception_worker.cpp
+  server_config.cpp tokens.cpp blackbox.cpp blackbox_command.cpp configuration.cpp paths.cpp sim_backend.cpp crane_backend.cpp planner_worker.cpp perception_worker.cpp
   control_loop.cpp net/static_files.cpp net/admission.cpp net/ws_session.cpp net/http_session.cpp net/hub.cpp net/hub_fanout.cpp net/hub_simulation.cpp net/command_gate.cpp
   lidar_scans.cpp replay_scans.cpp ws_server.cpp service.cpp)
 target_link_libraries(craneassist_server PUBLIC craneassist_runtime craneassist_lidar_io protocol assist crane_sim perception planning mpc craneassist_can Boost::system Threads::Threads)
 # OpenSSL: TLS on the listener (net/flex_stream.hpp, ws_server.cpp) and the tokens' hashes.
-target_link_libraries(craneassist_server PUBLIC OpenSSL::SSL OpenSSL::Crypto)
+target_link_libraries(craneassist_server PUBLIC OpenSSL::SSL OpenSSL::Crypto SQLite::SQLite3)
 target_compile_definitions(craneassist_server PRIVATE CRANEASSIST_VERSION="${PROJECT_VERSION}"
                                                       CRANEASSIST_SOURCE_DIR="${CRANEASSIST_ROOT}")
 
@@ -32,7 +32,7 @@ target_compile_definitions(craneassist PRIVATE CRANEASSIST_SOURCE_DIR="${CRANEAS
 target_link_libraries(craneassist PRIVATE craneassist_server craneassist_can craneassist_lidar_io craneassist_machine crane_sim perception planning craneassist_bench craneassist_bench_server CLI11::CLI11)
 install(TARGETS craneassist RUNTIME DESTINATION bin)
 
-add_executable(server_test test/server_config_test.cpp test/crane_backend_test.cpp test/crane_backend_lidar_test.cpp test/io_thread_test.cpp test/net_test.cpp
+add_executable(server_test test/server_config_test.cpp test/blackbox_test.cpp test/crane_backend_test.cpp test/crane_backend_lidar_test.cpp test/io_thread_test.cpp test/net_test.cpp
                            test/planner_worker_test.cpp test/authority_gate_test.cpp test/bench_targets_test.cpp)
 target_link_libraries(server_test PRIVATE craneassist_server craneassist_bench GTest::gtest_main)
 target_compile_definitions(server_test PRIVATE CRANEASSIST_SOURCE_DIR="${CRANEASSIST_ROOT}")

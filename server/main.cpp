@@ -30,6 +30,7 @@
 #include "server/edf_command.hpp"
 #include "server/plan_command.hpp"
 #include "server/token_command.hpp"
+#include "server/blackbox_command.hpp"
 #include "server/paths.hpp"
 #include "server/service.hpp"
 
@@ -276,6 +277,8 @@ int main(int argc, char** argv) {
                     "For tests: an inherited descriptor carrying can_frame datagrams (one end of a socketpair) "
                     "instead of the CAN interface (crane backend)")
       ->check(CLI::Range(0, 1 << 20));
+  std::string serve_blackbox;
+  serve->add_option("--blackbox", serve_blackbox, "The black box's database file; overrides the config's blackbox.path");
   serve->add_option("--log-level", serve_log_level, "debug, info, warning or error; overrides the config's")
       ->check(CLI::IsMember({"debug", "info", "warning", "error"}));
 
@@ -291,6 +294,19 @@ int main(int argc, char** argv) {
       ->required()
       ->check(CLI::ExistingFile);
   token_add->add_option("--label", token_add_options.label, "Whom it is for (\"cab tablet 2\"), kept beside the hash");
+
+  server::LogCommandOptions log_options;
+  CLI::App* log_command = app.add_subcommand(
+      "log", "The black box's records, oldest first: commands with their answers and sessions, modes, plans, stops, "
+             "watchdogs, starts");
+  log_command->add_option("--config", log_options.config_file, "server.json whose blackbox.path is read (default: the shipped one)")
+      ->check(CLI::ExistingFile);
+  log_command->add_option("--path", log_options.path, "The black box's database itself (overrides --config)");
+  log_command->add_option("--since", log_options.since, "From this UTC time (2026-12-18T14:05:00Z) or span back (15m, 2h)");
+  log_command->add_option("--until", log_options.until, "Up to this UTC time or span back");
+  log_command->add_option("--kind", log_options.kind, "Only this kind (start, command, stop, state, mode, plan, authority, ...)");
+  log_command->add_flag("--csv", log_options.csv, "CSV with a header line");
+  log_command->add_flag("--json", log_options.json, "A JSON array of records");
 
   server::ServeOptions config_options;
   CLI::App* config_command = app.add_subcommand("config", "The service's configuration");
@@ -402,6 +418,7 @@ int main(int argc, char** argv) {
       return 0;
     }
     if (*token_add) return server::runTokenAddCommand(token_add_options);
+    if (*log_command) return server::runLogCommand(log_options);
     if (*can_dump) return can::runCanDumpCommand(can_dump_command);
     if (*can_sim) return can::runCanSimCommand(can_sim_command);
     if (*lidar_sim) return server::runLidarSimCommand(lidar_sim_options);
@@ -410,6 +427,7 @@ int main(int argc, char** argv) {
     if (*serve) {
       if (serve_port >= 0) serve_options.port = serve_port;
       if (!serve_log_level.empty()) serve_options.log_level = serve_log_level;
+      if (!serve_blackbox.empty()) serve_options.blackbox_path = serve_blackbox;
       return server::runServeCommand(serve_options);
     }
   } catch (const std::exception& e) {

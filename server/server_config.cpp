@@ -105,6 +105,17 @@ ServerConfig parseServerConfig(const nlohmann::json& j, const std::string& base_
       }
     }
   }
+  if (r.has("blackbox")) {
+    Reader br(r.at("blackbox"), r.pathOf("blackbox"));
+    BlackBoxConfig b;
+    b.path = resolve(base_dir, br.string("path"));
+    if (b.path.empty()) fail(br.pathOf("path"), "must name a file");
+    b.max_mib = br.positive("max_mib");
+    b.files = static_cast<int>(count(br, "files", 1, 100));
+    b.ack_wait_s = br.positive("ack_wait_s");
+    if (b.ack_wait_s > 5) fail(br.pathOf("ack_wait_s"), "must be at most 5 s (an ack that waits longer looks lost)");
+    c.blackbox = b;
+  }
   {
     Reader rr(r.at("rates"), r.pathOf("rates"));
     c.control_hz = rate(rr, "control_hz", 100);

@@ -13,6 +13,7 @@
 
 #include "control/assist/joint_check.hpp"
 #include "control/sim/faults.hpp"
+#include "server/blackbox.hpp"
 #include "server/tokens.hpp"
 
 namespace craneassist::server {
@@ -31,6 +32,8 @@ struct ServerConfig {
   // plain HTTP, which only a loopback bind_address may serve.
   std::string tls_certificate, tls_private_key;
   bool tls() const { return !tls_certificate.empty(); }
+  // The black box (blackbox.hpp); none: nothing is recorded (warned about at start).
+  std::optional<BlackBoxConfig> blackbox;
   // Roles: the tokens that open each role (hashed, or plain demo tokens; tokens.hpp).
   std::vector<StoredToken> operator_tokens, viewer_tokens;
 

@@ -4,6 +4,8 @@
 #include <csignal>
 #include <cstdio>
 #include <filesystem>
+#include <fstream>
+#include <iterator>
 #include <thread>
 
 #include <unistd.h>
@@ -16,6 +18,7 @@
 #include "control/mpc/mpc_config.hpp"
 #include "perception/perception_config.hpp"
 #include "perception/scene.hpp"
+#include "server/blackbox.hpp"
 #include "server/can/can_socket.hpp"
 #include "server/can/frame_map.hpp"
 #include "server/configuration.hpp"
@@ -72,6 +75,20 @@ protocol::CraneDescription describe(const CraneModel& m) {
 
 }  // namespace
 
+// SHA-256 over every file the configuration is made of (each one's path and bytes) and the
+// command line's overrides: the black box's start record names exactly what ran.
+std::string configurationSha256(const ServerConfig& c) {
+  std::string all;
+  for (const std::string* f : {&c.config_file, &c.crane_file, &c.mpc_file, &c.navigator_file, &c.perception_file,
+                               &c.can_config_file, &c.scene_file}) {
+    if (f->empty()) continue;
+    std::ifstream in(*f, std::ios::binary);
+    all += *f + '\n' + std::string(std::istreambuf_iterator<char>(in), {}) + '\n';
+  }
+  all += "backend=" + c.backend + " port=" + std::to_string(c.port) + " log=" + c.log_level;
+  return sha256Hex(all);
+}
+
 ServerConfig resolveServeConfig(const ServeOptions& o) {
   const std::string file = o.config_file.empty() ? findDataFile("config/server.json") : o.config_file;
   ServerConfig c = loadServerConfig(file);
@@ -85,6 +102,11 @@ ServerConfig resolveServeConfig(const ServeOptions& o) {
     c.port = *o.port;
   }
   if (o.log_level) c.log_level = *o.log_level;
+  if (o.blackbox_path) {
+    if (o.blackbox_path->empty()) throw ConfigError("--blackbox: must name a file");
+    if (!c.blackbox) c.blackbox = BlackBoxConfig{};
+    c.blackbox->path = std::filesystem::absolute(*o.blackbox_path).string();
+  }
   checkWebRootHoldsNoConfiguration(c, std::filesystem::absolute(file).string());
   return c;
 }
@@ -101,6 +123,8 @@ struct Service::Parts {
   std::unique_ptr<PerceptionWorker> perception;
   std::unique_ptr<PlannerWorker> planner;
   std::unique_ptr<ControlLoop> control;
+  std::unique_ptr<BlackBox> blackbox;  // before the network: it outlives the sessions' acks
+  std::string config_sha256;             // of the resolved configuration, recorded at start
   std::unique_ptr<NetworkServer> network;
   std::unique_ptr<IoThread> can_io;    // the crane backend's CAN socket, on a thread of its own
   std::unique_ptr<IoThread> lidar_io;  // ... and its live LiDARs, on another
@@ -220,7 +244,10 @@ Service::Service(const ServerConfig& config, ServiceSeams seams) : config_(confi
   w.heartbeat_period = std::min(0.2, config_.operator_heartbeat_s / 2);
   w.status_rate_hz = config_.status_hz;
   w.crane = describe(p.backend->model());
-  NetworkContext ctx{config_, w, p.backend->model(), p.ground_z, p.nav_config.map_stale_s, *p.control, *p.perception, p.sim};
+  p.config_sha256 = configurationSha256(config_);
+  if (config_.blackbox) p.blackbox = std::make_unique<BlackBox>(*config_.blackbox);
+  NetworkContext ctx{config_, w, p.backend->model(), p.ground_z, p.nav_config.map_stale_s, *p.control, *p.perception, p.sim,
+                     p.blackbox.get()};
   p.network = std::make_unique<NetworkServer>(ctx);
   // The CAN socket runs on a loop of its own: no viewer's traffic delays a valve frame.
   if (p.crane) {
@@ -250,6 +277,22 @@ void Service::start() {
                "%zu of the configured tokens are stored in plain text (%s): anyone who reads the file holds them; "
                "`craneassist token add` makes tokens that are stored only as salted hashes",
                plain, config_.backend == "sim" ? "the simulation's demo tokens" : "on a real crane, replace them");
+  }
+  if (p.blackbox) {
+    BlackBoxRecord r;
+    r.utc = utcNow();
+    r.service_time = serviceTime();
+    r.kind = "start";
+    r.text = "craneassist " CRANEASSIST_VERSION " started on the " + p.backend->kind() + " backend";
+    r.detail = nlohmann::json({{"version", CRANEASSIST_VERSION}, {"backend", p.backend->kind()},
+                               {"config_file", config_.config_file}, {"config_sha256", p.config_sha256},
+                               {"crane", p.model.name}})
+                   .dump();
+    p.blackbox->append(std::move(r));
+    log::write(log::kInfo, "service", "black box: %s (configuration %.12s...)", config_.blackbox->path.c_str(),
+               p.config_sha256.c_str());
+  } else {
+    log::write(log::kWarning, "service", "no black box configured (server.json blackbox): nothing is recorded");
   }
   p.backend->start();
   if (p.can_io) p.can_io->start();
@@ -293,10 +336,23 @@ void Service::shutdown() {
   if (p.can_io) p.can_io->stop();  // detached: the backend's stop() sends neutral itself
   p.backend->stop();
   const auto s = p.control->latest();
+  if (p.blackbox) {
+    BlackBoxRecord r;
+    r.utc = utcNow();
+    r.service_time = serviceTime();
+    r.kind = "shutdown";
+    r.text = std::string("stopped (").append(s ? s->status.state : std::string("never cycled")).append(")");
+    p.blackbox->append(std::move(r));
+    p.blackbox->flush();
+  }
   log::write(log::kInfo, "service", "stopped (%s)", s ? s->status.state.c_str() : "never cycled");
 }
 
 SimBackend* Service::sim() { return parts_->sim; }
+std::optional<BlackBoxStats> Service::blackbox() const {
+  if (!parts_->blackbox) return std::nullopt;
+  return parts_->blackbox->stats();
+}
 ControlLoop& Service::control() { return *parts_->control; }
 PerceptionWorker& Service::perception() { return *parts_->perception; }
 PlannerWorker& Service::planner() { return *parts_->planner; }

@@ -30,6 +30,7 @@ struct ServeOptions {
   std::string scene_file;    // sim: the yard (overrides the config's)
   std::optional<int> port;   // overrides the config's
   std::optional<std::string> log_level;
+  std::optional<std::string> blackbox_path;  // overrides the config's blackbox.path (one is made with its defaults)
   // For tests of the service as a process: an inherited descriptor carrying can_frame
   // datagrams (one end of a socketpair) instead of the frame map's CAN interface; -1: none.
   int can_fd = -1;
@@ -79,6 +80,8 @@ class Service {
   PerceptionWorker& perception();
   PlannerWorker& planner();
   NetworkStats network() const;
+  // The black box's counters (none without one).
+  std::optional<BlackBoxStats> blackbox() const;
 
  private:
   struct Parts;

@@ -134,6 +134,15 @@ nlohmann::json storedTokenJson(const StoredToken& t) {
   return j;
 }
 
+std::string sha256Hex(std::string_view data) {
+  Digest d{};
+  unsigned int length = 0;
+  if (EVP_Digest(data.data(), data.size(), d.data(), &length, EVP_sha256(), nullptr) != 1 || length != d.size()) {
+    throw std::runtime_error("SHA-256 failed in OpenSSL");
+  }
+  return hex(d);
+}
+
 std::size_t plainTokenCount(const std::vector<StoredToken>& stored) {
   std::size_t n = 0;
   for (const StoredToken& t : stored) n += t.plain ? 1 : 0;

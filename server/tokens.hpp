@@ -48,6 +48,9 @@ StoredToken plainToken(std::string token);
 StoredToken parseStoredToken(const nlohmann::json& j, const std::string& path);
 nlohmann::json storedTokenJson(const StoredToken& t);
 
+// SHA-256 of `data`, as 64 lowercase hexadecimal digits.
+std::string sha256Hex(std::string_view data);
+
 // How many of `stored` are plain (start-up warns about them).
 std::size_t plainTokenCount(const std::vector<StoredToken>& stored);
 

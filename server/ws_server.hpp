@@ -26,6 +26,7 @@ namespace craneassist::server {
 
 class PerceptionWorker;
 class SimBackend;
+class BlackBox;
 
 struct NetworkContext {
   const ServerConfig& config;
@@ -36,6 +37,7 @@ struct NetworkContext {
   ControlLoop& control;
   PerceptionWorker& perception;
   SimBackend* sim;                 // nullptr on the real crane
+  BlackBox* blackbox = nullptr;    // commands, answers and events are recorded there when set
 };
 
 class NetworkServer {

@@ -14,7 +14,10 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <filesystem>
 #include <fstream>
+#include <random>
+#include <set>
 
 #include "server/can/can_socket.hpp"
 #include "server/can/frame_map.hpp"
@@ -119,6 +122,7 @@ TEST(ServiceProcess, KilledMidMoveTheValveControllerStopsTheCraneAndARestartMove
     io["lidars"].push_back({{"mount", mounts[i]}, {"model", "avia"}, {"device_ip", addresses[i]}, {"host_ip", "127.0.0.1"},
                             {"cmd_port", 0}, {"data_port", 0}, {"discovery_port", 0}});
   }
+  cfg["blackbox"]["path"] = ::testing::TempDir() + "/craneassist_process_blackbox.db";
   const std::string config_file = ::testing::TempDir() + "/craneassist_process_server.json";
   std::ofstream(config_file) << cfg.dump(2);
 
@@ -207,6 +211,86 @@ TEST(ServiceProcess, KilledMidMoveTheValveControllerStopsTheCraneAndARestartMove
   ::close(bus[0]);
   std::cout << "[ info ] killed mid-move at " << speed_before << " rad/s (largest joint rate); the valve controller's timeout "
             << map.valve_controller_timeout_s << " s\n";
+}
+
+// `craneassist serve --sim` on the shipped configuration, its black box at `blackbox`.
+class SimServeProcess {
+ public:
+  SimServeProcess(int port, const std::string& blackbox) {
+    const std::string config = kRoot + "/deploy/config/server.json", scene = kRoot + "/deploy/scenes/yard_open.json";
+    const std::string p = std::to_string(port);
+    pid_ = ::fork();
+    if (pid_ == 0) {
+      ::execl(CRANEASSIST_BIN, CRANEASSIST_BIN, "serve", "--sim", "--config", config.c_str(), "--scene", scene.c_str(),
+              "--port", p.c_str(), "--blackbox", blackbox.c_str(), "--log-level", "error", static_cast<char*>(nullptr));
+      ::_exit(127);
+    }
+  }
+  ~SimServeProcess() { killNow(); }
+  void killNow() {
+    if (pid_ <= 0) return;
+    ::kill(pid_, SIGKILL);
+    int status = 0;
+    ::waitpid(pid_, &status, 0);
+    pid_ = -1;
+  }
+
+ private:
+  pid_t pid_ = -1;
+};
+
+TEST(ServiceProcess, KilledTwentyTimesMidMoveEveryAnsweredCommandIsInTheBlackBox) {
+  // Issue 18's test of the black box: the service killed with SIGKILL 20 times while the
+  // crane moves and the operator keeps sending commands; every command the operator got an
+  // answer to (ack or refusal) before the kill is in the black box afterwards. The kill
+  // comes at a random moment, often with commands in flight.
+  const std::string dir = ::testing::TempDir() + "/craneassist_kill_blackbox";
+  std::filesystem::remove_all(dir);
+  const std::string db = dir + "/blackbox.db";
+  const std::string token = server::firstPlainToken(shippedTestConfig().operator_tokens);
+  std::mt19937 rng(18);
+  std::set<std::string> answered;
+  int sent = 0;
+  for (int run = 0; run < 20; ++run) {
+    const int port = freeTcpPort();
+    SimServeProcess service(port, db);
+    auto op = joinOperator(port, token);
+    ASSERT_TRUE(op) << "run " << run << ": the service never let the operator in";
+    ASSERT_TRUE(readStatusesUntil(*op, [](const json& s) { return s.at("map_version").get<std::uint64_t>() >= 1; }, 10.0).matched);
+    const std::string tag = std::string("r").append(std::to_string(run));
+    const std::string goal = tag + "-goal";
+    const bool a = run % 2 == 0;
+    op->send(msg::goal(goal, a ? 4.0 : 5.0, a ? 2.5 : -1.5, 1.5, 0.0));
+    ++sent;
+    ASSERT_TRUE(op->ack(goal, 3.0).has_value()) << "run " << run;
+    readStatusesUntil(*op, [](const json& s) { return s.at("state") == "moving"; }, 8.0);
+    const int commands = 3 + static_cast<int>(rng() % 10);
+    for (int k = 0; k < commands; ++k) {
+      op->send(json({{"type", "mode"}, {"id", tag + "-m" + std::to_string(k)}, {"mode", "auto"}}));
+      ++sent;
+      op->pump(0.02 + 0.01 * static_cast<double>(rng() % 8));
+    }
+    // A burst, and the kill while it is in flight (read, being answered, or committed).
+    for (int k = 0; k < 5; ++k) {
+      op->send(json({{"type", "mode"}, {"id", tag + "-b" + std::to_string(k)}, {"mode", "auto"}}));
+      ++sent;
+    }
+    op->pump(0.001 * static_cast<double>(rng() % 4));
+    service.killNow();
+    op->pump(0.2);  // what the service had sent before it died
+    for (const json& ack : op->allOf("ack")) answered.insert(ack.at("id").get<std::string>());
+  }
+  std::set<std::string> recorded;
+  for (const server::BlackBoxRow& row : server::readBlackBox(db, 0, 1e300, "command")) recorded.insert(row.record.command_id);
+  std::vector<std::string> lost;
+  for (const std::string& id : answered) {
+    if (!recorded.count(id)) lost.push_back(id);
+  }
+  std::printf("black box after 20 kills: %zu commands sent, %zu answered before the kill, %zu of them lost\n",
+              static_cast<std::size_t>(sent), answered.size(), lost.size());
+  EXPECT_GT(answered.size(), 60u) << "too few answered commands to judge";
+  EXPECT_TRUE(lost.empty()) << lost.size() << " answered commands are not in the black box, the first " << lost.front();
+  std::filesystem::remove_all(dir);
 }
 
 }  // namespace

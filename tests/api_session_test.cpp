@@ -176,6 +176,65 @@ TEST_F(Api, OverTlsTheRolesWorkAsOverPlainTcpAndPlainTextGetsNothing) {
   EXPECT_GE(service_->network().tls_failures, 2u);
 }
 
+TEST_F(Api, EveryCommandWithItsAnswerAndSessionAndTheControlLoopsEventsAreInTheBlackBox) {
+  // The black box of this test process: the start with the software and configuration it
+  // ran, each command as received with its ack or refusal and the session that sent it,
+  // the control loop's stop with its reason, and the shutdown.
+  start();
+  ASSERT_TRUE(config_.blackbox.has_value());
+  auto op = join("operator");
+  auto viewer = join("viewer");
+  waitForMap(*op);
+  op->send(json({{"type", "mode"}, {"id", "bb-mode"}, {"mode", "auto"}}));
+  op->send(msg::goal("bb-goal", 4.0, 2.5, 1.5, 0.0));
+  ASSERT_TRUE(op->ack("bb-mode", 3.0).has_value());
+  ASSERT_TRUE(op->ack("bb-goal", 3.0).has_value());
+  EXPECT_TRUE(readStatusesUntil(*op, [](const json& s) { return s.at("state") == "moving"; }, 10.0).matched);
+  op->send(msg::stop("bb-stop"));
+  op->send(json({{"type", "mode"}, {"id", "bb-fly"}, {"mode", "fly"}}));
+  viewer->send(msg::goal("bb-viewer", 4.0, 2.5, 1.5, 0.0));
+  ASSERT_TRUE(op->ack("bb-stop", 3.0).has_value());
+  const std::optional<json> fly = op->ack("bb-fly", 3.0);
+  ASSERT_TRUE(fly.has_value());
+  const std::optional<json> forbidden = viewer->ack("bb-viewer", 3.0);
+  ASSERT_TRUE(forbidden.has_value());
+  EXPECT_TRUE(readStatusesUntil(*op, [](const json& s) { return s.at("state") == "stopped"; }, 10.0).matched);
+  const std::string path = config_.blackbox->path;
+  service_->shutdown();
+  const std::vector<server::BlackBoxRow> rows = server::readBlackBox(path, 0, 1e300, "");
+  auto find = [&](const std::function<bool(const server::BlackBoxRecord&)>& pred) -> const server::BlackBoxRecord* {
+    for (const auto& r : rows) {
+      if (pred(r.record)) return &r.record;
+    }
+    return nullptr;
+  };
+  const server::BlackBoxRecord* start_record = find([](const auto& r) { return r.kind == "start"; });
+  ASSERT_NE(start_record, nullptr);
+  const json facts = json::parse(start_record->detail);
+  EXPECT_EQ(facts.at("config_sha256").get<std::string>().size(), 64u);
+  EXPECT_FALSE(facts.at("version").get<std::string>().empty());
+  for (const char* id : {"bb-mode", "bb-goal", "bb-stop"}) {
+    const server::BlackBoxRecord* r = find([&](const auto& x) { return x.kind == "command" && x.command_id == id; });
+    ASSERT_NE(r, nullptr) << id << " is not in the black box";
+    EXPECT_EQ(r->role, "operator");
+    EXPECT_EQ(r->code, "") << id;
+    EXPECT_EQ(r->text, "ack");
+    EXPECT_NE(r->detail.find(id), std::string::npos) << "the command as received: " << r->detail;
+  }
+  const server::BlackBoxRecord* fly_record = find([](const auto& x) { return x.command_id == "bb-fly"; });
+  ASSERT_NE(fly_record, nullptr);
+  EXPECT_EQ(fly_record->code, fly->at("error").at("code").get<std::string>());
+  const server::BlackBoxRecord* viewer_record = find([](const auto& x) { return x.command_id == "bb-viewer"; });
+  ASSERT_NE(viewer_record, nullptr);
+  EXPECT_EQ(viewer_record->code, "forbidden");
+  EXPECT_EQ(viewer_record->role, "viewer");
+  EXPECT_NE(viewer_record->session, find([](const auto& x) { return x.command_id == "bb-goal"; })->session)
+      << "the viewer's refusal is recorded with its own session";
+  EXPECT_NE(find([](const auto& x) { return x.kind == "stop" && x.code == "operator_stop"; }), nullptr)
+      << "the control loop's stop is not in the black box";
+  EXPECT_NE(find([](const auto& x) { return x.kind == "shutdown"; }), nullptr);
+}
+
 TEST_F(Api, CommandBeforeHelloGetsHelloRequiredAndIsClosed) {
   start();
   WsTestClient c;

@@ -52,7 +52,8 @@ sigterm)
   log="$work/serve_sigterm.stderr"
   : > "$log"
   # --port 0: any free port; the log names the one bound.
-  "$cli" serve --sim --port 0 2> "$log" > "$work/serve_sigterm.stdout" &
+  rm -f "$work"/sigterm_blackbox.db*
+  "$cli" serve --sim --port 0 --blackbox "$work/sigterm_blackbox.db" 2> "$log" > "$work/serve_sigterm.stdout" &
   pid=$!
   # Listening within 60 s (the service loads the crane, the MPC and the first scans).
   waited=0
@@ -90,6 +91,12 @@ sigterm)
   grep -q "SIGTERM" "$log" || { cat "$log" >&2; fail "the log does not mention SIGTERM"; }
   grep -qi "shut" "$log" || { cat "$log" >&2; fail "the log does not mention the shutdown"; }
   grep -q "stored in plain text (the simulation's demo tokens)" "$log" || { cat "$log" >&2; fail "no warning about the plain demo tokens"; }
+  # The black box holds the start and the shutdown; `log` reads it in each of its forms.
+  "$cli" log --path "$work/sigterm_blackbox.db" --kind start --json > "$work/sigterm_log.json" 2>/dev/null || fail "log --json failed"
+  grep -q '"config_sha256"' "$work/sigterm_log.json" || fail "the start record has no configuration hash"
+  "$cli" log --path "$work/sigterm_blackbox.db" --csv 2>/dev/null | head -1 | grep -q "^id,utc,service_time,kind" || fail "log --csv has no header"
+  "$cli" log --path "$work/sigterm_blackbox.db" --since 10m 2>/dev/null | grep -q "shutdown" || fail "no shutdown record in the last 10 minutes"
+  "$cli" log --path "$work/sigterm_blackbox.db" --since yesterday > /dev/null 2>&1 && fail "log accepted --since yesterday"
   echo "serve: listening on $port, SIGTERM, exit 0 after $((waited / 10)).$((waited % 10)) s"
   ;;
 bad_config)

@@ -24,9 +24,20 @@ inline double secondsSince(Clock::time_point t) { return std::chrono::duration<d
 // deploy/config/server.json on the simulated crane in the open yard, port 0, 5 s shutdown.
 inline server::ServerConfig shippedTestConfig() {
   server::ServerConfig c = server::resolveServeConfig(
-      {.config_file = kRoot + "/deploy/config/server.json", .sim = true, .scene_file = "", .port = 0, .log_level = {}});
+      {.config_file = kRoot + "/deploy/config/server.json", .sim = true, .scene_file = "", .port = 0, .log_level = {}, .blackbox_path = {}});
   c.scene_file = kRoot + "/deploy/scenes/yard_open.json";
   c.shutdown_timeout_s = 5;
+  // The black box of this test process, never the shipped /var/lib path.
+  static const std::string blackbox_dir = [] {
+    const std::string d = (std::filesystem::temp_directory_path() / ("craneassist-test-blackbox-" + std::to_string(::getpid()))).string();
+    std::atexit([] {
+      std::error_code ec;
+      std::filesystem::remove_all((std::filesystem::temp_directory_path() /
+                                   ("craneassist-test-blackbox-" + std::to_string(::getpid()))).string(), ec);
+    });
+    return d;
+  }();
+  if (c.blackbox) c.blackbox->path = blackbox_dir + "/blackbox.db";
   return c;
 }
 

@@ -36,6 +36,7 @@
 #include "server/bench/bench_certificate.hpp"
 #include "server/bench/valve_peer.hpp"
 #include "server/bench/wake_probe.hpp"
+#include "server/blackbox.hpp"
 #include "server/configuration.hpp"
 #include "server/control_loop.hpp"
 #include "server/planner_worker.hpp"
@@ -299,6 +300,10 @@ Report benchServer(const std::string& config_file, const std::string& scene_file
     peer = std::make_unique<ValvePeer>(all.crane, *all.can, bus[1], sim_all.sim_start,
                                        std::max({config.can_realtime_priority, config.realtime_priority, 1}) + 1);
   }
+  // The black box on, as on the crane, in a folder of the run's own.
+  const std::string blackbox_dir = "/tmp/craneassist_bench_blackbox_" + std::to_string(::getpid());
+  if (!config.blackbox) config.blackbox = server::BlackBoxConfig{};
+  config.blackbox->path = blackbox_dir + "/blackbox.db";
   std::optional<BenchCertificate> certificate;
   std::unique_ptr<net::ssl::context> client_tls;
   if (tls) {
@@ -407,12 +412,20 @@ Report benchServer(const std::string& config_file, const std::string& scene_file
   io.join();
   op_io.join();
   const server::NetworkStats net_stats = service.network();
+  const std::optional<server::BlackBoxStats> bb = service.blackbox();
   const server::PlannerWorker::Stats plans = service.planner().stats();
   service.shutdown();
   if (peer) peer->stop();
   if (can_probe) can_probe->stop();
   if (!replay_dir.empty()) std::filesystem::remove_all(replay_dir);
   if (certificate) std::filesystem::remove_all(certificate->dir);
+  std::size_t blackbox_records = 0;
+  try {
+    blackbox_records = server::readBlackBox(config.blackbox->path, 0, 1e300, "").size();
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "  the black box could not be read: %s\n", e.what());
+  }
+  std::filesystem::remove_all(blackbox_dir);
   std::vector<double> connects;
 
   // Status delivery per viewer over the loaded window (1 s margins at both ends).
@@ -441,6 +454,16 @@ Report benchServer(const std::string& config_file, const std::string& scene_file
   const std::vector<double> flood_goal_acks = split(op->ack_ms, op->ack_mark, true);
   const std::vector<double> flood_mode_acks = split(op->mode_ack_ms, op->mode_ack_mark, true);
   Report r;
+  r.add("blackbox_records", static_cast<double>(blackbox_records),
+        "records in the black box (every command answered, every event), all phases");
+  if (bb) {
+    r.add("blackbox_append_us_mean", bb->appends ? bb->append_us_total / static_cast<double>(bb->appends) : 0,
+          "what recording one command or event costs the network thread (the control thread records nothing)");
+    r.add("blackbox_append_us_max", bb->append_us_max, "");
+    r.add("blackbox_commit_ms_max", bb->commit_ms_max, "the writer thread's longest batch (inserts + commit, WAL)");
+    r.add("blackbox_late_acks", static_cast<double>(bb->late_acks), "acks sent before their record was committed");
+    r.add("blackbox_dropped", static_cast<double>(bb->dropped), "records dropped for a full queue");
+  }
   r.add("tls", tls ? 1 : 0, "1: every connection over TLS (HTTPS/WSS, ECDSA P-256), 0: plain loopback");
   r.add("connect_ms_p50", perception::percentile(connects, 0.5),
         "a viewer's TCP connect + TLS + WebSocket handshakes, all viewers connecting at once");

@@ -23,7 +23,11 @@
 
 #include <boost/asio/executor_work_guard.hpp>
 #include <boost/asio/io_context.hpp>
+#include <filesystem>
+
 #include <nlohmann/json.hpp>
+
+#include "server/blackbox.hpp"
 
 #include "perception/stopwatch.hpp"
 #include "server/bench/soak_client.hpp"
@@ -53,7 +57,7 @@ int freeLoopbackPort() {
   return ntohs(a.sin_port);
 }
 
-pid_t spawnService(const SoakOptions& o, int port, const std::string& log_path) {
+pid_t spawnService(const SoakOptions& o, int port, const std::string& log_path, const std::string& blackbox) {
   const std::string port_text = std::to_string(port);
   const pid_t pid = ::fork();
   if (pid < 0) throw std::runtime_error(std::string("bench soak: fork failed: ") + std::strerror(errno));
@@ -64,7 +68,7 @@ pid_t spawnService(const SoakOptions& o, int port, const std::string& log_path) 
       ::dup2(log, 2);
     }
     ::execl(o.binary.c_str(), "craneassist", "serve", "--sim", "--config", o.config_file.c_str(), "--port",
-            port_text.c_str(), "--log-level", "warning", static_cast<char*>(nullptr));
+            port_text.c_str(), "--blackbox", blackbox.c_str(), "--log-level", "warning", static_cast<char*>(nullptr));
     _exit(127);
   }
   return pid;
@@ -150,7 +154,9 @@ Report benchSoak(const SoakOptions& o) {
   const std::string viewer_token = server::firstPlainToken(config.viewer_tokens), operator_token = server::firstPlainToken(config.operator_tokens);
   const int port = freeLoopbackPort();
   const std::string log_path = "/tmp/craneassist_soak_" + std::to_string(::getpid()) + ".log";
-  const pid_t pid = spawnService(o, port, log_path);
+  // The black box on, as on the crane, in a folder of the run's own.
+  const std::string blackbox_dir = "/tmp/craneassist_soak_blackbox_" + std::to_string(::getpid());
+  const pid_t pid = spawnService(o, port, log_path, blackbox_dir + "/blackbox.db");
   std::fprintf(stderr, "  the service: pid %d on port %d (its log: %s)\n", static_cast<int>(pid), port, log_path.c_str());
 
   nlohmann::json h0;
@@ -295,8 +301,20 @@ Report benchSoak(const SoakOptions& o) {
   }
   double rss_max = 0;
   for (const auto& s : rss) rss_max = std::max(rss_max, s.second);
+  // The black box after the run: its records (commands answered, events) and its size.
+  double blackbox_records = -1, blackbox_mib = 0;
+  try {
+    blackbox_records = static_cast<double>(server::readBlackBox(blackbox_dir + "/blackbox.db", 0, 1e300, "").size());
+    std::error_code ec;
+    for (const auto& f : std::filesystem::directory_iterator(blackbox_dir, ec)) blackbox_mib += f.file_size(ec) / 1048576.0;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "  the black box could not be read: %s\n", e.what());
+  }
+  std::filesystem::remove_all(blackbox_dir);
   Report r;
   r.add("soak_minutes", o.minutes, "length of the loaded run");
+  r.add("soak_blackbox_records", blackbox_records, "records in the service's black box after the run");
+  r.add("soak_blackbox_mib", blackbox_mib, "its files' size");
   r.add("soak_rss_mib_start", rss.empty() ? 0 : rss.front().second, "the service's resident memory at the start of the load");
   r.add("soak_rss_mib_end", rss.empty() ? 0 : rss.back().second, "... at its end");
   r.add("soak_rss_mib_max", rss_max, "... its largest sample (every 10 s)");

@@ -50,7 +50,76 @@ Hub::Hub(const NetworkContext& ctx, boost::asio::io_context& ioc)
           .hello_failures_forget_s = ctx.config.hello_failures_forget_s,
       }),
       tick_timer_(ioc),
-      client_events_(ctx.config.client_events_per_s, ctx.config.client_event_burst) {}
+      client_events_(ctx.config.client_events_per_s, ctx.config.client_event_burst),
+      poster_(std::make_shared<Poster>()) {
+  poster_->ioc = &ioc_;
+}
+
+Hub::~Hub() {
+  std::lock_guard lock(poster_->m);
+  poster_->ioc = nullptr;
+}
+
+void Hub::PendingAnswer::send() {
+  if (sent) return;
+  sent = true;
+  if (auto s = session.lock()) s->sendQueued(text, exempt);
+}
+
+void Hub::answer(WsSession& s, const std::string& id, const Text& text, bool exempt, const std::string& code,
+                 const std::string& message) {
+  if (!ctx_.blackbox) {
+    s.sendQueued(text, exempt);
+    return;
+  }
+  BlackBoxRecord r;
+  r.utc = utcNow();
+  r.service_time = serviceTime();
+  r.kind = "command";
+  r.session = s.name;
+  r.role = s.is_authenticated ? protocol::toString(s.role) : "";
+  r.command_id = id;
+  r.code = code;
+  r.text = message;
+  r.detail = current_frame_;
+  auto pending = std::make_shared<PendingAnswer>();
+  pending->session = s.weak_from_this();
+  pending->text = text;
+  pending->exempt = exempt;
+  pending->deadline = r.service_time + ctx_.blackbox->config().ack_wait_s;
+  pending_answers_.push_back(pending);
+  ctx_.blackbox->append(std::move(r), [poster = poster_, pending] {
+    std::lock_guard lock(poster->m);
+    if (poster->ioc) boost::asio::post(*poster->ioc, [pending] { pending->send(); });
+  });
+}
+
+void Hub::sendLateAnswers() {
+  const double now = serviceTime();
+  while (!pending_answers_.empty() && (pending_answers_.front()->sent || pending_answers_.front()->deadline <= now)) {
+    PendingAnswer& p = *pending_answers_.front();
+    if (!p.sent) {
+      p.send();
+      ctx_.blackbox->countLateAck();
+      log::write(log::kWarning, "network", "an answer went out before its black-box record was committed (%.0f ms)",
+                 1e3 * ctx_.blackbox->config().ack_wait_s);
+    }
+    pending_answers_.pop_front();
+  }
+}
+
+void Hub::record(const std::string& kind, double time, const std::string& text, const std::string& code,
+                 const std::string& session) {
+  if (!ctx_.blackbox) return;
+  BlackBoxRecord r;
+  r.utc = utcNow();
+  r.service_time = time;
+  r.kind = kind;
+  r.session = session;
+  r.code = code;
+  r.text = text;
+  ctx_.blackbox->append(std::move(r));
+}
 
 NetworkStats Hub::statsNow() const {
   NetworkStats s = stats_;
@@ -134,6 +203,7 @@ void Hub::armTick() {
 
 void Hub::tick() {
   const double now = serviceTime();
+  sendLateAnswers();
   if (authority_.held()) {
     const auto it = sessions_.find(authority_.holder());
     const std::shared_ptr<WsSession> h = it == sessions_.end() ? nullptr : it->second.lock();
@@ -206,7 +276,8 @@ bool Hub::message(WsSession& s, const std::string& text, bool binary) {
       return false;
     }
     if (err->id) {
-      s.sendQueued(makeText(protocol::ackJson(*err->id, protocol::ErrorInfo{err->code, err->message})));
+      current_frame_ = text.substr(0, 4096);
+      refuse(s, *err->id, err->code, err->message);
     } else {
       s.sendQueued(errorText(err->code, err->message));
     }
@@ -235,6 +306,7 @@ bool Hub::message(WsSession& s, const std::string& text, bool binary) {
     joystick(s, *js);
     return false;
   }
+  current_frame_ = text.substr(0, 4096);
   return command(s, m);
 }
 
@@ -357,12 +429,12 @@ void Hub::updateMapWanted() {
   ctx_.perception.wantMap(radius);
 }
 
-void Hub::ack(WsSession& s, const std::string& id, bool exempt) { s.sendQueued(makeText(protocol::ackJson(id)), exempt); }
+void Hub::ack(WsSession& s, const std::string& id, bool exempt) { answer(s, id, makeText(protocol::ackJson(id)), exempt, "", "ack"); }
 
 void Hub::refuse(WsSession& s, const std::string& id, const std::string& code, const std::string& message) {
   // To its sender only: a refusal is nobody else's business, and broadcasting it would let
   // one client's traffic fill every other client's queue.
-  s.sendQueued(makeText(protocol::ackJson(id, protocol::ErrorInfo{code, message})));
+  answer(s, id, makeText(protocol::ackJson(id, protocol::ErrorInfo{code, message})), false, code, message);
 }
 
 bool Hub::command(WsSession& s, const protocol::ClientMessage& m) {

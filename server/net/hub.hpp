@@ -15,17 +15,25 @@
 // can fill another's queue. Refusals go to their sender only. A snapshot reaches the
 // authority holder first, then the others in chunks of 16 sessions, each chunk its own
 // turn of the loop, so that a command never waits behind the whole fan-out.
+//
+// The black box (blackbox.hpp), when configured: every command's answer and every event is
+// recorded from here. A command's ack or refusal is sent once its record is committed (the
+// writer's completion posts it back to this thread), or after blackbox.ack_wait_s at the
+// latest (counted as a late ack), so an acked command is in the black box.
 #pragma once
 
 #include <cstdint>
+#include <deque>
 #include <map>
 #include <memory>
+#include <mutex>
 #include <string>
 #include <vector>
 
 #include <boost/asio/io_context.hpp>
 #include <boost/asio/steady_timer.hpp>
 
+#include "server/blackbox.hpp"
 #include "server/net/admission.hpp"
 #include "server/net/authority.hpp"
 #include "server/net/command_gate.hpp"
@@ -38,6 +46,7 @@ namespace craneassist::server::net {
 class Hub {
  public:
   Hub(const NetworkContext& ctx, boost::asio::io_context& ioc);
+  ~Hub();
 
   void startTimers() { armTick(); }
   void stopTimers() { tick_timer_.cancel(); }
@@ -78,6 +87,12 @@ class Hub {
   void subscribe(WsSession& s, const protocol::Subscribe& sub);
   void ack(WsSession& s, const std::string& id, bool exempt = false);
   void refuse(WsSession& s, const std::string& id, const std::string& code, const std::string& message);
+  // A command's answer: recorded in the black box, then sent (see above).
+  void answer(WsSession& s, const std::string& id, const Text& text, bool exempt, const std::string& code,
+              const std::string& message);
+  void record(const std::string& kind, double time, const std::string& text, const std::string& code,
+              const std::string& session);
+  void sendLateAnswers();
   void joystick(WsSession& s, const protocol::Joystick& js);
   void broadcast(const Text& text);
   void clientEvent(const std::string& kind, const std::string& text, const std::string& code, const std::string& session);
@@ -111,6 +126,24 @@ class Hub {
   std::map<int, Text> edf_cache_;  // by z cell, for edf_version_
   bool shutting_down_ = false;
   NetworkStats stats_;
+  // Answers waiting for their black-box commit.
+  struct PendingAnswer {
+    std::weak_ptr<WsSession> session;
+    Text text;
+    bool exempt = false;
+    double deadline = 0;
+    bool sent = false;
+    void send();
+  };
+  // The writer thread's way back to this thread: emptied when the hub ends, so a commit
+  // that completes later posts nowhere.
+  struct Poster {
+    std::mutex m;
+    boost::asio::io_context* ioc = nullptr;
+  };
+  std::shared_ptr<Poster> poster_;
+  std::deque<std::shared_ptr<PendingAnswer>> pending_answers_;
+  std::string current_frame_;  // the command being handled, as received (its record's detail)
 };
 
 }  // namespace craneassist::server::net

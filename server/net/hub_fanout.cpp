@@ -34,10 +34,14 @@ void Hub::broadcast(const Text& text) {
 void Hub::clientEvent(const std::string& kind, const std::string& text, const std::string& code,
                       const std::string& session) {
   const double now = serviceTime();
+  // Who holds authority is always recorded; connections and commands' echoes only as far
+  // as they are broadcast (the commands themselves are recorded with their answers).
+  if (kind == "authority") record(kind, now, text, code, session);
   if (!client_events_.take(now)) {
     ++events_suppressed_;
     return;
   }
+  if (kind != "authority") record(kind, now, text, code, session);
   protocol::Event e;
   e.time = now;
   e.kind = kind;
@@ -123,7 +127,10 @@ void Hub::deliver(const std::shared_ptr<const ControlSnapshot>& snap) {
   protocol::Status status = snap->status;
   status.authority_holder = holderName();
   f->status_text = makeText(protocol::statusJson(status));
-  for (const protocol::Event& e : snap->events) f->events.push_back(makeText(protocol::eventJson(e)));
+  for (const protocol::Event& e : snap->events) {
+    f->events.push_back(makeText(protocol::eventJson(e)));
+    record(e.kind, e.time, e.text, e.code, e.session);
+  }
   stats_.control_events += snap->events.size();
   if (const std::uint64_t id = snap->reference ? snap->reference->plan_id : 0; id != reference_plan_id_) {
     reference_plan_id_ = id;

@@ -222,6 +222,29 @@ TEST(ServerConfig, PlainHttpOnlyOnLoopbackAndTlsNeedsBothFiles) {
   EXPECT_NE(errorOf(j).find("server.tls.private_key: missing"), std::string::npos) << errorOf(j);
 }
 
+TEST(ServerConfig, TheBlackBoxIsShippedOnAndItsFieldsAreChecked) {
+  nlohmann::json j = shipped();
+  const ServerConfig c = parseServerConfig(j, kConfigDir);
+  ASSERT_TRUE(c.blackbox.has_value());
+  EXPECT_EQ(c.blackbox->path, "/var/lib/craneassist/blackbox.db");
+  EXPECT_DOUBLE_EQ(c.blackbox->max_mib, 256);
+  EXPECT_EQ(c.blackbox->files, 4);
+  EXPECT_DOUBLE_EQ(c.blackbox->ack_wait_s, 0.2);
+  j["blackbox"]["path"] = "box.db";
+  EXPECT_EQ(parseServerConfig(j, kConfigDir).blackbox->path, kConfigDir + "/box.db") << "relative to the file's folder";
+  j["blackbox"]["files"] = 0;
+  EXPECT_NE(errorOf(j).find("server.blackbox.files"), std::string::npos) << errorOf(j);
+  j = shipped();
+  j["blackbox"]["ack_wait_s"] = 30;
+  EXPECT_NE(errorOf(j).find("server.blackbox.ack_wait_s: must be at most 5 s"), std::string::npos) << errorOf(j);
+  j = shipped();
+  j["blackbox"].erase("max_mib");
+  EXPECT_NE(errorOf(j).find("server.blackbox.max_mib: missing"), std::string::npos) << errorOf(j);
+  j = shipped();
+  j.erase("blackbox");
+  EXPECT_FALSE(parseServerConfig(j, kConfigDir).blackbox.has_value());
+}
+
 TEST(ServerConfig, MissingFilesAndBadBackendAreNamed) {
   nlohmann::json j = shipped();
   j["backend"]["crane"] = "no_such_crane.json";

@@ -72,6 +72,7 @@ function writeConfig(dir, port, perceptionFile, tls) {
   const scheme = tls ? 'https' : 'http';
   c.allowed_origins = [`${scheme}://127.0.0.1:${port}`, `${scheme}://localhost:${port}`];
   if (tls) c.tls = tls;
+  c.blackbox = { ...c.blackbox, path: path.join(dir, `blackbox-${port}.db`) };
   c.web_root = DIST;
   for (const k of ['crane', 'mpc', 'navigator', 'perception']) if (c.backend[k]) c.backend[k] = abs(c.backend[k]);
   if (perceptionFile) c.backend.perception = perceptionFile;
