@@ -65,8 +65,41 @@ struct BlackBox::Impl {
   std::uint64_t dropped_unreported = 0;
   BlackBoxStats stats;
   std::thread thread;
+  std::thread checkpointer;
+  std::condition_variable checkpoint_wake;
 
   explicit Impl(BlackBoxConfig config) : c(std::move(config)) { open(); }
+
+  // Every second: the WAL's frames into the database (PASSIVE: never waits for the writer,
+  // which carries on meanwhile), on a connection of its own. cp_m guards that connection:
+  // a rotation closes it before it renames the files.
+  std::mutex cp_m;
+  sqlite3* cp_db = nullptr;
+  void checkpoints() {
+    std::unique_lock lock(m);
+    while (!stopping) {
+      checkpoint_wake.wait_for(lock, std::chrono::seconds(1));
+      if (stopping) break;
+      lock.unlock();
+      {
+        std::lock_guard cp(cp_m);
+        if (cp_db == nullptr &&
+            sqlite3_open_v2(c.path.c_str(), &cp_db, SQLITE_OPEN_READWRITE | SQLITE_OPEN_NOMUTEX, nullptr) != SQLITE_OK) {
+          sqlite3_close(cp_db);
+          cp_db = nullptr;
+        }
+        if (cp_db) {
+          sqlite3_busy_timeout(cp_db, 100);
+          sqlite3_wal_checkpoint_v2(cp_db, nullptr, SQLITE_CHECKPOINT_PASSIVE, nullptr, nullptr);
+        }
+      }
+      lock.lock();
+    }
+    lock.unlock();
+    std::lock_guard cp(cp_m);
+    sqlite3_close(cp_db);
+    cp_db = nullptr;
+  }
 
   void fail(const std::string& what) {
     const std::string message = "black box '" + c.path + "': " + what + (db ? std::string(": ") + sqlite3_errmsg(db) : "");
@@ -93,6 +126,9 @@ struct BlackBox::Impl {
     sqlite3_busy_timeout(db, 2000);
     exec("PRAGMA journal_mode=WAL");
     exec("PRAGMA synchronous=NORMAL");
+    // Checkpoints (the only fsync of WAL + NORMAL) run on the checkpointer's own connection
+    // and thread, never inside a commit that an ack waits for.
+    exec("PRAGMA wal_autocheckpoint=0");
     exec(kSchema);
     if (sqlite3_prepare_v2(db,
                            "INSERT INTO records(utc, service_time, kind, session, role, command_id, code, text, detail)"
@@ -125,6 +161,10 @@ struct BlackBox::Impl {
   }
 
   void rotate() {
+    // The checkpointer lets go of the file before it is renamed (it opens the new one).
+    std::lock_guard cp(cp_m);
+    sqlite3_close(cp_db);
+    cp_db = nullptr;
     close();
     removeDatabase(rotated(c.path, c.files - 1));
     for (int i = c.files - 2; i >= 0; --i) {
@@ -206,6 +246,7 @@ BlackBox::BlackBox(BlackBoxConfig config) : config_(std::move(config)) {
   // Normal scheduling (the thread that makes the black box, at start, has it): below the
   // control loop and the network, which may not wait for the disk.
   impl_->thread = std::thread([this] { impl_->run(); });
+  impl_->checkpointer = std::thread([this] { impl_->checkpoints(); });
 }
 
 BlackBox::~BlackBox() {
@@ -214,7 +255,9 @@ BlackBox::~BlackBox() {
     impl_->stopping = true;
   }
   impl_->wake.notify_all();
+  impl_->checkpoint_wake.notify_all();
   if (impl_->thread.joinable()) impl_->thread.join();
+  if (impl_->checkpointer.joinable()) impl_->checkpointer.join();
   impl_->close();
 }
 

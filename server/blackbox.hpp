@@ -10,7 +10,8 @@
 // A command's ack is sent only once its record is committed (the network thread posts the
 // ack from the commit's completion), so a command the client saw acknowledged is in the
 // log even if the process is killed the next instant; if a commit takes longer than
-// `ack_wait_s` the ack goes out anyway and the late ack is counted.
+// `ack_wait_s` the ack goes out anyway and the late ack is counted. Refusals (which change
+// nothing) go out at once and are recorded behind them.
 //
 // Size: the database rotates to <path>.1 (then .2, ...) when it grows past max_mib / files;
 // the oldest file beyond `files` is deleted. Commits use synchronous=NORMAL: a commit

@@ -72,6 +72,9 @@ void Hub::answer(WsSession& s, const std::string& id, const Text& text, bool exe
     s.sendQueued(text, exempt);
     return;
   }
+  // A refusal changes nothing on the crane: it goes out at once and is recorded behind it,
+  // so that no client's refused traffic (a flood) puts the writer between the operator and
+  // the acks of commands that do act.
   BlackBoxRecord r;
   r.utc = utcNow();
   r.service_time = serviceTime();
@@ -82,6 +85,16 @@ void Hub::answer(WsSession& s, const std::string& id, const Text& text, bool exe
   r.code = code;
   r.text = message;
   r.detail = current_frame_;
+  if (!code.empty()) {
+    s.sendQueued(text, exempt);
+    if (!refusal_records_.take(r.service_time)) {
+      ++refusals_unrecorded_;
+      return;
+    }
+    if (r.detail.size() > 512) r.detail.resize(512);
+    ctx_.blackbox->append(std::move(r));
+    return;
+  }
   auto pending = std::make_shared<PendingAnswer>();
   pending->session = s.weak_from_this();
   pending->text = text;
@@ -96,6 +109,13 @@ void Hub::answer(WsSession& s, const std::string& id, const Text& text, bool exe
 
 void Hub::sendLateAnswers() {
   const double now = serviceTime();
+  if (refusals_unrecorded_ > 0 && now - last_refusal_summary_ >= 1.0) {
+    record("refusal_summary", now,
+           std::to_string(refusals_unrecorded_) + " more refusals since the last summary, past 20 a second, not recorded one by one",
+           "", "");
+    refusals_unrecorded_ = 0;
+    last_refusal_summary_ = now;
+  }
   while (!pending_answers_.empty() && (pending_answers_.front()->sent || pending_answers_.front()->deadline <= now)) {
     PendingAnswer& p = *pending_answers_.front();
     if (!p.sent) {

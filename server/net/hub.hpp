@@ -17,9 +17,10 @@
 // turn of the loop, so that a command never waits behind the whole fan-out.
 //
 // The black box (blackbox.hpp), when configured: every command's answer and every event is
-// recorded from here. A command's ack or refusal is sent once its record is committed (the
-// writer's completion posts it back to this thread), or after blackbox.ack_wait_s at the
-// latest (counted as a late ack), so an acked command is in the black box.
+// recorded from here. A command's ack is sent once its record is committed (the writer's
+// completion posts it back to this thread), or after blackbox.ack_wait_s at the latest
+// (counted as a late ack), so an acked command is in the black box. A refusal changes
+// nothing on the crane and goes out at once, recorded behind it.
 #pragma once
 
 #include <cstdint>
@@ -144,6 +145,12 @@ class Hub {
   std::shared_ptr<Poster> poster_;
   std::deque<std::shared_ptr<PendingAnswer>> pending_answers_;
   std::string current_frame_;  // the command being handled, as received (its record's detail)
+  // Refusals recorded one by one up to this rate; beyond it counted and summed up once a
+  // second, so that a flood of refused frames neither fills the black box (rotating the
+  // history away) nor keeps its writer busy.
+  TokenBucket refusal_records_{20.0, 40.0};
+  std::uint64_t refusals_unrecorded_ = 0;
+  double last_refusal_summary_ = -1e9;
 };
 
 }  // namespace craneassist::server::net
