@@ -41,18 +41,25 @@ int freeTcpPort() {
   return ntohs(a.sin_port);
 }
 
-// `craneassist serve --config FILE --can-fd 3`, the bus end as descriptor 3.
+// `craneassist serve ARGS...` as a child process; `bus_fd` (when not -1) becomes its
+// descriptor 3 (for --can-fd 3). Killed with SIGKILL at the latest when it goes.
 class ServeProcess {
  public:
-  ServeProcess(const std::string& config, int bus_fd) {
+  explicit ServeProcess(std::vector<std::string> args, int bus_fd = -1) {
+    args.insert(args.begin(), {CRANEASSIST_BIN, "serve"});
+    std::vector<char*> argv;
+    for (std::string& a : args) argv.push_back(a.data());
+    argv.push_back(nullptr);
     pid_ = ::fork();
     if (pid_ == 0) {
-      ::dup2(bus_fd, 3);
-      ::execl(CRANEASSIST_BIN, CRANEASSIST_BIN, "serve", "--config", config.c_str(), "--can-fd", "3", "--log-level",
-              "warning", static_cast<char*>(nullptr));
+      if (bus_fd >= 0) ::dup2(bus_fd, 3);
+      ::execv(CRANEASSIST_BIN, argv.data());
       ::_exit(127);
     }
   }
+  // On the crane backend with its CAN bus the seam.
+  ServeProcess(const std::string& config, int bus_fd)
+      : ServeProcess({"--config", config, "--can-fd", "3", "--log-level", "warning"}, bus_fd) {}
   ~ServeProcess() {
     if (pid_ > 0) kill(SIGKILL);
   }
@@ -213,32 +220,6 @@ TEST(ServiceProcess, KilledMidMoveTheValveControllerStopsTheCraneAndARestartMove
             << map.valve_controller_timeout_s << " s\n";
 }
 
-// `craneassist serve --sim` on the shipped configuration, its black box at `blackbox`.
-class SimServeProcess {
- public:
-  SimServeProcess(int port, const std::string& blackbox) {
-    const std::string config = kRoot + "/deploy/config/server.json", scene = kRoot + "/deploy/scenes/yard_open.json";
-    const std::string p = std::to_string(port);
-    pid_ = ::fork();
-    if (pid_ == 0) {
-      ::execl(CRANEASSIST_BIN, CRANEASSIST_BIN, "serve", "--sim", "--config", config.c_str(), "--scene", scene.c_str(),
-              "--port", p.c_str(), "--blackbox", blackbox.c_str(), "--log-level", "error", static_cast<char*>(nullptr));
-      ::_exit(127);
-    }
-  }
-  ~SimServeProcess() { killNow(); }
-  void killNow() {
-    if (pid_ <= 0) return;
-    ::kill(pid_, SIGKILL);
-    int status = 0;
-    ::waitpid(pid_, &status, 0);
-    pid_ = -1;
-  }
-
- private:
-  pid_t pid_ = -1;
-};
-
 TEST(ServiceProcess, KilledTwentyTimesMidMoveEveryAckedCommandIsInTheBlackBox) {
   // Issue 18's test of the black box: the service killed with SIGKILL 20 times while the
   // crane moves and the operator keeps sending commands; every command the operator saw
@@ -253,7 +234,9 @@ TEST(ServiceProcess, KilledTwentyTimesMidMoveEveryAckedCommandIsInTheBlackBox) {
   int sent = 0;
   for (int run = 0; run < 20; ++run) {
     const int port = freeTcpPort();
-    SimServeProcess service(port, db);
+    ServeProcess service({"--sim", "--config", kRoot + "/deploy/config/server.json", "--scene",
+                          kRoot + "/deploy/scenes/yard_open.json", "--port", std::to_string(port), "--blackbox", db,
+                          "--log-level", "error"});
     auto op = joinOperator(port, token);
     ASSERT_TRUE(op) << "run " << run << ": the service never let the operator in";
     ASSERT_TRUE(readStatusesUntil(*op, [](const json& s) { return s.at("map_version").get<std::uint64_t>() >= 1; }, 10.0).matched);
@@ -276,7 +259,7 @@ TEST(ServiceProcess, KilledTwentyTimesMidMoveEveryAckedCommandIsInTheBlackBox) {
       ++sent;
     }
     op->pump(0.001 * static_cast<double>(rng() % 4));
-    service.killNow();
+    service.kill(SIGKILL);
     op->pump(0.2);  // what the service had sent before it died
     for (const json& ack : op->allOf("ack")) {
       if (ack.at("ok").get<bool>()) answered.insert(ack.at("id").get<std::string>());
