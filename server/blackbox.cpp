@@ -7,6 +7,7 @@
 #include <sqlite3.h>
 
 #include "server/log.hpp"
+#include "server/realtime.hpp"
 
 namespace craneassist::server {
 
@@ -75,27 +76,26 @@ struct BlackBox::Impl {
   // a rotation closes it before it renames the files.
   std::mutex cp_m;
   sqlite3* cp_db = nullptr;
+  std::mutex cp_wait_m;
+  bool cp_stopping = false;  // under cp_wait_m
   void checkpoints() {
-    std::unique_lock lock(m);
-    while (!stopping) {
+    // Its own mutex for the wait: the checkpointer never holds the queue's, which the
+    // network thread takes for every record.
+    std::unique_lock lock(cp_wait_m);
+    while (!cp_stopping) {
       checkpoint_wake.wait_for(lock, std::chrono::seconds(1));
-      if (stopping) break;
-      lock.unlock();
-      {
-        std::lock_guard cp(cp_m);
-        if (cp_db == nullptr &&
-            sqlite3_open_v2(c.path.c_str(), &cp_db, SQLITE_OPEN_READWRITE | SQLITE_OPEN_NOMUTEX, nullptr) != SQLITE_OK) {
-          sqlite3_close(cp_db);
-          cp_db = nullptr;
-        }
-        if (cp_db) {
-          sqlite3_busy_timeout(cp_db, 100);
-          sqlite3_wal_checkpoint_v2(cp_db, nullptr, SQLITE_CHECKPOINT_PASSIVE, nullptr, nullptr);
-        }
+      if (cp_stopping) break;
+      std::lock_guard cp(cp_m);
+      if (cp_db == nullptr &&
+          sqlite3_open_v2(c.path.c_str(), &cp_db, SQLITE_OPEN_READWRITE | SQLITE_OPEN_NOMUTEX, nullptr) != SQLITE_OK) {
+        sqlite3_close(cp_db);
+        cp_db = nullptr;
       }
-      lock.lock();
+      if (cp_db) {
+        sqlite3_busy_timeout(cp_db, 100);
+        sqlite3_wal_checkpoint_v2(cp_db, nullptr, SQLITE_CHECKPOINT_PASSIVE, nullptr, nullptr);
+      }
     }
-    lock.unlock();
     std::lock_guard cp(cp_m);
     sqlite3_close(cp_db);
     cp_db = nullptr;
@@ -243,9 +243,8 @@ struct BlackBox::Impl {
 BlackBox::BlackBox(BlackBoxConfig config) : config_(std::move(config)) {
   if (config_.files < 1) config_.files = 1;
   impl_ = std::make_unique<Impl>(config_);
-  // Normal scheduling (the thread that makes the black box, at start, has it): below the
-  // control loop and the network, which may not wait for the disk.
   impl_->thread = std::thread([this] { impl_->run(); });
+  if (config_.realtime_priority > 0) setRealtimePriority(impl_->thread, config_.realtime_priority, "blackbox");
   impl_->checkpointer = std::thread([this] { impl_->checkpoints(); });
 }
 
@@ -255,6 +254,10 @@ BlackBox::~BlackBox() {
     impl_->stopping = true;
   }
   impl_->wake.notify_all();
+  {
+    std::lock_guard lock(impl_->cp_wait_m);
+    impl_->cp_stopping = true;
+  }
   impl_->checkpoint_wake.notify_all();
   if (impl_->thread.joinable()) impl_->thread.join();
   if (impl_->checkpointer.joinable()) impl_->checkpointer.join();

@@ -36,6 +36,11 @@ struct BlackBoxConfig {
   double max_mib = 256;    // all files together
   int files = 4;           // the current one and the rotated ones
   double ack_wait_s = 0.2; // a command's ack waits at most this long for its record's commit
+  // SCHED_FIFO priority of the writer (0: normal scheduling). The service puts it just above
+  // the perception thread's: an ack waits for the writer, and a writer starved by a 30 ms
+  // perception step put 20 ms into the ack's tail. It mostly sleeps (on its queue or in
+  // the disk); the checkpointer, which fsyncs, stays at normal scheduling.
+  int realtime_priority = 0;
 };
 
 struct BlackBoxRecord {

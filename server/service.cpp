@@ -245,7 +245,15 @@ Service::Service(const ServerConfig& config, ServiceSeams seams) : config_(confi
   w.status_rate_hz = config_.status_hz;
   w.crane = describe(p.backend->model());
   p.config_sha256 = configurationSha256(config_);
-  if (config_.blackbox) p.blackbox = std::make_unique<BlackBox>(*config_.blackbox);
+  if (config_.blackbox) {
+    BlackBoxConfig b = *config_.blackbox;
+    // Just above perception, below the control loop (blackbox.hpp); off where the service
+    // runs without real-time priorities.
+    if (config_.realtime_priority > 0 && config_.perception_realtime_priority > 0) {
+      b.realtime_priority = std::min(config_.perception_realtime_priority + 1, config_.realtime_priority - 1);
+    }
+    p.blackbox = std::make_unique<BlackBox>(b);
+  }
   NetworkContext ctx{config_, w, p.backend->model(), p.ground_z, p.nav_config.map_stale_s, *p.control, *p.perception, p.sim,
                      p.blackbox.get()};
   p.network = std::make_unique<NetworkServer>(ctx);
