@@ -1,6 +1,7 @@
 #include "tests/ws_test_client.hpp"
 
 #include <algorithm>
+#include <functional>
 
 #include <boost/asio/buffer.hpp>
 #include <boost/asio/ip/address.hpp>
@@ -107,25 +108,32 @@ ConnectResult WsTestClient::connect(const std::string& host, int port, const Con
     }
   }
 
-  // TCP connect.
-  bool done = false;
-  error_code step_ec;
-  ++pending_;
-  socket.async_connect(endpoint, [&](error_code ec) {
-    --pending_;
-    step_ec = ec;
-    done = true;
-  });
-  if (!runUntil([&] { return done; }, deadline)) {
-    result.error = "TCP connect timed out";
-    teardown();
-    return result;
-  }
-  if (step_ec) {
-    result.error = "TCP connect: " + step_ec.message();
-    teardown();
-    return result;
-  }
+  // One asynchronous step of the connection, waited for up to the deadline: kDone, or on
+  // failure the result names the step and the connection is torn down (its handlers run
+  // first).
+  enum Step { kDone, kTimedOut, kFailed };
+  const auto step = [&](const char* what, const std::function<void(std::function<void(error_code)>)>& begin) {
+    bool done = false;
+    error_code step_ec;
+    ++pending_;
+    begin([&](error_code ec) {
+      --pending_;
+      step_ec = ec;
+      done = true;
+    });
+    Step outcome = kDone;
+    if (!runUntil([&] { return done; }, deadline)) {
+      result.error = std::string(what) + " timed out";
+      outcome = kTimedOut;
+    } else if (step_ec) {
+      result.error = std::string(what) + ": " + step_ec.message();
+      outcome = kFailed;
+    }
+    if (outcome != kDone) teardown();
+    return outcome;
+  };
+
+  if (step("TCP connect", [&](auto handler) { socket.async_connect(endpoint, handler); }) != kDone) return result;
 
   // As browsers do: no Nagle on a WebSocket (a small frame would otherwise wait for the
   // peer's delayed ACK of the one before, up to 40 ms on Linux).
@@ -141,21 +149,7 @@ ConnectResult WsTestClient::connect(const std::string& host, int port, const Con
     asio::ip::make_address(host, address_ec);
     if (address_ec) SSL_set_tlsext_host_name(tls.native_handle(), host.c_str());  // SNI for a name, not an address
     tls.set_verify_callback(asio::ssl::host_name_verification(host));
-    done = false;
-    ++pending_;
-    tls.async_handshake(asio::ssl::stream_base::client, [&](error_code ec) {
-      --pending_;
-      step_ec = ec;
-      done = true;
-    });
-    if (!runUntil([&] { return done; }, deadline)) {
-      result.error = "TLS handshake timed out";
-      teardown();
-      return result;
-    }
-    if (step_ec) {
-      result.error = "TLS handshake: " + step_ec.message();
-      teardown();
+    if (step("TLS handshake", [&](auto handler) { tls.async_handshake(asio::ssl::stream_base::client, handler); }) != kDone) {
       return result;
     }
   }
@@ -170,23 +164,11 @@ ConnectResult WsTestClient::connect(const std::string& host, int port, const Con
   ws_->read_message_max(64u << 20);
   ws_->auto_fragment(false);
   auto response = std::make_shared<websocket::response_type>();
-  done = false;
   const std::string host_header = host + ":" + std::to_string(port);
-  ++pending_;
-  ws_->async_handshake(*response, host_header, options.path, [&, response](error_code ec) {
-    --pending_;
-    step_ec = ec;
-    done = true;
-  });
-  if (!runUntil([&] { return done; }, deadline)) {
-    result.error = "WebSocket handshake timed out";
-    teardown();
-    return result;
-  }
-  if (step_ec) {
-    result.http_status = response->result_int();
-    result.error = "WebSocket handshake: " + step_ec.message();
-    teardown();
+  const Step upgraded =
+      step("WebSocket handshake", [&](auto handler) { ws_->async_handshake(*response, host_header, options.path, handler); });
+  if (upgraded != kDone) {
+    if (upgraded == kFailed) result.http_status = response->result_int();  // the server's answer, when it declined
     return result;
   }
   open_ = true;
