@@ -27,7 +27,7 @@ template <class... F>
 Overloaded(F...) -> Overloaded<F...>;
 
 constexpr std::string_view kClientTypes[] = {"hello",   "heartbeat", "joystick",  "goal",    "mode",  "stop",
-                                             "resume",  "claim",     "release",   "subscribe", "disturb", "scene"};
+                                             "resume",  "claim",     "release",   "subscribe", "disturb", "scene", "history"};
 constexpr std::size_t kMaxNesting = 32;  // deeper than any message needs: refused before the schema
 
 // ---- schemas ----------------------------------------------------------------------------
@@ -162,6 +162,7 @@ ClientMessage toClientMessage(const std::string& type, const json& j) {
     }
     return subscribe;
   }
+  if (type == "history") return History{id(), j.contains("limit") ? j.at("limit").get<int>() : 200};
   if (type == "disturb") return Disturb{id(), toVector3(j.at("force")), j.at("duration").get<double>()};
   if (type == "scene") {
     SceneEdit edit;
@@ -259,6 +260,7 @@ const char* typeName(const ClientMessage& m) {
                         [](const Claim&) { return "claim"; },
                         [](const Release&) { return "release"; },
                         [](const Subscribe&) { return "subscribe"; },
+                        [](const History&) { return "history"; },
                         [](const Disturb&) { return "disturb"; },
                         [](const SceneEdit&) { return "scene"; },
                     },
@@ -277,7 +279,8 @@ std::string commandId(const ClientMessage& m) {
 
 bool isCommand(const ClientMessage& m) {
   return !std::holds_alternative<Hello>(m) && !std::holds_alternative<Heartbeat>(m) &&
-         !std::holds_alternative<Joystick>(m) && !std::holds_alternative<Subscribe>(m);
+         !std::holds_alternative<Joystick>(m) && !std::holds_alternative<Subscribe>(m) &&
+         !std::holds_alternative<History>(m);
 }
 
 ParseResult parseClientMessage(std::string_view text) {
@@ -459,6 +462,20 @@ std::string eventJson(const Event& e) {
                    {"text", e.text},
                    {"code", e.code},
                    {"session", e.session}});
+}
+
+std::string eventHistoryJson(const EventHistory& h) {
+  ojson events = ojson::array();
+  for (const HistoryEvent& e : h.events) {
+    events.push_back(ojson{{"utc", finite(e.utc, "event_history.events.utc")},
+                           {"time", finite(e.time, "event_history.events.time")},
+                           {"this_run", e.this_run},
+                           {"kind", e.kind},
+                           {"text", e.text},
+                           {"code", e.code},
+                           {"session", e.session}});
+  }
+  return dump(ojson{{"type", "event_history"}, {"id", h.id}, {"events", std::move(events)}, {"more", h.more}, {"error", h.error}});
 }
 
 // ---- schemas ----------------------------------------------------------------------------

@@ -82,6 +82,11 @@ struct Subscribe {  // not a command: viewers may subscribe; it is acked like on
   std::string id;
   std::vector<StreamRequest> streams;
 };
+// The events recorded before this session's welcome (the black box); viewers may ask.
+struct History {  // not a command; acked like one, answered by one event_history
+  std::string id;
+  int limit = 200;  // [1, 500]
+};
 // Simulated backend only.
 struct Disturb {  // a pull on the gripper
   std::string id;
@@ -105,7 +110,7 @@ struct SceneEdit {
 };
 
 using ClientMessage = std::variant<Hello, Heartbeat, Joystick, Goal, ModeRequest, Stop, Resume, Claim, Release,
-                                   Subscribe, Disturb, SceneEdit>;
+                                   Subscribe, Disturb, SceneEdit, History>;
 
 // The type name as on the wire ("hello", "goal", ...).
 const char* typeName(const ClientMessage& m);
@@ -251,6 +256,22 @@ std::string referenceJson(const Reference& r);
 std::string horizonJson(const Horizon& h);
 std::string mapJson(const MapVoxels& m);
 std::string eventJson(const Event& e);
+
+// The answer to a history request (event_history): events from the black box.
+struct HistoryEvent {
+  double utc = 0;       // s since 1970 UTC
+  double time = 0;      // that run's service clock, s
+  bool this_run = false;
+  std::string kind;     // an Event kind, or service (started, stopped)
+  std::string text, code, session;
+};
+struct EventHistory {
+  std::string id;
+  std::vector<HistoryEvent> events;  // oldest first
+  bool more = false;                 // older events were left out by the limit
+  std::string error;                 // why it is incomplete, empty when it is not
+};
+std::string eventHistoryJson(const EventHistory& h);
 
 // The binary edf_slice frame (protocol/README.md): a horizontal slice of the distance
 // field, each cell quantised to one byte (0 = contact, 255 = max_distance or more).

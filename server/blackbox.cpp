@@ -1,5 +1,6 @@
 #include "server/blackbox.hpp"
 
+#include <algorithm>
 #include <chrono>
 #include <filesystem>
 #include <stdexcept>
@@ -298,62 +299,114 @@ void BlackBox::countLateAck() {
   ++impl_->stats.late_acks;
 }
 
-std::vector<BlackBoxRow> readBlackBox(const std::string& path, double since, double until, const std::string& kind) {
+namespace {
+
+// Every file of the black box at `path`, the oldest (highest suffix) first.
+std::vector<std::string> blackBoxFiles(const std::string& path) {
   std::vector<std::string> files;
   int last = 0;
   for (int i = 1; i < 1000 && fs::exists(rotated(path, i)); ++i) last = i;
   for (int i = last; i >= 1; --i) files.push_back(rotated(path, i));
   if (fs::exists(path)) files.push_back(path);
+  return files;
+}
+
+// Runs `sql` (its columns: kRowColumns) on one file, opened read-only beside the writer
+// (WAL), and appends its rows. `bind` binds the statement's parameters. Throws naming the file.
+constexpr const char* kRowColumns = "id, utc, service_time, kind, session, role, command_id, code, text, detail";
+void queryFile(const std::string& file, const std::string& sql, const std::function<void(sqlite3_stmt*)>& bind,
+               std::vector<BlackBoxRow>& rows) {
+  sqlite3* db = nullptr;
+  if (sqlite3_open_v2(file.c_str(), &db, SQLITE_OPEN_READONLY, nullptr) != SQLITE_OK) {
+    const std::string e = db ? sqlite3_errmsg(db) : "?";
+    sqlite3_close(db);
+    throw std::runtime_error("'" + file + "': cannot open: " + e);
+  }
+  sqlite3_busy_timeout(db, 2000);
+  Statement st;
+  if (sqlite3_prepare_v2(db, sql.c_str(), -1, &st.s, nullptr) != SQLITE_OK) {
+    const std::string e = sqlite3_errmsg(db);
+    sqlite3_close(db);
+    throw std::runtime_error("'" + file + "': not a black box: " + e);
+  }
+  bind(st.s);
+  const auto text = [&](int col) {
+    const unsigned char* t = sqlite3_column_text(st.s, col);
+    return t ? std::string(reinterpret_cast<const char*>(t), static_cast<std::size_t>(sqlite3_column_bytes(st.s, col)))
+             : std::string();
+  };
+  int rc;
+  while ((rc = sqlite3_step(st.s)) == SQLITE_ROW) {
+    BlackBoxRow row;
+    row.id = sqlite3_column_int64(st.s, 0);
+    row.record.utc = sqlite3_column_double(st.s, 1);
+    row.record.service_time = sqlite3_column_double(st.s, 2);
+    row.record.kind = text(3);
+    row.record.session = text(4);
+    row.record.role = text(5);
+    row.record.command_id = text(6);
+    row.record.code = text(7);
+    row.record.text = text(8);
+    row.record.detail = text(9);
+    rows.push_back(std::move(row));
+  }
+  const std::string e = rc == SQLITE_DONE ? "" : sqlite3_errmsg(db);
+  sqlite3_finalize(st.s);
+  st.s = nullptr;
+  sqlite3_close(db);
+  if (!e.empty()) throw std::runtime_error("'" + file + "': " + e);
+}
+
+}  // namespace
+
+std::vector<BlackBoxRow> readBlackBox(const std::string& path, double since, double until, const std::string& kind) {
+  const std::vector<std::string> files = blackBoxFiles(path);
   if (files.empty()) throw std::runtime_error("no black box at '" + path + "'");
+  const std::string sql = std::string("SELECT ").append(kRowColumns).append(" FROM records WHERE utc >= ? AND utc <= ?")
+                              .append(kind.empty() ? "" : " AND kind = ?")
+                              .append(" ORDER BY id");
   std::vector<BlackBoxRow> rows;
   for (const std::string& file : files) {
-    sqlite3* db = nullptr;
-    if (sqlite3_open_v2(file.c_str(), &db, SQLITE_OPEN_READONLY, nullptr) != SQLITE_OK) {
-      const std::string e = db ? sqlite3_errmsg(db) : "?";
-      sqlite3_close(db);
-      throw std::runtime_error("'" + file + "': cannot open: " + e);
-    }
-    sqlite3_busy_timeout(db, 2000);
-    Statement st;
-    const std::string sql =
-        "SELECT id, utc, service_time, kind, session, role, command_id, code, text, detail FROM records"
-        " WHERE utc >= ? AND utc <= ?" +
-        std::string(kind.empty() ? "" : " AND kind = ?") + " ORDER BY id";
-    if (sqlite3_prepare_v2(db, sql.c_str(), -1, &st.s, nullptr) != SQLITE_OK) {
-      const std::string e = sqlite3_errmsg(db);
-      sqlite3_close(db);
-      throw std::runtime_error("'" + file + "': not a black box: " + e);
-    }
-    sqlite3_bind_double(st.s, 1, since);
-    sqlite3_bind_double(st.s, 2, until);
-    if (!kind.empty()) sqlite3_bind_text(st.s, 3, kind.c_str(), static_cast<int>(kind.size()), SQLITE_TRANSIENT);
-    const auto text = [&](int col) {
-      const unsigned char* t = sqlite3_column_text(st.s, col);
-      return t ? std::string(reinterpret_cast<const char*>(t), static_cast<std::size_t>(sqlite3_column_bytes(st.s, col)))
-               : std::string();
-    };
-    int rc;
-    while ((rc = sqlite3_step(st.s)) == SQLITE_ROW) {
-      BlackBoxRow row;
-      row.id = sqlite3_column_int64(st.s, 0);
-      row.record.utc = sqlite3_column_double(st.s, 1);
-      row.record.service_time = sqlite3_column_double(st.s, 2);
-      row.record.kind = text(3);
-      row.record.session = text(4);
-      row.record.role = text(5);
-      row.record.command_id = text(6);
-      row.record.code = text(7);
-      row.record.text = text(8);
-      row.record.detail = text(9);
-      rows.push_back(std::move(row));
-    }
-    const std::string e = rc == SQLITE_DONE ? "" : sqlite3_errmsg(db);
-    sqlite3_finalize(st.s);
-    st.s = nullptr;
-    sqlite3_close(db);
-    if (!e.empty()) throw std::runtime_error("'" + file + "': " + e);
+    queryFile(file, sql, [&](sqlite3_stmt* st) {
+      sqlite3_bind_double(st, 1, since);
+      sqlite3_bind_double(st, 2, until);
+      if (!kind.empty()) sqlite3_bind_text(st, 3, kind.c_str(), static_cast<int>(kind.size()), SQLITE_TRANSIENT);
+    }, rows);
   }
   return rows;
+}
+
+EventRows readEventRows(const std::string& path, double before_utc, int limit) {
+  EventRows out;
+  std::vector<std::string> files = blackBoxFiles(path);
+  std::reverse(files.begin(), files.end());  // the newest file first
+  // Events as the clients' lists show them: the control loop's and the network's, with the
+  // service's starts and stops; not the commands (rows with a command id) nor the
+  // black box's own bookkeeping (refusal summaries).
+  const std::string sql = std::string("SELECT ").append(kRowColumns).append(
+      " FROM records WHERE utc < ? AND command_id = '' AND kind IN"
+      " ('state','stop','mode','command','refusal','authority','connection','plan','summary','start','shutdown')"
+      " ORDER BY id DESC LIMIT ?");
+  std::vector<BlackBoxRow> newest_first;
+  for (const std::string& file : files) {
+    const int wanted = limit + 1 - static_cast<int>(newest_first.size());  // one more: are there older ones?
+    if (wanted <= 0) break;
+    try {
+      queryFile(file, sql, [&](sqlite3_stmt* st) {
+        sqlite3_bind_double(st, 1, before_utc);
+        sqlite3_bind_int(st, 2, wanted);
+      }, newest_first);
+    } catch (const std::exception& e) {
+      // A file rotated away while it was read, or damaged: what the others hold still counts.
+      if (out.error.empty()) out.error = e.what();
+    }
+  }
+  if (static_cast<int>(newest_first.size()) > limit) {
+    out.more = true;
+    newest_first.resize(static_cast<std::size_t>(limit));
+  }
+  out.rows.assign(std::make_move_iterator(newest_first.rbegin()), std::make_move_iterator(newest_first.rend()));
+  return out;
 }
 
 }  // namespace craneassist::server

@@ -98,6 +98,17 @@ class BlackBox {
 // Opens read-only; throws std::runtime_error naming the file when it cannot.
 std::vector<BlackBoxRow> readBlackBox(const std::string& path, double since, double until, const std::string& kind);
 
+// What a client's event list shows, read back: the newest `limit` event rows (the control
+// loop's and the network's events, the service's starts and stops; no commands) with utc
+// before `before_utc`, from every file, oldest first. `more`: older ones were left out.
+// A file that cannot be read is skipped and named in `error`; the others still count.
+struct EventRows {
+  std::vector<BlackBoxRow> rows;
+  bool more = false;
+  std::string error;
+};
+EventRows readEventRows(const std::string& path, double before_utc, int limit);
+
 double utcNow();
 
 }  // namespace craneassist::server

@@ -3,6 +3,7 @@
 // service on the simulated crane through real sockets on 127.0.0.1 (tests/api_test_support.hpp).
 #include <gtest/gtest.h>
 
+#include "protocol/messages.hpp"
 #include "tests/api_test_support.hpp"
 
 namespace craneassist::tests {
@@ -233,6 +234,97 @@ TEST_F(Api, EveryCommandWithItsAnswerAndSessionAndTheControlLoopsEventsAreInTheB
   EXPECT_NE(find([](const auto& x) { return x.kind == "stop" && x.code == "operator_stop"; }), nullptr)
       << "the control loop's stop is not in the black box";
   EXPECT_NE(find([](const auto& x) { return x.kind == "shutdown"; }), nullptr);
+}
+
+// What a dashboard's history request answers: the black box's events from before that
+// session's welcome, oldest first, this run's and (after a restart) the earlier run's.
+std::optional<json> askHistory(WsTestClient& c, const std::string& id, std::optional<int> limit = std::nullopt) {
+  json request = {{"type", "history"}, {"id", id}};
+  if (limit) request["limit"] = *limit;
+  c.send(request);
+  const std::optional<json> a = c.ack(id, 5.0);
+  EXPECT_TRUE(a.has_value()) << "no ack for " << id;
+  if (!a || !a->at("ok").get<bool>()) return a;
+  const std::optional<json> h = c.waitFor([&](const json& m) { return m.at("type") == "event_history" && m.at("id") == id; }, 5.0);
+  EXPECT_TRUE(h.has_value()) << "no event_history for " << id;
+  if (h) {
+    EXPECT_EQ(protocol::validate(*h, "event_history"), "");
+  }
+  return h;
+}
+
+std::size_t countEvents(const json& history, const std::function<bool(const json&)>& pred) {
+  return static_cast<std::size_t>(std::count_if(history.at("events").begin(), history.at("events").end(), pred));
+}
+
+TEST_F(Api, AViewersHistoryHoldsTheEventsBeforeItsWelcomeAndTheEarlierRunsAfterARestart) {
+  const std::string dir = (std::filesystem::temp_directory_path() / ("craneassist-test-history-" + std::to_string(::getpid()))).string();
+  std::filesystem::remove_all(dir);
+  const auto own_box = [&](ServerConfig& c) { c.blackbox->path = dir + "/blackbox.db"; };
+  start(own_box);
+  {
+    auto op = join("operator");
+    ASSERT_NO_FATAL_FAILURE(driveTo(*op, "h-goal", kGoalX, kGoalY, kGoalZ));
+    op->send(msg::stop("h-stop"));
+    ASSERT_TRUE(op->ack("h-stop", 3.0).has_value());
+    EXPECT_TRUE(readStatusesUntil(*op, stateIs("stopped"), 10.0).matched);
+    op->send(json({{"type", "mode"}, {"id", "h-mode"}, {"mode", "assist"}}));
+    ASSERT_TRUE(op->ack("h-mode", 3.0).has_value());
+    ASSERT_TRUE(op->waitFor([](const json& m) { return m.at("type") == "event" && m.at("kind") == "mode"; }, 5.0).has_value());
+
+    auto viewer = join("viewer");
+    const std::optional<json> h1 = askHistory(*viewer, "h1");
+    ASSERT_TRUE(h1.has_value());
+    const json& events = h1->at("events");
+    ASSERT_FALSE(events.empty());
+    EXPECT_EQ(events.front().at("kind"), "service") << "the run's start comes first";
+    EXPECT_EQ(countEvents(*h1, [](const json& e) { return e.at("kind") == "mode"; }), 1u) << h1->dump();
+    EXPECT_EQ(countEvents(*h1, [](const json& e) { return e.at("kind") == "stop" && e.at("code") == "operator_stop"; }), 1u);
+    EXPECT_EQ(countEvents(*h1, [](const json& e) { return e.at("kind") == "connection"; }), 1u) << "the operator's connection";
+    EXPECT_EQ(countEvents(*h1, [](const json& e) { return !e.at("this_run").get<bool>(); }), 0u);
+    for (std::size_t i = 1; i < events.size(); ++i) EXPECT_LE(events[i - 1].at("utc"), events[i].at("utc")) << i;
+    EXPECT_FALSE(h1->at("more").get<bool>());
+
+    // After the welcome, events come live and are not in the history.
+    op->send(json({{"type", "mode"}, {"id", "h-mode2"}, {"mode", "auto"}}));
+    ASSERT_TRUE(op->ack("h-mode2", 3.0).has_value());
+    ASSERT_TRUE(viewer->waitFor([](const json& m) { return m.at("type") == "event" && m.at("kind") == "mode"; }, 5.0).has_value());
+    const std::optional<json> h2 = askHistory(*viewer, "h2");
+    ASSERT_TRUE(h2.has_value());
+    EXPECT_EQ(h2->at("events"), events) << "a later request reads the same span: up to the welcome";
+    // The limit keeps the newest.
+    const std::optional<json> h3 = askHistory(*viewer, "h3", 2);
+    ASSERT_TRUE(h3.has_value());
+    ASSERT_EQ(h3->at("events").size(), 2u);
+    EXPECT_TRUE(h3->at("more").get<bool>());
+    EXPECT_EQ(h3->at("events").back(), events.back());
+  }
+  service_->shutdown();
+  service_.reset();
+
+  start(own_box);
+  auto viewer = join("viewer");
+  const std::optional<json> after = askHistory(*viewer, "h4");
+  ASSERT_TRUE(after.has_value());
+  EXPECT_EQ(countEvents(*after, [](const json& e) { return !e.at("this_run").get<bool>() && e.at("kind") == "stop" && e.at("code") == "operator_stop"; }), 1u)
+      << "the earlier run's stop, with its reason";
+  EXPECT_EQ(countEvents(*after, [](const json& e) {
+              return !e.at("this_run").get<bool>() && e.at("kind") == "service" && e.at("text").get<std::string>().rfind("Service stopped", 0) == 0;
+            }), 1u) << "the earlier run's shutdown";
+  EXPECT_EQ(countEvents(*after, [](const json& e) { return e.at("this_run").get<bool>() && e.at("kind") == "service"; }), 1u)
+      << "this run's start";
+  service_->shutdown();
+  std::filesystem::remove_all(dir);
+}
+
+TEST_F(Api, HistoryWithoutABlackBoxIsRefusedAsNotAvailable) {
+  start([](ServerConfig& c) { c.blackbox.reset(); });
+  auto viewer = join("viewer");
+  const std::optional<json> a = askHistory(*viewer, "h1");
+  ASSERT_TRUE(a.has_value());
+  EXPECT_EQ(a->at("type"), "ack");
+  EXPECT_EQ(a->at("error").at("code"), "not_available");
+  EXPECT_TRUE(viewer->isOpen());
 }
 
 TEST_F(Api, CommandBeforeHelloGetsHelloRequiredAndIsClosed) {

@@ -163,6 +163,14 @@ std::vector<Sample> serverSamples() {
   MapVoxels empty_map;
   empty_map.resolution = 0.1;
   empty_map.truncated = true;
+  EventHistory history;
+  history.id = "h1";
+  history.more = true;
+  history.events.push_back({1797000000.25, 0.1, false, "service", "craneassist 0.1.0 started on the sim backend", "", ""});
+  history.events.push_back({1797000012.5, 12.4, true, "stop", "Stopped by the operator.", "operator_stop", "s1"});
+  EventHistory unreadable;
+  unreadable.id = "h2";
+  unreadable.error = "'/var/lib/craneassist/blackbox.db.1': cannot open: unable to open database file";
   return {
       {"welcome", welcomeJson(welcome())},
       {"welcome", welcomeJson(viewer)},
@@ -178,6 +186,8 @@ std::vector<Sample> serverSamples() {
       {"map", mapJson(empty_map)},
       {"event", eventJson(event())},
       {"event", eventJson(quiet)},
+      {"event_history", eventHistoryJson(history)},
+      {"event_history", eventHistoryJson(unreadable)},
   };
 }
 
@@ -202,6 +212,8 @@ std::vector<Sample> clientSamples() {
       {"scene", R"({"type":"scene","id":"e2","op":"add","cylinder":{"base":[3,-2,0],"radius":0.2,"height":6.0}})"},
       {"scene", R"({"type":"scene","id":"e3","op":"remove","object_id":"obj3"})"},
       {"scene", R"({"type":"scene","id":"e4","op":"clear"})"},
+      {"history", R"({"type":"history","id":"h1"})"},
+      {"history", R"({"type":"history","id":"h2","limit":500})"},
   };
 }
 
@@ -240,6 +252,11 @@ std::vector<Sample> invalidSamples() {
       {"scene", R"({"type":"scene","id":"e1","op":"remove","object_id":"obj3","box":{"center":[4,1,1],"size":[1,1,1]}})"},
       {"scene", R"({"type":"scene","id":"e1","op":"clear","object_id":"obj3"})"},
       {"scene", R"({"type":"scene","id":"e1","op":"add","cylinder":{"base":[3,-2,0],"radius":6,"height":6}})"},
+      {"history", R"({"type":"history","id":"h1","limit":0})"},
+      {"history", R"({"type":"history","id":"h1","limit":501})"},
+      {"history", R"({"type":"history","id":"h1","limit":2.5})"},
+      {"history", R"({"type":"history","limit":10})"},
+      {"event_history", R"({"type":"event_history","id":"h1","events":[],"more":false})"},
       {"ack", R"({"type":"ack","id":"g1","ok":false})"},
       {"ack", R"({"type":"ack","id":"g1","ok":true,"error":{"code":"forbidden","message":"no"}})"},
       {"error", R"({"type":"error","code":"Bad Code","message":"x"})"},

@@ -123,6 +123,14 @@ TEST(ClientMessages, SubscribeListsEachStreamWithItsOptions) {
   EXPECT_EQ(stream("map").radius, 12);
 }
 
+TEST(ClientMessages, HistoryTakesItsLimitOr200AndIsNotACommand) {
+  EXPECT_EQ(parseAs<History>(R"({"type":"history","id":"h1"})").limit, 200);
+  const auto h = parseAs<History>(R"({"type":"history","id":"h2","limit":7.0})");
+  EXPECT_EQ(h.id, "h2");
+  EXPECT_EQ(h.limit, 7);
+  EXPECT_FALSE(isCommand(ClientMessage{h}));
+}
+
 TEST(ClientMessages, SubscribeWithRateZeroEndsAStream) {
   const auto sub = parseAs<Subscribe>(R"({"type":"subscribe","id":"s2","streams":{"horizon":{"rate_hz":0}}})");
   ASSERT_EQ(sub.streams.size(), 1u);
@@ -186,7 +194,7 @@ TEST(ClientMessages, CommandsAreTheMessagesThatNeedAuthority) {
     EXPECT_EQ(isCommand(m), commands.count(sample.type) == 1) << sample.type;
     seen.insert(sample.type);
   }
-  EXPECT_EQ(seen.size(), 12u);  // every client type was tried (joystick needs authority too, but is a stream: no id, no ack)
+  EXPECT_EQ(seen.size(), 13u);  // every client type was tried (joystick needs authority too, but is a stream: no id, no ack)
 }
 
 // ---- client frames that are refused -----------------------------------------------------
@@ -236,7 +244,7 @@ TEST(ClientRefusals, UnknownTypeListsTheKnownOnes) {
   EXPECT_EQ(e.code, "unknown_type");
   EXPECT_EQ(e.id, "p1");
   for (const char* type : {"hello", "heartbeat", "goal", "mode", "stop", "resume", "claim", "release", "subscribe",
-                           "disturb", "scene"})
+                           "disturb", "scene", "history"})
     EXPECT_TRUE(contains(e.message, type)) << e.message;
   EXPECT_TRUE(contains(e.message, "\"publish\"")) << e.message;
 }

@@ -355,7 +355,7 @@ TEST(ProtocolSchemas, OneFilePerMessageType) {
   for (const auto& schema : embeddedSchemas()) types.insert(std::string(schema.type));
   const std::set<std::string> expected{"hello",  "heartbeat", "joystick", "goal", "mode",    "stop",      "resume",    "claim",
                                        "release", "subscribe", "disturb", "scene", "welcome", "ack", "error",
-                                       "status", "reference", "horizon", "map",   "event"};
+                                       "status", "reference", "horizon", "map",   "event", "history", "event_history"};
   EXPECT_EQ(types, expected);
 }
 

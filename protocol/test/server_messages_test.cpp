@@ -31,7 +31,7 @@ TEST(ServerMessages, EveryBuilderOutputConformsToItsSchema) {
     EXPECT_EQ(nlohmann::ordered_json::parse(sample.text).dump(), sample.text) << "not compact";
     types.insert(sample.type);
   }
-  EXPECT_EQ(types, (std::set<std::string>{"welcome", "ack", "error", "status", "reference", "horizon", "map", "event"}));
+  EXPECT_EQ(types, (std::set<std::string>{"welcome", "ack", "error", "status", "reference", "horizon", "map", "event", "event_history"}));
 }
 
 TEST(ServerMessages, AckHasTheDesignDocumentShape) {

@@ -53,6 +53,7 @@ Hub::Hub(const NetworkContext& ctx, boost::asio::io_context& ioc)
       client_events_(ctx.config.client_events_per_s, ctx.config.client_event_burst),
       poster_(std::make_shared<Poster>()) {
   poster_->ioc = &ioc_;
+  if (ctx.blackbox) history_ = std::make_unique<HistoryReader>(*ctx.blackbox, utcNow());
 }
 
 Hub::~Hub() {
@@ -414,6 +415,7 @@ void Hub::hello(WsSession& s, const protocol::Hello& h) {
   w.role = h.role;
   w.authority = authority_.heldBy(s.id);
   w.authority_holder = holderName();
+  s.welcome_utc = utcNow();
   s.sendQueued(makeText(protocol::welcomeJson(w)), true);
   if (op) clientEvent("connection", "operator " + s.name + " connected from " + s.peer + ".", "", s.name);
 }
@@ -438,6 +440,34 @@ void Hub::subscribe(WsSession& s, const protocol::Subscribe& sub) {
   }
   updateMapWanted();
   ack(s, sub.id);
+}
+
+void Hub::history(WsSession& s, const protocol::History& h) {
+  if (!history_) {
+    refuse(s, h.id, "not_available", "This server keeps no black box (server.json blackbox), so it has no event history.");
+    return;
+  }
+  if (s.history_pending) {
+    refuse(s, h.id, "busy", "This connection's previous history request is still being read.");
+    return;
+  }
+  const auto done = [poster = poster_, session = s.weak_from_this()](protocol::EventHistory answer) {
+    Text text = makeText(protocol::eventHistoryJson(answer));
+    std::lock_guard lock(poster->m);
+    if (!poster->ioc) return;
+    boost::asio::post(*poster->ioc, [session, text = std::move(text)] {
+      if (auto live = session.lock()) {
+        live->history_pending = false;
+        live->sendQueued(text);
+      }
+    });
+  };
+  if (!history_->submit(h.id, s.welcome_utc, h.limit, done)) {
+    refuse(s, h.id, "busy", "The server is reading the history for other connections; ask again in a moment.");
+    return;
+  }
+  s.history_pending = true;
+  ack(s, h.id);
 }
 
 void Hub::updateMapWanted() {
@@ -477,6 +507,10 @@ bool Hub::command(WsSession& s, const protocol::ClientMessage& m) {
   }
   if (const auto* sub = std::get_if<protocol::Subscribe>(&m)) {
     subscribe(s, *sub);
+    return false;
+  }
+  if (const auto* h = std::get_if<protocol::History>(&m)) {
+    history(s, *h);
     return false;
   }
   if (s.role == protocol::Role::kViewer) {

@@ -38,6 +38,7 @@
 #include "server/net/admission.hpp"
 #include "server/net/authority.hpp"
 #include "server/net/command_gate.hpp"
+#include "server/net/history_reader.hpp"
 #include "server/net/token_bucket.hpp"
 #include "server/net/ws_session.hpp"
 #include "server/ws_server.hpp"
@@ -104,6 +105,7 @@ class Hub {
   void armTick();
   void tick();
   void updateMapWanted();
+  void history(WsSession& s, const protocol::History& h);
   Text edfSlice(const perception::DistanceFieldSnapshot& field, double z);
 
   NetworkContext ctx_;
@@ -143,6 +145,7 @@ class Hub {
     boost::asio::io_context* ioc = nullptr;
   };
   std::shared_ptr<Poster> poster_;
+  std::unique_ptr<HistoryReader> history_;  // with a black box
   std::deque<std::shared_ptr<PendingAnswer>> pending_answers_;
   std::string current_frame_;  // the command being handled, as received (its record's detail)
   // Refusals recorded one by one up to this rate; beyond it counted and summed up once a

@@ -99,6 +99,8 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
   bool stalled = false;        // lost authority for not reading; may not take it again until a pong
   protocol::Role role = protocol::Role::kViewer;
   std::string client;          // the hello's client text
+  double welcome_utc = 0;      // when its welcome went out (the end of its event history)
+  bool history_pending = false;  // a history request is being read
   std::map<std::string, StreamState> streams;
   std::uint64_t sent_plan = 0;
   std::uint64_t sent_map = 0;  // seq of the last map message sent (0: none)

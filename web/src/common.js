@@ -54,22 +54,53 @@ export function renderBanner(el, { connState, connReason, status, role }) {
   el.dataset.state = cls;
 }
 
+// Newest first. Items come live (event messages, and this page's own notes), or from the
+// black box (loadHistory: an event_history answer, the events from before the connection's
+// welcome). Each connection's welcome starts a generation: its history replaces what the
+// list held from earlier connections, which the history holds too (and the gap between).
 export class EventList {
-  constructor(ul, max = 100) { this.ul = ul; this.max = max; this.items = []; }
+  constructor(ul, max = 100) {
+    this.ul = ul; this.max = max; this.items = []; this.generation = 0; this.history = null;
+  }
+  newConnection() { this.generation += 1; }
   add(ev) {
-    this.items.unshift(ev);
+    this.items.unshift({ ...ev, at: Date.now() / 1000, gen: this.generation });
     if (this.items.length > this.max) this.items.pop();
-    const li = document.createElement('li');
-    li.className = `k-${ev.kind}`;
-    const t = document.createElement('span');
-    t.className = 't';
-    t.textContent = Number.isFinite(ev.time) ? ev.time.toFixed(1) + ' s' : '';
-    li.appendChild(t);
-    li.appendChild(document.createTextNode(`${ev.kind}: ${ev.text}${ev.code ? ` [${ev.code}]` : ''}`));
-    this.ul.prepend(li);
+    this.ul.prepend(this.itemElement(this.items[0]));
     while (this.ul.children.length > this.max) this.ul.lastChild.remove();
   }
-  addLocal(kind, text) { this.add({ kind, text, time: NaN, code: '' }); }
+  addLocal(kind, text) { this.add({ kind, text, time: NaN, code: '', local: true }); }
+  loadHistory(msg) {
+    const gen = this.generation;
+    const since = this.items.filter((i) => i.gen === gen);
+    const notes = this.items.filter((i) => i.gen !== gen && i.local);
+    const past = msg.events.map((e) => ({ ...e, at: e.utc, gen, past: true }));
+    const older = notes.concat(past).sort((a, b) => b.at - a.at);
+    this.items = since.concat(older).slice(0, this.max);
+    this.history = { events: past.length, more: !!msg.more, error: msg.error || '' };
+    this.ul.replaceChildren(...this.items.map((i) => this.itemElement(i)));
+    if (msg.error) this.addLocal('history', `incomplete: ${msg.error}`);
+    if (msg.more) {
+      const li = document.createElement('li');
+      li.className = 'more';
+      li.textContent = 'Older events are in the black box (craneassist log).';
+      this.ul.appendChild(li);
+    }
+  }
+  itemElement(ev) {
+    const li = document.createElement('li');
+    li.className = `k-${ev.kind}${ev.past ? ' past' : ''}`;
+    const t = document.createElement('span');
+    t.className = 't';
+    if (ev.past) {
+      t.textContent = new Date(ev.utc * 1000).toLocaleTimeString([], { hour12: false }) + (ev.this_run ? '' : ' earlier run');
+    } else {
+      t.textContent = Number.isFinite(ev.time) ? ev.time.toFixed(1) + ' s' : '';
+    }
+    li.appendChild(t);
+    li.appendChild(document.createTextNode(`${ev.kind}: ${ev.text}${ev.code ? ` [${ev.code}]` : ''}`));
+    return li;
+  }
 }
 
 // Shows the token prompt and resolves with the token typed in.

@@ -14,7 +14,8 @@ const WINDOW_S = 60;
 const app = { connState: 'connecting', connReason: '', welcome: null, lastStatus: null, horizon: null, reference: null, lastAck: null, acks: [], plotUpdates: 0 };
 const theme = initTheme($('theme'));
 const view = new CraneView($('view'));
-const events = new EventList($('events'));
+const events = new EventList($('events'), 300);
+const HISTORY_LIMIT = 200;
 $('topView').onclick = () => { view.setTopView(!view.topView); $('topView').classList.toggle('on', view.topView); };
 
 // Ring of the last 60 s: t, sway pitch, sway roll (deg), clearance boom/arm/gripper, solve_ms.
@@ -78,6 +79,7 @@ window.craneassist = Object.freeze({
   get acks() { return app.acks.slice(); },
   get horizon() { return app.horizon; },
   get events() { return events.items.slice(); },
+  get history() { return events.history; },
   get plotPoints() { return series.t.length; },
   get plotUpdates() { return app.plotUpdates; },
   get plotRange() { return series.t.length ? [series.t[0], series.t[series.t.length - 1]] : null; },
@@ -110,7 +112,16 @@ async function start() {
     },
     onMessage: (m) => {
       switch (m.type) {
-        case 'welcome': app.welcome = m; view.setCrane(m.crane); break;
+        case 'welcome':
+          app.welcome = m; view.setCrane(m.crane);
+          events.newConnection();
+          // What happened before this connection, from the black box (a server without one
+          // says not_available; the list then starts now).
+          conn.send({ type: 'history', limit: HISTORY_LIMIT }).then((ack) => {
+            if (ack && !ack.ok && ack.error.code !== 'not_available') events.addLocal('history', `not loaded: ${ack.error.message}`);
+          });
+          break;
+        case 'event_history': events.loadHistory(m); break;
         case 'status': app.lastStatus = m; push(m); view.setQ(m.q, m.gripper); view.setGoal(m.goal); render(); break;
         case 'horizon': app.horizon = m; view.setHorizon(m); break;
         case 'reference': app.reference = m; view.setReference(m); break;

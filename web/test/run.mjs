@@ -416,8 +416,23 @@ async function main() {
       assert(ack2 && ack2.ok === false && ack2.error.code === 'forbidden', `injected goal: ${JSON.stringify(ack2)}`);
       await sleep(300);
       assert(await dash.evaluate(() => craneassist.connected), 'dashboard lost its connection after the refusal');
+      // The list starts with the black box's history: what happened before the page connected.
+      const h = await dash.evaluate(() => ({ history: craneassist.history, past: craneassist.events.filter((e) => e.past) }));
+      assert(h.history && h.history.events > 0 && !h.history.error, `no history from the black box: ${JSON.stringify(h.history)}`);
+      assert(h.past.some((e) => e.kind === 'service' && /started/.test(e.text)), `the service's start is not in the history: ${JSON.stringify(h.past.slice(-3))}`);
+      assert(h.past.some((e) => e.kind === 'plan'), `the cab's plans from before the dashboard opened are not in its history: ${JSON.stringify(h.past.slice(0, 5))}`);
+      assert(h.past.every((e) => e.this_run), 'events of another run in a fresh black box');
+      const pastShown = await dash.locator('#events li.past').count();
+      assert(pastShown === h.past.length, `${pastShown} history rows shown for ${h.past.length} events`);
       await dash.screenshot({ path: path.join(SHOTS, 'dashboard.png') });
-      return `${b.n} plot points, ${serverEvents.length} server events, buttons: ${buttons.join(' | ')}`;
+      // After a reload, what came live before is history: the stop tapped above is there once.
+      const newestPast = Math.max(...h.past.map((e) => e.utc));
+      await dash.reload();
+      await waitFor(dash, () => craneassist.connected && craneassist.history, null, 10000, 'dashboard history after a reload');
+      const again = await dash.evaluate(() => craneassist.events.filter((e) => e.past));
+      const stops = again.filter((e) => e.utc > newestPast && e.kind === 'command' && /^Stop from/.test(e.text));
+      assert(stops.length === 1, `the stop seen live before the reload is ${stops.length} times in the history after it: ${JSON.stringify(again.slice(0, 6))}`);
+      return `${b.n} plot points, ${serverEvents.length} server events, ${h.past.length} from the black box, buttons: ${buttons.join(' | ')}`;
     });
 
     await test('assist mode: the on-screen joystick slews the crane; let go, it holds without joystick_lost', async () => {
