@@ -16,6 +16,7 @@ packages=(
   libcli11-dev
   libssl-dev openssl
   libsqlite3-dev
+  zlib1g-dev
   libompl-dev
   chromium
   clang libclang-rt-14-dev
