@@ -7,6 +7,7 @@
 #include "control/crane/dynamics.hpp"
 #include "control/crane/kinematics.hpp"
 #include "perception/stopwatch.hpp"
+#include "server/cycle_messages.hpp"
 #include "server/log.hpp"
 #include "server/realtime.hpp"
 
@@ -14,32 +15,6 @@ namespace craneassist::server {
 
 using namespace craneassist::crane;
 using assist::NavigatorState;
-
-namespace {
-
-// Clearance of each link on the field at q: min over its spheres of distance - radius.
-std::array<double, 3> fieldClearance(const CraneModel& m, const perception::DistanceFieldSnapshot* field,
-                                     const JointVectorD& q) {
-  std::array<double, 3> out;
-  if (!field) {
-    out.fill(0);
-    return out;
-  }
-  const auto c = linkClearances(collisionSpheres(m, q), [&](const Eigen::Vector3d& p) { return field->distance(p); });
-  for (int link = 0; link < kLinks; ++link) out[link] = c[link].value;
-  return out;
-}
-
-protocol::Pose toPose(const GripperPose& g) { return {g.x, g.y, g.z, g.yaw}; }
-
-template <int N, class V>
-std::array<double, N> toArray(const V& v) {
-  std::array<double, N> a;
-  for (int i = 0; i < N; ++i) a[i] = v[i];
-  return a;
-}
-
-}  // namespace
 
 ControlLoop::ControlLoop(Backend& backend, const mpc::MpcConfig& mpc_config, const assist::NavigatorConfig& nav_config,
                          const LoopSettings& settings, FieldSource field, PlannerWorker& planner, Publisher publish)
@@ -334,45 +309,20 @@ void ControlLoop::cycle(double scheduled) {
   snap->state = out.status.state;
   snap->mode = navigator_.mode();
   if (out.status.stop_reason) snap->stop_code = out.status.stop_reason->code;
-  st.state = state_name;
-  st.mode = assist::toString(snap->mode);
-  if (out.status.stop_reason) st.stop_reason = protocol::StopReasonInfo{assist::toString(out.status.stop_reason->code), out.status.stop_reason->text};
-  st.q = toArray<7>(fb.q);
-  st.qd = toArray<7>(fb.qd);
-  st.gripper = toPose(gripperPose(model_, fb.q));
-  const PassiveVectorD rest = passiveEquilibrium(model_, fb.q.head<kActuated>());
-  st.sway_angles = {fb.q[kSwayPitch] - rest[0], fb.q[kSwayRoll] - rest[1]};
-  st.sway_rates = {fb.qd[kSwayPitch], fb.qd[kSwayRoll]};
-  st.clearance = fieldClearance(model_, in.field.get(), fb.q);
-  const mpc::MpcSolution& sol = out.status.mpc;
-  st.solve_ms = sol.solve_ms;
-  st.iterations = sol.iterations;
-  st.solver_status = usable ? mpc::toString(sol.status) : "not_run";
-  st.progress = out.status.progress;
-  st.eta = out.status.eta;
-  st.progress_rate = out.status.progress_rate;
-  if (out.status.mode != assist::Mode::kAuto && out.status.state == NavigatorState::kMoving) {
-    st.gate = out.status.gate;
-    static const char* const kLinkNames[] = {"boom", "arm", "gripper"};
-    if (out.status.gate_link >= 0 && out.status.gate_link < kLinks) {
-      st.gate_link = kLinkNames[out.status.gate_link];
-      st.gate_reason = out.status.gate_unobserved ? "unobserved" : "obstacle";
-    }
-  }
+  CycleFacts facts;
+  facts.now = now;
+  facts.mode = snap->mode;
+  facts.q = fb.q;
+  facts.qd = fb.qd;
+  facts.out = &out;
+  facts.field = in.field.get();
+  facts.goal = navigator_.goal();
+  facts.solved = usable;
+  fillCycleStatus(st, model_, facts);
   for (const LidarHealth& h : backend_.lidarHealth()) {
     protocol::LidarLinkStatus l{h.name, h.state, std::nullopt, h.packets, h.lost, h.corrupt, h.foreign, h.reordered, h.device_status};
     if (h.last_cloud >= 0) l.age = std::max(0.0, now - h.last_cloud);
     st.lidars.push_back(std::move(l));
-  }
-  st.plan_provisional = out.status.provisional;
-  st.looks = out.status.looks;
-  if (!out.status.solved) st.solver_status = "not_run";
-  if (navigator_.goal()) st.goal = toPose(*navigator_.goal());
-  if (in.field) {
-    st.map_age = std::max(0.0, now - in.field->stamp());
-    st.map_version = in.field->version();
-  } else {
-    st.map_age = now;  // never mapped
   }
   {
     std::lock_guard lock(stats_mutex_);
@@ -381,18 +331,7 @@ void ControlLoop::cycle(double scheduled) {
     st.loop_overruns = stats_.overruns;
   }
   (void)scheduled;
-
-  // The horizon as skeleton points.
-  snap->horizon.time = now;
-  for (std::size_t k = 0; k < sol.horizon.skeleton.size(); ++k) {
-    protocol::Frame f;
-    f.t = std::round(static_cast<double>(k) * ts_ * 1e3) / 1e3;
-    for (const Eigen::Vector3d& p : sol.horizon.skeleton[k]) f.points.push_back(previewPoint(p));
-    snap->horizon.frames.push_back(std::move(f));
-  }
-  for (int l = 0; l < kLinks; ++l) {
-    snap->horizon.min_clearance[l] = std::isfinite(sol.min_clearance[l]) ? sol.min_clearance[l] : (in.field ? in.field->maxDistance() : 0.0);
-  }
+  snap->horizon = cycleHorizon(out.status.mpc, ts_, now, in.field.get());
   snap->reference = reference_;
   snap->feedback_fresh = !stale;
   snap->at_rest = usable && assist::atRest(nav_config_, fb.qd);

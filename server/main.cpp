@@ -32,6 +32,9 @@
 #include "server/token_command.hpp"
 #include "server/blackbox_command.hpp"
 #include "server/paths.hpp"
+#include "server/recording.hpp"
+#include "server/scenario_recording.hpp"
+#include "server/server_config.hpp"
 #include "server/service.hpp"
 
 namespace {
@@ -39,7 +42,7 @@ namespace {
 using namespace craneassist;
 
 int runScenarioCommand(const std::string& file, const std::string& trace, const std::string& plot,
-                       const std::string& config_dir, bool wall_clock) {
+                       const std::string& config_dir, bool wall_clock, const std::string& record_file) {
   const sim::Scenario scenario = sim::loadScenarioFile(file);
   sim::RunOptions options;
   options.scenario_file = file;
@@ -47,9 +50,33 @@ int runScenarioCommand(const std::string& file, const std::string& trace, const 
   options.plot_svg = plot;
   options.config_dir = config_dir;
   options.wall_clock_budgets = wall_clock;
+  std::unique_ptr<server::Recording> recording;
+  std::optional<crane::CraneModel> model;
+  if (!record_file.empty()) {
+    if (!scenario.mpc) throw sim::ScenarioError("--record: the scenario runs without the MPC; only a run with it is recorded");
+    const std::string crane_file = sim::resolveScenarioPath(scenario.crane_path, file);
+    model = crane::loadCraneModel(crane_file);
+    const std::filesystem::path dir = config_dir.empty() ? std::filesystem::path(crane_file).parent_path() : std::filesystem::path(config_dir);
+    // The rates of that folder's server.json; one file, no rotation.
+    const server::RecordingConfig settings = server::loadServerConfig((dir / "server.json").string()).recording;
+    record::RecorderConfig where;
+    where.path = record_file;
+    std::vector<std::string> names;
+    for (const char* n : crane::kJointNames) names.emplace_back(n);
+    recording = std::make_unique<server::Recording>(where, settings, names);
+    options.on_period = server::scenarioRecorder(*recording, *model, scenario, server::utcNow());
+  }
   std::fprintf(stderr, "craneassist scenario: running '%s' (%.1f s simulated, %s)\n", scenario.name.c_str(),
                scenario.duration, wall_clock ? "solves cut by the wall clock" : "deterministic");
   const sim::ScenarioResult result = sim::runScenario(scenario, options);
+  if (recording) {
+    recording->flush();
+    const record::RecorderStats st = recording->stats();
+    recording.reset();  // closed: a complete, indexed MCAP
+    std::fprintf(stderr, "craneassist scenario: recorded %llu messages into %s (%.1f MiB, %llu dropped)\n",
+                 static_cast<unsigned long long>(st.messages), record_file.c_str(), static_cast<double>(st.bytes) / (1 << 20),
+                 static_cast<unsigned long long>(st.dropped));
+  }
   std::cout << sim::toJson(result).dump() << std::endl;
   std::fprintf(stderr, "craneassist scenario: %s in %.2f s wall time (%.0fx real time)\n", result.outcome.c_str(),
                result.wall_time, result.simulated_time / std::max(result.wall_time, 1e-9));
@@ -77,6 +104,7 @@ struct ServerBenchOptions {
   std::string backend = "sim";  // or "crane": over the CAN seam
   double soak_minutes = 30;      // bench soak
   bool tls = false;              // bench server over TLS
+  bool record = false;           // bench server with the MCAP recording on
 };
 
 // `bench --check`: the figures with a target, met or not; 1 when a machine-independent
@@ -142,7 +170,7 @@ int runBenchCommand(const std::string& name, bool json, bool check, const std::s
                                      server_options.seconds,
                                      server_options.realtime_priority >= 0 ? server_options.realtime_priority
                                                                            : c.realtime_priority,
-                                     server_options.backend, server_options.tls));
+                                     server_options.backend, server_options.tls, server_options.record));
   }
   if (name == "soak") {  // not in "all": it runs for minutes
     std::fprintf(stderr, "craneassist bench: soak (the service as a process under a yard's traffic, %.1f min) ...\n",
@@ -169,6 +197,12 @@ int main(int argc, char** argv) {
   scenario->add_option("file", scenario_file, "Scenario file (.json)")->required()->check(CLI::ExistingFile);
   scenario->add_option("--trace", trace_file, "Write a CSV of time, q, qd, valve commands and forces");
   std::string plot_file;
+  std::string scenario_record;
+  scenario->add_option("--record", scenario_record,
+                       "Record the run as one MCAP file (Foxglove's format) on the service's channels: joint states, "
+                       "status, events, commands (the goal and the operator timeline), horizon, reference, point clouds "
+                       "and distance-field slices, at the rates of server.json's recording section; log times are "
+                       "the run's start (UTC) plus simulated time");
   scenario->add_option("--plot", plot_file, "Draw sway angles and per-link clearance over time (SVG)");
   std::string scenario_config_dir;
   scenario->add_option("--config-dir", scenario_config_dir,
@@ -206,6 +240,9 @@ int main(int argc, char** argv) {
   bench->add_flag("--tls", server_bench.tls,
                   "server: every client over TLS (HTTPS/WSS, a certificate made for the run): what TLS costs the "
                   "handshakes and the acks; run it beside a plain one");
+  bench->add_flag("--record", server_bench.record,
+                  "server: with `serve --record`'s MCAP recording on (shipped rates): what it costs the threads that "
+                  "feed it and how fast the files grow");
   bench->add_flag("--json", bench_json, "Print one flat JSON object, figure name -> number");
   bool bench_check = false;
   bench->add_flag("--check", bench_check,
@@ -279,6 +316,10 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(0, 1 << 20));
   std::string serve_blackbox;
   serve->add_option("--blackbox", serve_blackbox, "The black box's database file; overrides the config's blackbox.path");
+  serve->add_option("--record", serve_options.record_dir,
+                    "Record into this folder as MCAP files (Foxglove's format; a new file past server.json's "
+                    "recording.max_file_mib, the oldest beyond recording.max_files deleted): joint states, status, "
+                    "events, commands, horizon, reference, point clouds and distance-field slices");
   serve->add_option("--log-level", serve_log_level, "debug, info, warning or error; overrides the config's")
       ->check(CLI::IsMember({"debug", "info", "warning", "error"}));
 
@@ -407,7 +448,8 @@ int main(int argc, char** argv) {
   }
   const std::string command = app.get_subcommands().front()->get_name();
   try {
-    if (*scenario) return runScenarioCommand(scenario_file, trace_file, plot_file, scenario_config_dir, scenario_wall_clock);
+    if (*scenario) return runScenarioCommand(scenario_file, trace_file, plot_file, scenario_config_dir, scenario_wall_clock,
+                                              scenario_record);
     if (*bench) return runBenchCommand(bench_name, bench_json, bench_check, crane_file, perception_file, server_bench);
     if (*edf) return server::runEdfCommand(edf_command);
     if (*plan) return server::runPlanCommand(plan_command);

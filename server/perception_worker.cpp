@@ -55,6 +55,7 @@ void PerceptionWorker::loop() {
     const perception::PerceptionStepStats step = pipeline_.process(*scans, fb.q);
     const double ms = perception::msSince(start);
     const double published = serviceTime();
+    if (scan_tap_) scan_tap_(*scans);
     // Frames are skipped while a step runs; one that takes several frame periods ages the
     // map towards map_stale, so it is worth a line.
     if (ms > kSlowStepFrames * 1000.0 * pipeline_.config().lidar_frame_period) {

@@ -56,6 +56,9 @@ class PerceptionWorker {
   // step without such a reading is skipped and counted: the map ages rather than sweep
   // the crane's volume where the crane is not.
   void guardJoints(const assist::JointCheckConfig& config, std::function<bool()> loop_trusts);
+  // Before start(): shown every step's clouds once they are in the map (a recording takes
+  // them at its own rate); runs on the perception thread, so it must be quick.
+  void setScanTap(std::function<void(const std::vector<perception::PointCloud>&)> tap) { scan_tap_ = std::move(tap); }
   void start();
   void stop();
 
@@ -82,6 +85,7 @@ class PerceptionWorker {
   int realtime_priority_ = 0;
   std::optional<assist::PerceptionJointGate> joint_gate_;  // the perception thread's (guardJoints)
   std::function<bool()> loop_trusts_;
+  std::function<void(const std::vector<perception::PointCloud>&)> scan_tap_;
   std::atomic<bool> running_{false};
   std::thread thread_;
   mutable std::mutex stats_mutex_;

@@ -116,6 +116,20 @@ ServerConfig parseServerConfig(const nlohmann::json& j, const std::string& base_
     if (b.ack_wait_s > 5) fail(br.pathOf("ack_wait_s"), "must be at most 5 s (an ack that waits longer looks lost)");
     c.blackbox = b;
   }
+  if (r.has("recording")) {
+    Reader rr(r.at("recording"), r.pathOf("recording"));
+    RecordingConfig& rc = c.recording;
+    rc.max_file_mib = rr.positive("max_file_mib");
+    if (rc.max_file_mib < 1) fail(rr.pathOf("max_file_mib"), "must be at least 1 MiB (a file holds whole chunks of 1 MiB)");
+    rc.max_files = static_cast<int>(count(rr, "max_files", 0, 100000));
+    rc.cloud_hz = rr.nonNegative("cloud_hz");
+    if (rc.cloud_hz > 10) fail(rr.pathOf("cloud_hz"), "must be at most 10 Hz (the sensors' frame rate)");
+    rc.cloud_max_points = static_cast<int>(count(rr, "cloud_max_points", 1, 1000000));
+    rc.edf_hz = rr.nonNegative("edf_hz");
+    if (rc.edf_hz > 10) fail(rr.pathOf("edf_hz"), "must be at most 10 Hz (the field's update rate)");
+    rc.edf_z = rr.number("edf_z");
+    if (rc.edf_z < -10 || rc.edf_z > 30) fail(rr.pathOf("edf_z"), "must be in [-10, 30] m");
+  }
   {
     Reader rr(r.at("rates"), r.pathOf("rates"));
     c.control_hz = rate(rr, "control_hz", 100);

@@ -14,6 +14,7 @@
 #include "control/assist/joint_check.hpp"
 #include "control/sim/faults.hpp"
 #include "server/blackbox.hpp"
+#include "server/recording_config.hpp"
 #include "server/tokens.hpp"
 
 namespace craneassist::server {
@@ -34,6 +35,9 @@ struct ServerConfig {
   bool tls() const { return !tls_certificate.empty(); }
   // The black box (blackbox.hpp); none: nothing is recorded (warned about at start).
   std::optional<BlackBoxConfig> blackbox;
+  // serve --record DIR: MCAP recordings into that folder (empty: none), at these rates.
+  std::string record_dir;
+  RecordingConfig recording;
   // Roles: the tokens that open each role (hashed, or plain demo tokens; tokens.hpp).
   std::vector<StoredToken> operator_tokens, viewer_tokens;
 

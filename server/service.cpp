@@ -19,6 +19,7 @@
 #include "perception/perception_config.hpp"
 #include "perception/scene.hpp"
 #include "server/blackbox.hpp"
+#include "server/recording.hpp"
 #include "server/can/can_socket.hpp"
 #include "server/can/frame_map.hpp"
 #include "server/configuration.hpp"
@@ -102,6 +103,7 @@ ServerConfig resolveServeConfig(const ServeOptions& o) {
     c.port = *o.port;
   }
   if (o.log_level) c.log_level = *o.log_level;
+  if (!o.record_dir.empty()) c.record_dir = std::filesystem::absolute(o.record_dir).string();
   if (o.blackbox_path) {
     if (o.blackbox_path->empty()) throw ConfigError("--blackbox: must name a file");
     if (!c.blackbox) c.blackbox = BlackBoxConfig{};
@@ -124,6 +126,9 @@ struct Service::Parts {
   std::unique_ptr<PlannerWorker> planner;
   std::unique_ptr<ControlLoop> control;
   std::unique_ptr<BlackBox> blackbox;  // before the network: it outlives the sessions' acks
+  std::unique_ptr<Recording> recording;  // serve --record; closed at shutdown, once nothing feeds it
+  std::optional<record::RecorderStats> recording_final;  // its figures once closed
+  std::optional<RecordingCosts> recording_final_costs;
   std::string config_sha256;             // of the resolved configuration, recorded at start
   std::unique_ptr<NetworkServer> network;
   std::unique_ptr<IoThread> can_io;    // the crane backend's CAN socket, on a thread of its own
@@ -254,8 +259,22 @@ Service::Service(const ServerConfig& config, ServiceSeams seams) : config_(confi
     }
     p.blackbox = std::make_unique<BlackBox>(b);
   }
+  if (!config_.record_dir.empty()) {
+    record::RecorderConfig file;
+    file.path = config_.record_dir;
+    file.folder = true;
+    file.max_file_mib = config_.recording.max_file_mib;
+    file.max_files = config_.recording.max_files;
+    std::vector<std::string> names;
+    for (const protocol::JointDescription& j : w.crane.joints) names.push_back(j.name);
+    p.recording = std::make_unique<Recording>(file, config_.recording, names);
+    Recording* rec = p.recording.get();
+    p.perception->setScanTap([rec](const std::vector<perception::PointCloud>& scans) { rec->clouds(utcNow(), scans); });
+    log::write(log::kInfo, "service", "recording into %s (MCAP, a new file every %.0f MiB, %d kept)", config_.record_dir.c_str(),
+               config_.recording.max_file_mib, config_.recording.max_files);
+  }
   NetworkContext ctx{config_, w, p.backend->model(), p.ground_z, p.nav_config.map_stale_s, *p.control, *p.perception, p.sim,
-                     p.blackbox.get()};
+                     p.blackbox.get(), p.recording.get()};
   p.network = std::make_unique<NetworkServer>(ctx);
   // The CAN socket runs on a loop of its own: no viewer's traffic delays a valve frame.
   if (p.crane) {
@@ -353,10 +372,32 @@ void Service::shutdown() {
     p.blackbox->append(std::move(r));
     p.blackbox->flush();
   }
+  if (p.recording) {
+    // Closed here (every thread that fed it has ended): the last file is a complete,
+    // indexed MCAP as soon as the service has stopped.
+    p.recording->flush();
+    p.recording_final = p.recording->stats();
+    p.recording_final_costs = p.recording->costs();
+    p.recording.reset();
+    log::write(log::kInfo, "service", "recording closed: %llu messages in %llu files, %llu dropped (%s)",
+               static_cast<unsigned long long>(p.recording_final->messages), static_cast<unsigned long long>(p.recording_final->files),
+               static_cast<unsigned long long>(p.recording_final->dropped), p.recording_final->current_file.c_str());
+  }
   log::write(log::kInfo, "service", "stopped (%s)", s ? s->status.state.c_str() : "never cycled");
 }
 
 SimBackend* Service::sim() { return parts_->sim; }
+std::optional<record::RecorderStats> Service::recording() const {
+  if (!parts_->recording) return parts_->recording_final;
+  parts_->recording->flush();
+  return parts_->recording->stats();
+}
+
+std::optional<RecordingCosts> Service::recordingCosts() const {
+  if (!parts_->recording) return parts_->recording_final_costs;
+  return parts_->recording->costs();
+}
+
 std::optional<BlackBoxStats> Service::blackbox() const {
   if (!parts_->blackbox) return std::nullopt;
   return parts_->blackbox->stats();

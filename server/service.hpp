@@ -14,6 +14,7 @@
 #include <optional>
 #include <string>
 
+#include "record/recorder.hpp"
 #include "server/server_config.hpp"
 
 namespace craneassist::server {
@@ -31,6 +32,7 @@ struct ServeOptions {
   std::optional<int> port;   // overrides the config's
   std::optional<std::string> log_level;
   std::optional<std::string> blackbox_path;  // overrides the config's blackbox.path (one is made with its defaults)
+  std::string record_dir;                    // MCAP recordings into this folder (server.json recording's rates)
   // For tests of the service as a process: an inherited descriptor carrying can_frame
   // datagrams (one end of a socketpair) instead of the frame map's CAN interface; -1: none.
   int can_fd = -1;
@@ -82,6 +84,9 @@ class Service {
   NetworkStats network() const;
   // The black box's counters (none without one).
   std::optional<BlackBoxStats> blackbox() const;
+  // serve --record: what the recording holds so far (none without one).
+  std::optional<record::RecorderStats> recording() const;
+  std::optional<RecordingCosts> recordingCosts() const;
 
  private:
   struct Parts;

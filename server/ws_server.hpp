@@ -24,6 +24,8 @@
 
 namespace craneassist::server {
 
+class Recording;
+
 class PerceptionWorker;
 class SimBackend;
 class BlackBox;
@@ -38,6 +40,7 @@ struct NetworkContext {
   PerceptionWorker& perception;
   SimBackend* sim;                 // nullptr on the real crane
   BlackBox* blackbox = nullptr;    // commands, answers and events are recorded there when set
+  Recording* recording = nullptr;  // serve --record: the cycles, commands, events and slices
 };
 
 class NetworkServer {

@@ -234,11 +234,11 @@ set_tests_properties(lidar.sim_and_dump_mid360 PROPERTIES RUN_SERIAL TRUE TIMEOU
 # a control rate that is not the MPC's step is refused naming both,
 # a CAN interface that cannot be opened names itself and the errno, `token add` writes a
 # hash and nothing else.
-foreach(mode sigterm bad_config control_period no_can config_check token_add tls)
+foreach(mode sigterm bad_config control_period no_can config_check token_add tls scenario_record)
   add_test(NAME serve.process_${mode}
            COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/serve_process_test.sh ${mode} $<TARGET_FILE:craneassist>
                    ${CRANEASSIST_ROOT} ${CMAKE_CURRENT_BINARY_DIR})
-  set_tests_properties(serve.process_${mode} PROPERTIES RUN_SERIAL TRUE TIMEOUT 120)
+  set_tests_properties(serve.process_${mode} PROPERTIES RUN_SERIAL TRUE TIMEOUT 120 SKIP_RETURN_CODE 77)
 endforeach()
 
 # The security suite (README.md, "Security model"): one test per attack of the hostile-

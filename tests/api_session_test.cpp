@@ -327,6 +327,111 @@ TEST_F(Api, HistoryWithoutABlackBoxIsRefusedAsNotAvailable) {
   EXPECT_TRUE(viewer->isOpen());
 }
 
+// @mcap/core's reading of a recording (web/test/mcap_read.mjs: its indexed and stream
+// readers agree, every message has its schema's required fields), with every message of
+// the topics in `all`; nullopt when it refused the file (its message on stderr).
+std::optional<json> readWithMcapCore(const std::string& file, const std::vector<std::string>& all) {
+  std::string command = "node '" + kRoot + "/web/test/mcap_read.mjs' '" + file + "'";
+  for (const std::string& t : all) command.append(" --all ").append(t);
+  FILE* pipe = ::popen(command.c_str(), "r");
+  if (!pipe) return std::nullopt;
+  std::string out;
+  char buffer[65536];
+  for (std::size_t n; (n = std::fread(buffer, 1, sizeof buffer, pipe)) > 0;) out.append(buffer, n);
+  if (::pclose(pipe) != 0) return std::nullopt;
+  return json::parse(out);
+}
+
+bool mcapCoreAvailable() {
+  return std::system("command -v node > /dev/null") == 0 && std::filesystem::is_directory(kRoot + "/web/node_modules/@mcap/core");
+}
+
+TEST_F(Api, ARecordingHoldsEveryChannelInRotatedFilesThatMcapCoreReads) {
+  // serve --record with 1 MiB files: a goal driven to, a refused command, the joystick in
+  // assist mode. Every file is a complete indexed MCAP with all eight channels; together
+  // they hold every message recorded, none dropped: the cycles, the plan, the events, the
+  // commands with their answers, the clouds and the slices.
+  if (!mcapCoreAvailable()) GTEST_SKIP() << "node or web/node_modules/@mcap/core missing (npm ci in web/)";
+  const std::string dir = (std::filesystem::temp_directory_path() / ("craneassist-test-recording-" + std::to_string(::getpid()))).string();
+  std::filesystem::remove_all(dir);
+  start([&](ServerConfig& c) {
+    c.record_dir = dir;
+    c.recording.max_file_mib = 1;
+    c.recording.edf_hz = 2;
+  });
+  {
+    auto op = join("operator");
+    ASSERT_NO_FATAL_FAILURE(driveTo(*op, "rec-goal", kGoalX, kGoalY, kGoalZ));
+    op->send(json({{"type", "mode"}, {"id", "rec-fly"}, {"mode", "fly"}}));
+    ASSERT_TRUE(op->ack("rec-fly", 3.0).has_value());
+    readStatusesUntil(*op, stateIs("reached"), 15.0);
+    op->send(json({{"type", "mode"}, {"id", "rec-assist"}, {"mode", "assist"}}));
+    ASSERT_TRUE(op->ack("rec-assist", 3.0).has_value());
+    for (int i = 0; i < 10; ++i) {
+      op->send(json({{"type", "joystick"}, {"axes", {0.3, 0, 0, 0, 0}}, {"enable", true}}));
+      op->pump(0.05);
+    }
+    op->send(json({{"type", "joystick"}, {"axes", {0, 0, 0, 0, 0}}, {"enable", true}}));
+    op->pump(1.0);
+  }
+  service_->shutdown();
+  const std::optional<record::RecorderStats> stats = service_->recording();
+  ASSERT_TRUE(stats.has_value());
+  EXPECT_EQ(stats->dropped, 0u);
+  EXPECT_EQ(stats->failures, 0u);
+  std::vector<std::string> files;
+  for (const auto& f : std::filesystem::directory_iterator(dir)) files.push_back(f.path().string());
+  std::sort(files.begin(), files.end());
+  ASSERT_GE(files.size(), 2u) << "1 MiB files: the run should rotate";
+  EXPECT_EQ(files.size(), stats->files);
+  const std::vector<std::string> topics = {"/joint_states", "/status", "/events", "/commands", "/horizon", "/reference", "/lidar/points", "/edf_slice"};
+  std::map<std::string, std::size_t> counts;
+  std::vector<json> commands, events;
+  std::size_t total = 0;
+  for (const std::string& file : files) {
+    SCOPED_TRACE(file);
+    const std::optional<json> report = readWithMcapCore(file, {"/commands", "/events"});
+    ASSERT_TRUE(report.has_value()) << "@mcap/core does not read it";
+    EXPECT_TRUE(report->at("indexed").get<bool>());
+    for (const std::string& t : topics) {
+      ASSERT_TRUE(report->at("channels").contains(t)) << t << " is not a channel of this file";
+      const json& c = report->at("channels").at(t);
+      counts[t] += c.at("messages").get<std::size_t>();
+      // The protocol's channels carry the protocol's messages.
+      static const std::map<std::string, std::string> kProtocolType = {
+          {"/status", "status"}, {"/horizon", "horizon"}, {"/reference", "reference"}, {"/events", "event"}};
+      if (const auto it = kProtocolType.find(t); it != kProtocolType.end() && !c.at("first").is_null()) {
+        EXPECT_EQ(protocol::validate(c.at("first"), it->second), "") << t;
+      }
+    }
+    for (const json& m : report->at("channels").at("/commands").at("all")) commands.push_back(m);
+    for (const json& m : report->at("channels").at("/events").at("all")) events.push_back(m);
+    total += report->at("messages").get<std::size_t>();
+  }
+  EXPECT_EQ(total, stats->messages) << "what the service recorded is what the files hold";
+  for (const std::string& t : topics) EXPECT_GT(counts[t], 0u) << t;
+  EXPECT_EQ(counts["/joint_states"], counts["/status"]) << "one joint state per status";
+  EXPECT_EQ(counts["/horizon"], counts["/status"]);
+  const auto command = [&](const std::string& id) -> const json* {
+    for (const json& c : commands) {
+      if (c.at("id") == id) return &c;
+    }
+    return nullptr;
+  };
+  ASSERT_NE(command("rec-goal"), nullptr);
+  EXPECT_TRUE(command("rec-goal")->at("ok").get<bool>());
+  EXPECT_EQ(command("rec-goal")->at("role"), "operator");
+  EXPECT_NE(command("rec-goal")->at("frame").get<std::string>().find("\"rec-goal\""), std::string::npos) << "the frame as received";
+  ASSERT_NE(command("rec-fly"), nullptr);
+  EXPECT_FALSE(command("rec-fly")->at("ok").get<bool>());
+  EXPECT_EQ(command("rec-fly")->at("code"), "bad_message");
+  EXPECT_GE(std::count_if(commands.begin(), commands.end(), [](const json& c) { return c.at("message") == "joystick"; }), 11)
+      << "every joystick frame that drove the crane";
+  EXPECT_TRUE(std::any_of(events.begin(), events.end(), [](const json& e) { return e.at("kind") == "plan"; }));
+  EXPECT_TRUE(std::any_of(events.begin(), events.end(), [](const json& e) { return e.at("kind") == "mode"; }));
+  std::filesystem::remove_all(dir);
+}
+
 TEST_F(Api, CommandBeforeHelloGetsHelloRequiredAndIsClosed) {
   start();
   WsTestClient c;

@@ -19,6 +19,11 @@
 #   serve_process_test.sh tls        CRANEASSIST REPO_ROOT WORK_DIR
 #     deploy/make-cert.sh's files; a key that is not the certificate's stops serve (exit 2),
 #     plain HTTP on a non-loopback bind_address is refused by config check.
+#   serve_process_test.sh scenario_record CRANEASSIST REPO_ROOT WORK_DIR
+#     `scenario --record FILE.mcap` on a shipped fault scenario: the same result as without
+#     it (but for the timings), and a file that @mcap/core reads indexed and streamed
+#     (web/test/mcap_read.mjs) with every channel holding messages that carry their
+#     schemas' required fields; skipped (77) without node or web/node_modules/@mcap/core.
 #   serve_process_test.sh no_can     CRANEASSIST REPO_ROOT WORK_DIR
 #     the crane backend on a CAN interface that exists nowhere ("nosuchcan7", from a copy of
 #     can.json in WORK_DIR): exit code 2 with a message naming the interface and the errno.
@@ -223,6 +228,40 @@ tls)
   "$cli" config check "$cfg" > "$out" 2>&1 && fail "config check accepted plain HTTP on 0.0.0.0"
   grep -q "server.tls: missing: plain HTTP is allowed only on a loopback" "$out" || { cat "$out" >&2; fail "no word on plain HTTP"; }
   echo "tls: make-cert.sh key 0600 with its fingerprint; a foreign key: exit 2; plain HTTP on 0.0.0.0 refused"
+  ;;
+scenario_record)
+  command -v node >/dev/null && test -d "$root/web/node_modules/@mcap/core" || { echo "node or web/node_modules/@mcap/core missing: skipped"; exit 77; }
+  scenario="$root/deploy/scenarios/fault_can_bus_off.json"
+  mcap="$work/scenario_record.mcap"
+  rm -f "$mcap"
+  "$cli" scenario "$scenario" > "$work/scenario_plain.json" 2> /dev/null || fail "the scenario without --record"
+  "$cli" scenario "$scenario" --record "$mcap" > "$work/scenario_recorded.json" 2> "$work/scenario_record.stderr" ||
+    fail "the scenario with --record: $(tail -3 "$work/scenario_record.stderr")"
+  grep -q "recorded [0-9]* messages into $mcap" "$work/scenario_record.stderr" || fail "no recording summary on stderr"
+  grep -q ", 0 dropped)" "$work/scenario_record.stderr" || fail "messages dropped: $(grep recorded "$work/scenario_record.stderr")"
+  node "$root/web/test/mcap_read.mjs" "$mcap" > "$work/scenario_record.report.json" || fail "@mcap/core cannot read $mcap"
+  node -e '
+    const fs = require("fs");
+    const [plainFile, recordedFile, reportFile] = process.argv.slice(1);
+    const strip = (r) => { delete r.wall_time; if (r.mpc) for (const k of Object.keys(r.mpc)) if (/_ms/.test(k)) delete r.mpc[k]; return JSON.stringify(r); };
+    const plain = JSON.parse(fs.readFileSync(plainFile)), recorded = JSON.parse(fs.readFileSync(recordedFile));
+    if (strip(plain) !== strip(recorded)) { console.error("the recording changed the result:\n" + strip(plain) + "\n" + strip(recorded)); process.exit(1); }
+    const report = JSON.parse(fs.readFileSync(reportFile));
+    const want = { "/joint_states": "craneassist.JointState", "/status": "craneassist.status", "/events": "craneassist.event",
+      "/commands": "craneassist.Command", "/horizon": "craneassist.horizon", "/reference": "craneassist.reference",
+      "/lidar/points": "foxglove.PointCloud", "/edf_slice": "foxglove.Grid" };
+    for (const [topic, schema] of Object.entries(want)) {
+      const c = report.channels[topic];
+      if (!c || c.schema !== schema || !(c.messages > 0)) { console.error(`${topic}: ${JSON.stringify(c && { schema: c.schema, messages: c.messages })}, want ${schema} with messages`); process.exit(1); }
+    }
+    const ch = report.channels;
+    // One status, joint state and horizon per control period of 0.1 s over the 9 s run.
+    for (const t of ["/status", "/joint_states", "/horizon"]) if (ch[t].messages !== 90) { console.error(`${t}: ${ch[t].messages} messages, want 90`); process.exit(1); }
+    if (ch["/status"].first.state !== "idle" || ch["/joint_states"].first.name.length !== 7) { console.error("first status or joint state wrong"); process.exit(1); }
+    if (!report.indexed) { console.error("not indexed"); process.exit(1); }
+    const stop = recorded.stop_reason && recorded.stop_reason.code;
+    console.log(`recorded ${report.messages} messages; outcome ${recorded.outcome} ${stop || ""}`);
+  ' "$work/scenario_plain.json" "$work/scenario_recorded.json" "$work/scenario_record.report.json" || fail "recording check"
   ;;
 *)
   fail "unknown mode '$mode'"

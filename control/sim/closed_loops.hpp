@@ -168,6 +168,9 @@ class NavigatedRun {
     if (!arrived.empty() && !faults_.perceptionStalled(now) && joints_ >= 0 &&
         perception_gate_.admit(joints_, last_reading_->q, true, joint_fault.empty())) {
       pipeline_.process(arrived, last_reading_->q);
+      last_scans_ = std::move(arrived);
+    } else {
+      last_scans_.clear();
     }
     if (op.mode != navigator_.mode()) {
       navigator_.setMode(op.mode);
@@ -265,6 +268,11 @@ class NavigatedRun {
   }
 
   const assist::CycleOutput& last() const { return last_; }
+  // The clouds this tick put into the map (none when perception skipped it).
+  const std::vector<perception::PointCloud>& lastScans() const { return last_scans_; }
+  // The last plan answered (plans() counts them); its reference when it succeeded.
+  const planning::PlanResult& plan() const { return plan_; }
+  assist::Mode mode() const { return navigator_.mode(); }
   std::shared_ptr<const perception::DistanceFieldSnapshot> field() const { return pipeline_.snapshot(); }
   const perception::PerceptionPipeline& pipeline() const { return pipeline_; }
   const std::optional<GripperPose>& goal() const { return goal_; }
@@ -300,6 +308,7 @@ class NavigatedRun {
   std::optional<GripperPose> goal_;
   bool goal_given_ = false;
   assist::CycleOutput last_;
+  std::vector<perception::PointCloud> last_scans_;
   planning::PlanResult plan_;
   bool have_plan_ = false;
   JointVectorD plan_goal_ = JointVectorD::Zero();

@@ -316,6 +316,21 @@ ScenarioResult runScenario(const Scenario& s, const RunOptions& options) {
         sample.gate = nav_run->last().status.gate;
         if (nav_run->last().status.stop_reason) sample.stop_reason = assist::toString(nav_run->last().status.stop_reason->code);
         r.samples.push_back(sample);
+        if (options.on_period) {
+          PeriodView view;
+          view.t = t;
+          view.q = sample.q;
+          view.qd = sample.qd;
+          view.cycle = &nav_run->last();
+          view.mode = nav_run->mode();
+          view.field = nav_run->field();
+          view.scans = &nav_run->lastScans();
+          if (t >= kMappingTime - 1e-9) view.goal = nav_run->goal();
+          view.plans = nav_run->plans();
+          if (nav_run->plans() > 0 && nav_run->plan().ok) view.reference = &nav_run->plan().reference;
+          view.stage_s = control_period;
+          options.on_period(view);
+        }
         // How near the crane came to space not known free in the map it was steered by.
         if (const auto field = nav_run->field(); field && field->tracksObservedSpace()) {
           double least = r.min_unobserved_clearance.value_or(std::numeric_limits<double>::infinity());

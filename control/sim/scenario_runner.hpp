@@ -10,6 +10,8 @@
 // `reached`: the grapple centre within 0.1 m of the goal from `time_to_goal` to the end.
 #pragma once
 
+#include <functional>
+#include <memory>
 #include <optional>
 #include <string>
 #include <vector>
@@ -18,8 +20,14 @@
 
 #include <Eigen/Core>
 
+#include "control/assist/navigator.hpp"
 #include "control/crane/types.hpp"
 #include "control/sim/scenario_file.hpp"
+
+namespace craneassist::perception {
+class DistanceFieldSnapshot;
+struct PointCloud;
+}  // namespace craneassist::perception
 
 namespace craneassist::sim {
 
@@ -79,6 +87,21 @@ struct ScenarioResult {
   std::vector<Sample> samples;           // with the MPC: every control period (not in the JSON)
 };
 
+// One control period of a run with the MPC, as the navigator saw it (for recordings:
+// `scenario --record`). Valid only during the call.
+struct PeriodView {
+  double t = 0;                                  // simulated time, s
+  crane::JointVectorD q = crane::JointVectorD::Zero(), qd = crane::JointVectorD::Zero();  // the true state
+  const assist::CycleOutput* cycle = nullptr;    // the navigator's cycle
+  assist::Mode mode = assist::Mode::kAuto;       // its mode after the cycle
+  std::shared_ptr<const perception::DistanceFieldSnapshot> field;  // the map it steered by
+  const std::vector<perception::PointCloud>* scans = nullptr;      // the clouds this period put into it
+  std::optional<crane::GripperPose> goal;        // the scenario's goal, once given
+  int plans = 0;                                 // plans answered so far
+  const planning::CubicSpline* reference = nullptr;  // the last plan's, when it succeeded
+  double stage_s = 0;                            // the MPC's stage length, s
+};
+
 struct RunOptions {
   std::string scenario_file;  // for resolving relative paths (DESIGN.md: repository root)
   std::string trace_csv;      // empty: no trace
@@ -91,6 +114,8 @@ struct RunOptions {
   // Where perception.json, mpc.json, navigator.json and server.json are read from; empty:
   // the folder of the scenario's crane file (deploy/config/ for the shipped scenarios).
   std::string config_dir;
+  // Called once per control period of a run with the MPC; empty: not called.
+  std::function<void(const PeriodView&)> on_period;
 };
 
 // Resolves a path from a scenario file: as given if absolute or present relative to the

@@ -37,6 +37,7 @@
 #include "server/bench/valve_peer.hpp"
 #include "server/bench/wake_probe.hpp"
 #include "server/blackbox.hpp"
+#include "server/recording.hpp"
 #include "server/configuration.hpp"
 #include "server/control_loop.hpp"
 #include "server/planner_worker.hpp"
@@ -267,7 +268,7 @@ Phase bareThreadJitter(int priority, double period, double seconds) {
 }  // namespace
 
 Report benchServer(const std::string& config_file, const std::string& scene_file, int viewers, double seconds,
-                   int realtime_priority, const std::string& backend, bool tls) {
+                   int realtime_priority, const std::string& backend, bool tls, bool record) {
   server::ServeOptions o;
   o.config_file = config_file;
   o.sim = true;
@@ -304,6 +305,10 @@ Report benchServer(const std::string& config_file, const std::string& scene_file
   const std::string blackbox_dir = "/tmp/craneassist_bench_blackbox_" + std::to_string(::getpid());
   if (!config.blackbox) config.blackbox = server::BlackBoxConfig{};
   config.blackbox->path = blackbox_dir + "/blackbox.db";
+  // --record: the recording on, as `serve --record` makes it, into a folder of the run's own.
+  const std::string record_dir = "/tmp/craneassist_bench_recording_" + std::to_string(::getpid());
+  if (record) config.record_dir = record_dir;
+  const auto recorded_from = std::chrono::steady_clock::now();
   std::optional<BenchCertificate> certificate;
   std::unique_ptr<net::ssl::context> client_tls;
   if (tls) {
@@ -414,7 +419,11 @@ Report benchServer(const std::string& config_file, const std::string& scene_file
   const server::NetworkStats net_stats = service.network();
   const std::optional<server::BlackBoxStats> bb = service.blackbox();
   const server::PlannerWorker::Stats plans = service.planner().stats();
+  const std::optional<server::RecordingCosts> recording_costs = service.recordingCosts();
   service.shutdown();
+  const double recorded_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - recorded_from).count();
+  const std::optional<record::RecorderStats> recording = service.recording();
+  if (record) std::filesystem::remove_all(record_dir);
   if (peer) peer->stop();
   if (can_probe) can_probe->stop();
   if (!replay_dir.empty()) std::filesystem::remove_all(replay_dir);
@@ -463,6 +472,20 @@ Report benchServer(const std::string& config_file, const std::string& scene_file
     r.add("blackbox_commit_ms_max", bb->commit_ms_max, "the writer thread's longest batch (inserts + commit, WAL)");
     r.add("blackbox_late_acks", static_cast<double>(bb->late_acks), "acks sent before their record was committed");
     r.add("blackbox_dropped", static_cast<double>(bb->dropped), "records dropped for a full queue");
+  }
+  if (recording && recording_costs) {
+    r.add("recording_messages", static_cast<double>(recording->messages), "serve --record: messages in the MCAP files, all phases");
+    r.add("recording_dropped", static_cast<double>(recording->dropped), "messages dropped for a full queue or a failed file");
+    r.add("recording_mib_per_hour", static_cast<double>(recording->bytes) / (1024.0 * 1024.0) / recorded_s * 3600.0,
+          "the files' growth at the shipped rates");
+    r.add("recording_cycle_us_mean", recording_costs->status.meanUs() + 1.0 * recording_costs->message.meanUs(),
+          "network thread, per control cycle: status, joint state, horizon (encode + queue)");
+    r.add("recording_status_us_max", recording_costs->status.us_max, "");
+    r.add("recording_slice_us_mean", recording_costs->slice.meanUs(), "network thread, per edf slice (build + encode + queue)");
+    r.add("recording_slice_us_max", recording_costs->slice.us_max, "");
+    r.add("recording_clouds_us_mean", recording_costs->clouds.meanUs(), "perception thread, per recorded step (thin + encode + queue)");
+    r.add("recording_clouds_us_max", recording_costs->clouds.us_max, "");
+    r.add("recording_command_us_mean", recording_costs->command.meanUs(), "network thread, per command answered");
   }
   r.add("tls", tls ? 1 : 0, "1: every connection over TLS (HTTPS/WSS, ECDSA P-256), 0: plain loopback");
   r.add("connect_ms_p50", perception::percentile(connects, 0.5),

@@ -17,6 +17,6 @@ namespace craneassist::bench {
 // tls: every client over TLS (a certificate made for the run): what TLS costs the handshake
 // and the acks.
 Report benchServer(const std::string& config_file, const std::string& scene_file, int viewers, double seconds,
-                   int realtime_priority, const std::string& backend = "sim", bool tls = false);
+                   int realtime_priority, const std::string& backend = "sim", bool tls = false, bool record = false);
 
 }  // namespace craneassist::bench

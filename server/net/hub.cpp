@@ -12,6 +12,7 @@
 #include "server/clock.hpp"
 #include "server/log.hpp"
 #include "server/perception_worker.hpp"
+#include "server/recording.hpp"
 #include "server/sim_backend.hpp"
 
 namespace craneassist::server::net {
@@ -69,6 +70,15 @@ void Hub::PendingAnswer::send() {
 
 void Hub::answer(WsSession& s, const std::string& id, const Text& text, bool exempt, const std::string& code,
                  const std::string& message) {
+  const double utc = utcNow(), now = serviceTime();
+  const std::string role = s.is_authenticated ? protocol::toString(s.role) : "";
+  // Refusals are recorded one by one up to refusal_records_'s rate, in the black box and
+  // in a recording alike: a flood of refused frames neither fills them nor crowds out the
+  // crane's own channels.
+  const bool refusal = !code.empty();
+  const bool record_it = !refusal || refusal_records_.take(now);
+  if (!record_it) ++refusals_unrecorded_;
+  if (ctx_.recording && record_it) ctx_.recording->command(utc, s.name, role, id, current_frame_, code, message);
   if (!ctx_.blackbox) {
     s.sendQueued(text, exempt);
     return;
@@ -77,21 +87,18 @@ void Hub::answer(WsSession& s, const std::string& id, const Text& text, bool exe
   // so that no client's refused traffic (a flood) puts the writer between the operator and
   // the acks of commands that do act.
   BlackBoxRecord r;
-  r.utc = utcNow();
-  r.service_time = serviceTime();
+  r.utc = utc;
+  r.service_time = now;
   r.kind = "command";
   r.session = s.name;
-  r.role = s.is_authenticated ? protocol::toString(s.role) : "";
+  r.role = role;
   r.command_id = id;
   r.code = code;
   r.text = message;
   r.detail = current_frame_;
-  if (!code.empty()) {
+  if (refusal) {
     s.sendQueued(text, exempt);
-    if (!refusal_records_.take(r.service_time)) {
-      ++refusals_unrecorded_;
-      return;
-    }
+    if (!record_it) return;
     if (r.detail.size() > 512) r.detail.resize(512);
     ctx_.blackbox->append(std::move(r));
     return;
@@ -324,37 +331,40 @@ bool Hub::message(WsSession& s, const std::string& text, bool binary) {
     return false;
   }
   if (const auto* js = std::get_if<protocol::Joystick>(&m)) {
-    joystick(s, *js);
+    if (joystick(s, *js) && ctx_.recording) {
+      ctx_.recording->command(utcNow(), s.name, protocol::toString(s.role), "", text, "", "joystick");
+    }
     return false;
   }
   current_frame_ = text.substr(0, 4096);
   return command(s, m);
 }
 
-void Hub::joystick(WsSession& s, const protocol::Joystick& js) {
+bool Hub::joystick(WsSession& s, const protocol::Joystick& js) {
   // A stream, not a command (no id, no ack): refusals are error frames, the connection stays.
   if (s.role == protocol::Role::kViewer) {
     s.sendQueued(errorText("forbidden", "A viewer may not send joystick input."));
-    return;
+    return false;
   }
   if (!authority_.heldBy(s.id)) {
     if (authority_.held()) {
       s.sendQueued(errorText("authority_held", "Command authority is held by " + authority_.label() + "."));
-      return;
+      return false;
     }
     if (!takeAuthority(s)) {
       s.sendQueued(errorText("not_reading", "This connection does not read what the service sends, so it may not drive."));
-      return;
+      return false;
     }
   }
   if (!ctx_.sim) {
     s.sendQueued(errorText("not_simulated",
                            "The real crane's joysticks are on CAN; joystick messages drive the simulated crane only."));
-    return;
+    return false;
   }
   crane::ActuatedVectorD axes;
   for (int j = 0; j < crane::kActuated; ++j) axes[j] = js.axes[j];
   ctx_.sim->setJoystick(axes, js.enable);
+  return true;
 }
 
 void Hub::hello(WsSession& s, const protocol::Hello& h) {

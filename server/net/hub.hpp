@@ -95,7 +95,8 @@ class Hub {
   void record(const std::string& kind, double time, const std::string& text, const std::string& code,
               const std::string& session);
   void sendLateAnswers();
-  void joystick(WsSession& s, const protocol::Joystick& js);
+  // true: the frame drives the crane (the rest are refused with an error frame)
+  bool joystick(WsSession& s, const protocol::Joystick& js);
   void broadcast(const Text& text);
   void clientEvent(const std::string& kind, const std::string& text, const std::string& code, const std::string& session);
   void flushStopEvents();

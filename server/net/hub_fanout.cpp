@@ -12,8 +12,10 @@
 #include <nlohmann/json.hpp>
 
 #include "server/clock.hpp"
+#include "server/field_slice.hpp"
 #include "server/log.hpp"
 #include "server/perception_worker.hpp"
+#include "server/recording.hpp"
 
 namespace craneassist::server::net {
 
@@ -48,7 +50,9 @@ void Hub::clientEvent(const std::string& kind, const std::string& text, const st
   e.text = text;
   e.code = code;
   e.session = session;
-  broadcast(makeText(protocol::eventJson(e)));
+  const Text frame = makeText(protocol::eventJson(e));
+  if (ctx_.recording) ctx_.recording->message(Recording::kEvents, utcNow(), *frame);
+  broadcast(frame);
 }
 
 void Hub::flushStopEvents() {
@@ -70,35 +74,14 @@ void Hub::snapshot(const std::shared_ptr<const ControlSnapshot>& snap) {
 }
 
 Text Hub::edfSlice(const perception::DistanceFieldSnapshot& field, double z) {
-  const perception::GridSpec& g = field.grid();
-  const int iz = std::clamp(static_cast<int>(std::floor((z - g.min_corner.z()) / g.resolution)), 0, g.size.z() - 1);
   if (field.version() != edf_version_) {
     edf_cache_.clear();
     edf_version_ = field.version();
   }
+  const perception::GridSpec& g = field.grid();
+  const int iz = sliceCell(g, z);
   if (auto it = edf_cache_.find(iz); it != edf_cache_.end()) return it->second;
-  protocol::EdfSlice s;
-  s.version = field.version();
-  s.stamp = field.stamp();
-  s.z = static_cast<float>(g.min_corner.z() + (iz + 0.5) * g.resolution);
-  s.x0 = static_cast<float>(g.min_corner.x() + 0.5 * g.resolution);
-  s.y0 = static_cast<float>(g.min_corner.y() + 0.5 * g.resolution);
-  s.resolution = static_cast<float>(g.resolution);
-  s.max_distance = static_cast<float>(field.maxDistance());
-  s.nx = static_cast<std::uint32_t>(g.size.x());
-  s.ny = static_cast<std::uint32_t>(g.size.y());
-  s.cells.resize(static_cast<std::size_t>(s.nx) * s.ny);
-  if (field.tracksObservedSpace()) s.unobserved.resize(s.cells.size());
-  const double scale = 255.0 / field.maxDistance();
-  for (int y = 0; y < g.size.y(); ++y) {
-    for (int x = 0; x < g.size.x(); ++x) {
-      const std::int64_t index = g.index(x, y, iz);
-      const std::size_t k = static_cast<std::size_t>(y) * s.nx + x;
-      s.cells[k] = static_cast<std::uint8_t>(std::clamp(std::lround(field.cellDistance(index) * scale), 0L, 255L));
-      if (!s.unobserved.empty()) s.unobserved[k] = field.cellUnobserved(index) ? 1 : 0;
-    }
-  }
-  Text t = makeText(protocol::encodeEdfSlice(s));
+  Text t = makeText(protocol::encodeEdfSlice(edfSliceOf(field, z)));
   edf_cache_[iz] = t;
   return t;
 }
@@ -127,14 +110,26 @@ void Hub::deliver(const std::shared_ptr<const ControlSnapshot>& snap) {
   protocol::Status status = snap->status;
   status.authority_holder = holderName();
   f->status_text = makeText(protocol::statusJson(status));
+  Recording* const rec = ctx_.recording;
+  const double utc = rec ? utcNow() : 0;
   for (const protocol::Event& e : snap->events) {
     f->events.push_back(makeText(protocol::eventJson(e)));
     record(e.kind, e.time, e.text, e.code, e.session);
+    if (rec) rec->message(Recording::kEvents, utc, *f->events.back());
   }
   stats_.control_events += snap->events.size();
   if (const std::uint64_t id = snap->reference ? snap->reference->plan_id : 0; id != reference_plan_id_) {
     reference_plan_id_ = id;
     reference_text_ = snap->reference ? makeText(protocol::referenceJson(*snap->reference)) : nullptr;
+    if (rec && reference_text_) rec->message(Recording::kReference, utc, *reference_text_);
+  }
+  if (rec) {
+    rec->status(utc, status, *f->status_text);
+    f->horizon_text = makeText(protocol::horizonJson(snap->horizon));
+    rec->message(Recording::kHorizon, utc, *f->horizon_text);
+    if (rec->sliceDue(utc)) {
+      if (const auto field = ctx_.perception.field()) rec->slice(utc, *field);
+    }
   }
   f->reference_text = reference_text_;
   f->map = ctx_.perception.mapMessage();

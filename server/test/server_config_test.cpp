@@ -245,6 +245,32 @@ TEST(ServerConfig, TheBlackBoxIsShippedOnAndItsFieldsAreChecked) {
   EXPECT_FALSE(parseServerConfig(j, kConfigDir).blackbox.has_value());
 }
 
+TEST(ServerConfig, TheRecordingsRatesAreShippedAndChecked) {
+  nlohmann::json j = shipped();
+  const RecordingConfig r = parseServerConfig(j, kConfigDir).recording;
+  EXPECT_DOUBLE_EQ(r.max_file_mib, 256);
+  EXPECT_EQ(r.max_files, 16);
+  EXPECT_DOUBLE_EQ(r.cloud_hz, 1);
+  EXPECT_EQ(r.cloud_max_points, 5000);
+  EXPECT_DOUBLE_EQ(r.edf_hz, 0.5);
+  EXPECT_DOUBLE_EQ(r.edf_z, 1.0);
+  EXPECT_TRUE(parseServerConfig(j, kConfigDir).record_dir.empty()) << "recording is the command line's choice (--record)";
+  j["recording"]["max_file_mib"] = 0.5;
+  EXPECT_NE(errorOf(j).find("server.recording.max_file_mib: must be at least 1 MiB"), std::string::npos) << errorOf(j);
+  j = shipped();
+  j["recording"]["cloud_hz"] = 11;
+  EXPECT_NE(errorOf(j).find("server.recording.cloud_hz: must be at most 10 Hz"), std::string::npos) << errorOf(j);
+  j = shipped();
+  j["recording"]["edf_z"] = 40;
+  EXPECT_NE(errorOf(j).find("server.recording.edf_z"), std::string::npos) << errorOf(j);
+  j = shipped();
+  j["recording"]["speed"] = 1;
+  EXPECT_NE(errorOf(j).find("server.recording.speed: unknown field"), std::string::npos) << errorOf(j);
+  j = shipped();
+  j.erase("recording");
+  EXPECT_EQ(parseServerConfig(j, kConfigDir).recording.max_files, RecordingConfig{}.max_files) << "absent: the defaults";
+}
+
 TEST(ServerConfig, MissingFilesAndBadBackendAreNamed) {
   nlohmann::json j = shipped();
   j["backend"]["crane"] = "no_such_crane.json";

@@ -1,0 +1,84 @@
+// Recordings in MCAP (`serve --record DIR`, `scenario --record FILE.mcap`): what the crane
+// did, on the channels below, each message JSON with its JSON schema, so that Foxglove
+// opens a recording without an extension (its 3D panel draws the point clouds and the
+// distance-field slices, its plots any number of the status).
+//
+//   topic            schema                     what, when
+//   /joint_states    craneassist.JointState     q and qd with the joints' names, every cycle
+//   /status          craneassist.status         the protocol's status record, every cycle
+//   /events          craneassist.event          the protocol's events, as they happen
+//   /commands        craneassist.Command        every command frame as received, with its answer
+//   /horizon         craneassist.horizon        the MPC's predicted skeleton, every cycle
+//   /reference       craneassist.reference      the global plan, whenever a new one is followed
+//   /lidar/points    foxglove.PointCloud        every sensor's returns of one step, at cloud_hz,
+//                                               at most cloud_max_points (evenly thinned)
+//   /edf_slice       foxglove.Grid              the distance field at edf_z, at edf_hz: distance_mm
+//                                               (uint16) and unobserved (uint8, 1 = not known free)
+//
+// Log times are UTC in ns (a scenario: its start's UTC plus simulated time). Every method
+// may be called from any thread: a message is encoded on the caller's thread and queued to
+// the recorder's writer (record/recorder.hpp), which never makes a caller wait on the disk;
+// past its queue a message is dropped and counted.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "protocol/messages.hpp"
+#include "record/recorder.hpp"
+#include "server/recording_config.hpp"
+
+namespace craneassist::perception {
+class DistanceFieldSnapshot;
+struct PointCloud;
+}  // namespace craneassist::perception
+
+namespace craneassist::server {
+
+class Recording {
+ public:
+  enum Channel : std::size_t { kJointStates, kStatus, kEvents, kCommands, kHorizon, kReference, kPoints, kEdfSlice, kChannels };
+  static const char* topic(Channel c);
+  // Every channel with its schema, in Channel order.
+  static std::vector<record::ChannelSpec> channels();
+
+  // `file`: where (folder or file mode); `joint_names` in joint-vector order.
+  // Throws std::runtime_error naming the path when the first file cannot be made.
+  Recording(record::RecorderConfig file, RecordingConfig settings, std::vector<std::string> joint_names);
+
+  void status(double utc, const protocol::Status& status, const std::string& status_json);  // and /joint_states
+  void message(Channel channel, double utc, std::string json);  // events, horizon, reference
+  void command(double utc, const std::string& session, const std::string& role, const std::string& id,
+               std::string_view frame, const std::string& code, const std::string& message);
+  // A perception step's clouds, recorded when cloud_hz allows (false: not this time).
+  bool clouds(double utc, const std::vector<perception::PointCloud>& scans);
+  bool sliceDue(double utc) const;
+  void slice(double utc, const perception::DistanceFieldSnapshot& field);  // at edf_z
+
+  const RecordingConfig& settings() const { return settings_; }
+  void flush() { recorder_->flush(); }
+  record::RecorderStats stats() const { return recorder_->stats(); }
+  RecordingCosts costs() const;
+
+ private:
+  void post(Channel channel, double utc, std::string json);
+  void count(RecordingCost RecordingCosts::*which, double us);
+
+  RecordingConfig settings_;
+  std::vector<std::string> joint_names_;
+  std::unique_ptr<record::Recorder> recorder_;
+  mutable std::mutex due_m_;
+  double last_cloud_ = -1e300, last_slice_ = -1e300;
+  mutable std::mutex cost_m_;
+  RecordingCosts costs_;
+};
+
+// Base64 (RFC 4648, with padding): the bytes fields of the Foxglove schemas in JSON.
+std::string base64(std::string_view bytes);
+
+}  // namespace craneassist::server

@@ -1,0 +1,32 @@
+// server.json "recording": what `serve --record DIR` records and how its files rotate
+// (recording.hpp; the folder itself comes from the command line), and what recording costs.
+#pragma once
+
+#include <cstdint>
+
+namespace craneassist::server {
+
+struct RecordingConfig {
+  double max_file_mib = 256;    // a new file past this size
+  int max_files = 16;           // files kept in the folder, the oldest deleted (0: keep all)
+  double cloud_hz = 1;          // /lidar/points, at most (0: none)
+  int cloud_max_points = 5000;  // per message, evenly thinned
+  double edf_hz = 0.5;          // /edf_slice, at most (0: none)
+  double edf_z = 1.0;           // m, the slice's height
+};
+
+// What recording costs the threads that feed it: the encoding and the hand-over, per call.
+struct RecordingCost {
+  std::uint64_t calls = 0;
+  double us_total = 0, us_max = 0;
+  double meanUs() const { return calls ? us_total / static_cast<double>(calls) : 0; }
+};
+struct RecordingCosts {
+  RecordingCost status;   // status + joint state, every cycle (network thread)
+  RecordingCost message;  // an event, horizon or reference (network thread)
+  RecordingCost command;  // a command with its answer (network thread)
+  RecordingCost clouds;   // a perception step's clouds, when due (perception thread)
+  RecordingCost slice;    // a distance-field slice, when due (network thread)
+};
+
+}  // namespace craneassist::server
