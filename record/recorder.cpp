@@ -1,5 +1,8 @@
 #include "record/recorder.hpp"
 
+#include <sys/resource.h>
+#include <unistd.h>
+
 #include <algorithm>
 #include <chrono>
 #include <condition_variable>
@@ -253,6 +256,9 @@ struct Recorder::Impl {
   }
 
   void run() {
+    // Below every thread of the process that matters more than a recording (nice > 0);
+    // a failure leaves it where it was, which is only worse for the recording.
+    if (c.nice > 0) ::setpriority(PRIO_PROCESS, static_cast<id_t>(::gettid()), c.nice);
     std::unique_lock lock(m);
     for (;;) {
       const auto ready = [&] { return !queue.empty() || stopping || (flush_waiters > 0 && settled < taken); };

@@ -41,6 +41,7 @@ struct RecorderConfig {
   int max_files = 0;                   // folder mode: files of `prefix` kept (0: keep all)
   std::size_t queue_messages = 4096;   // messages waiting for the writer, at most
   double queue_mib = 64;               // their data, at most
+  int nice = 0;                        // the writer thread's nice value (0: the process's; > 0: lower priority)
 };
 
 struct RecorderStats {

@@ -6,6 +6,9 @@
 #include <cstring>
 #include <stdexcept>
 
+#include <sys/resource.h>
+#include <unistd.h>
+
 #include <nlohmann/json.hpp>
 
 #include "perception/point_cloud.hpp"
@@ -122,6 +125,14 @@ ojson identityPose(double x, double y, double z) {
   return ojson{{"position", {{"x", x}, {"y", y}, {"z", z}}}, {"orientation", {{"x", 0}, {"y", 0}, {"z", 0}, {"w", 1}}}};
 }
 
+// A recording yields to everything else of the service: its encoder and writer threads run
+// at nice 10 (the network, perception and control threads at 0 or real-time).
+constexpr int kNice = 10;
+record::RecorderConfig withNice(record::RecorderConfig c) {
+  c.nice = kNice;
+  return c;
+}
+
 std::uint64_t toNs(double utc) { return static_cast<std::uint64_t>(std::llround(std::max(utc, 0.0) * 1e9)); }
 
 }  // namespace
@@ -173,7 +184,58 @@ std::vector<record::ChannelSpec> Recording::channels() {
 Recording::Recording(record::RecorderConfig file, RecordingConfig settings, std::vector<std::string> joint_names)
     : settings_(settings),
       joint_names_(std::move(joint_names)),
-      recorder_(std::make_unique<record::Recorder>(std::move(file), channels())) {}
+      recorder_(std::make_unique<record::Recorder>(withNice(std::move(file)), channels())),
+      encoder_([this] { encoderLoop(); }) {}
+
+Recording::~Recording() {
+  {
+    std::lock_guard lock(jobs_m_);
+    stopping_ = true;
+  }
+  jobs_cv_.notify_all();
+  encoder_.join();  // it empties the queue first
+}
+
+bool Recording::encodeLater(std::function<void()> job) {
+  {
+    std::lock_guard lock(jobs_m_);
+    if (jobs_.size() < kMaxJobs) {
+      jobs_.push_back(std::move(job));
+      jobs_cv_.notify_one();
+      return true;
+    }
+  }
+  std::lock_guard lock(cost_m_);
+  ++encode_dropped_;
+  return false;
+}
+
+void Recording::encoderLoop() {
+  ::setpriority(PRIO_PROCESS, static_cast<id_t>(::gettid()), kNice);
+  std::unique_lock lock(jobs_m_);
+  for (;;) {
+    jobs_cv_.wait(lock, [&] { return stopping_ || !jobs_.empty(); });
+    if (jobs_.empty()) return;  // stopping, nothing left
+    std::function<void()> job = std::move(jobs_.front());
+    jobs_.pop_front();
+    encoding_ = true;
+    lock.unlock();
+    const auto started = std::chrono::steady_clock::now();
+    job();
+    count(&RecordingCosts::encode, 1e3 * perception::msSince(started));
+    lock.lock();
+    encoding_ = false;
+    if (jobs_.empty()) idle_cv_.notify_all();
+  }
+}
+
+void Recording::flush() {
+  {
+    std::unique_lock lock(jobs_m_);
+    idle_cv_.wait(lock, [&] { return jobs_.empty() && !encoding_; });
+  }
+  recorder_->flush();
+}
 
 void Recording::post(Channel channel, double utc, std::string json) { recorder_->post(channel, toNs(utc), std::move(json)); }
 
@@ -187,7 +249,9 @@ void Recording::count(RecordingCost RecordingCosts::*which, double us) {
 
 RecordingCosts Recording::costs() const {
   std::lock_guard lock(cost_m_);
-  return costs_;
+  RecordingCosts c = costs_;
+  c.encode_dropped = encode_dropped_;
+  return c;
 }
 
 void Recording::status(double utc, const protocol::Status& status, const std::string& status_json) {
@@ -247,14 +311,16 @@ bool Recording::clouds(double utc, const std::vector<perception::PointCloud>& sc
       data.append(bytes, 12);
     }
   }
-  ojson j{{"timestamp", stampOf(utc)},
-          {"frame_id", "world"},
-          {"pose", identityPose(0, 0, 0)},
-          {"point_stride", 12},
-          {"fields", ojson::array({ojson{{"name", "x"}, {"offset", 0}, {"type", 7}}, ojson{{"name", "y"}, {"offset", 4}, {"type", 7}},
-                                   ojson{{"name", "z"}, {"offset", 8}, {"type", 7}}})},
-          {"data", base64(data)}};
-  post(kPoints, utc, j.dump());
+  encodeLater([this, utc, data = std::move(data)] {
+    ojson j{{"timestamp", stampOf(utc)},
+            {"frame_id", "world"},
+            {"pose", identityPose(0, 0, 0)},
+            {"point_stride", 12},
+            {"fields", ojson::array({ojson{{"name", "x"}, {"offset", 0}, {"type", 7}}, ojson{{"name", "y"}, {"offset", 4}, {"type", 7}},
+                                     ojson{{"name", "z"}, {"offset", 8}, {"type", 7}}})},
+            {"data", base64(data)}};
+    post(kPoints, utc, j.dump());
+  });
   count(&RecordingCosts::clouds, 1e3 * perception::msSince(started));
   return true;
 }
@@ -264,37 +330,39 @@ bool Recording::sliceDue(double utc) const {
   return settings_.edf_hz > 0 && utc - last_slice_ >= 1.0 / settings_.edf_hz - 1e-3;
 }
 
-void Recording::slice(double utc, const perception::DistanceFieldSnapshot& field) {
+void Recording::slice(double utc, std::shared_ptr<const perception::DistanceFieldSnapshot> field) {
   const auto started = std::chrono::steady_clock::now();
-  const protocol::EdfSlice s = edfSliceOf(field, settings_.edf_z);
   {
     std::lock_guard lock(due_m_);
     last_slice_ = utc;
   }
-  // Per cell: the distance in mm (uint16, little-endian; the slice's byte scaled by its
-  // max distance) and the unobserved flag (uint8).
-  const std::size_t n = static_cast<std::size_t>(s.nx) * s.ny;
-  std::string data(3 * n, '\0');
-  const double mm_per_step = 1e3 * s.max_distance / 255.0;
-  for (std::size_t i = 0; i < n && i < s.cells.size(); ++i) {
-    const auto mm = static_cast<std::uint16_t>(std::min(65535L, std::lround(s.cells[i] * mm_per_step)));
-    data[3 * i] = static_cast<char>(mm & 0xff);
-    data[3 * i + 1] = static_cast<char>(mm >> 8);
-    data[3 * i + 2] = static_cast<char>(i < s.unobserved.size() ? s.unobserved[i] : 0);
-  }
-  // The grid's pose is its corner; the slice names the centre of cell (0, 0).
-  const double half = 0.5 * s.resolution;
-  ojson j{{"timestamp", stampOf(utc)},
-          {"frame_id", "world"},
-          {"pose", identityPose(s.x0 - half, s.y0 - half, s.z)},
-          {"column_count", s.nx},
-          {"cell_size", {{"x", s.resolution}, {"y", s.resolution}}},
-          {"row_stride", 3 * s.nx},
-          {"cell_stride", 3},
-          {"fields", ojson::array({ojson{{"name", "distance_mm"}, {"offset", 0}, {"type", 3}},
-                                   ojson{{"name", "unobserved"}, {"offset", 2}, {"type", 1}}})},
-          {"data", base64(data)}};
-  post(kEdfSlice, utc, j.dump());
+  encodeLater([this, utc, field = std::move(field)] {
+    const protocol::EdfSlice s = edfSliceOf(*field, settings_.edf_z);
+    // Per cell: the distance in mm (uint16, little-endian; the slice's byte scaled by its
+    // max distance) and the unobserved flag (uint8).
+    const std::size_t n = static_cast<std::size_t>(s.nx) * s.ny;
+    std::string data(3 * n, '\0');
+    const double mm_per_step = 1e3 * s.max_distance / 255.0;
+    for (std::size_t i = 0; i < n && i < s.cells.size(); ++i) {
+      const auto mm = static_cast<std::uint16_t>(std::min(65535L, std::lround(s.cells[i] * mm_per_step)));
+      data[3 * i] = static_cast<char>(mm & 0xff);
+      data[3 * i + 1] = static_cast<char>(mm >> 8);
+      data[3 * i + 2] = static_cast<char>(i < s.unobserved.size() ? s.unobserved[i] : 0);
+    }
+    // The grid's pose is its corner; the slice names the centre of cell (0, 0).
+    const double half = 0.5 * s.resolution;
+    ojson j{{"timestamp", stampOf(utc)},
+            {"frame_id", "world"},
+            {"pose", identityPose(s.x0 - half, s.y0 - half, s.z)},
+            {"column_count", s.nx},
+            {"cell_size", {{"x", s.resolution}, {"y", s.resolution}}},
+            {"row_stride", 3 * s.nx},
+            {"cell_stride", 3},
+            {"fields", ojson::array({ojson{{"name", "distance_mm"}, {"offset", 0}, {"type", 3}},
+                                     ojson{{"name", "unobserved"}, {"offset", 2}, {"type", 1}}})},
+            {"data", base64(data)}};
+    post(kEdfSlice, utc, j.dump());
+  });
   count(&RecordingCosts::slice, 1e3 * perception::msSince(started));
 }
 

@@ -16,15 +16,22 @@
 //                                               (uint16) and unobserved (uint8, 1 = not known free)
 //
 // Log times are UTC in ns (a scenario: its start's UTC plus simulated time). Every method
-// may be called from any thread: a message is encoded on the caller's thread and queued to
-// the recorder's writer (record/recorder.hpp), which never makes a caller wait on the disk;
-// past its queue a message is dropped and counted.
+// may be called from any thread. A small message is encoded on the caller's thread; a
+// slice (40 000 cells) and a cloud (thousands of points) are encoded on the recording's
+// own encoder thread, the caller handing over the immutable field snapshot or the thinned
+// points (measured: a slice took 2.3 ms on average, 20 ms at worst, on the network thread
+// before it moved). Both end in the recorder's writer (record/recorder.hpp), which never
+// makes a caller wait on the disk; past a queue a message is dropped and counted.
 #pragma once
 
 #include <array>
+#include <condition_variable>
 #include <cstdint>
+#include <deque>
+#include <functional>
 #include <memory>
 #include <mutex>
+#include <thread>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -58,16 +65,23 @@ class Recording {
   // A perception step's clouds, recorded when cloud_hz allows (false: not this time).
   bool clouds(double utc, const std::vector<perception::PointCloud>& scans);
   bool sliceDue(double utc) const;
-  void slice(double utc, const perception::DistanceFieldSnapshot& field);  // at edf_z
+  void slice(double utc, std::shared_ptr<const perception::DistanceFieldSnapshot> field);  // at edf_z
 
   const RecordingConfig& settings() const { return settings_; }
-  void flush() { recorder_->flush(); }
+  ~Recording();  // encodes what waits, then closes the file
+  Recording(const Recording&) = delete;
+  Recording& operator=(const Recording&) = delete;
+  // Waits until everything handed over before the call is in the file.
+  void flush();
   record::RecorderStats stats() const { return recorder_->stats(); }
   RecordingCosts costs() const;
 
  private:
   void post(Channel channel, double utc, std::string json);
   void count(RecordingCost RecordingCosts::*which, double us);
+  // Queues a job for the encoder thread; false (the message dropped and counted) past kMaxJobs.
+  bool encodeLater(std::function<void()> job);
+  void encoderLoop();
 
   RecordingConfig settings_;
   std::vector<std::string> joint_names_;
@@ -76,6 +90,14 @@ class Recording {
   double last_cloud_ = -1e300, last_slice_ = -1e300;
   mutable std::mutex cost_m_;
   RecordingCosts costs_;
+  std::uint64_t encode_dropped_ = 0;  // under cost_m_
+
+  static constexpr std::size_t kMaxJobs = 8;  // slices and clouds waiting to be encoded
+  std::mutex jobs_m_;
+  std::condition_variable jobs_cv_, idle_cv_;
+  std::deque<std::function<void()>> jobs_;
+  bool encoding_ = false, stopping_ = false;
+  std::thread encoder_;  // last: started once everything above exists
 };
 
 // Base64 (RFC 4648, with padding): the bytes fields of the Foxglove schemas in JSON.

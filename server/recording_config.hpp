@@ -25,8 +25,10 @@ struct RecordingCosts {
   RecordingCost status;   // status + joint state, every cycle (network thread)
   RecordingCost message;  // an event, horizon or reference (network thread)
   RecordingCost command;  // a command with its answer (network thread)
-  RecordingCost clouds;   // a perception step's clouds, when due (perception thread)
-  RecordingCost slice;    // a distance-field slice, when due (network thread)
+  RecordingCost clouds;   // a perception step's clouds, when due (perception thread: thinning and the hand-over)
+  RecordingCost slice;    // a distance-field slice, when due (network thread: the hand-over only)
+  RecordingCost encode;   // a slice's or a cloud's encoding (the recording's encoder thread)
+  std::uint64_t encode_dropped = 0;  // slices and clouds dropped, the encoder being behind
 };
 
 }  // namespace craneassist::server

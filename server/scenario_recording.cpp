@@ -89,7 +89,7 @@ struct ScenarioRecorderState {
       }
     }
     if (v.scans && !v.scans->empty()) rec.clouds(utc, *v.scans);
-    if (v.field && rec.sliceDue(utc)) rec.slice(utc, *v.field);
+    if (v.field && rec.sliceDue(utc)) rec.slice(utc, v.field);
   }
 };
 

@@ -478,14 +478,19 @@ Report benchServer(const std::string& config_file, const std::string& scene_file
     r.add("recording_dropped", static_cast<double>(recording->dropped), "messages dropped for a full queue or a failed file");
     r.add("recording_mib_per_hour", static_cast<double>(recording->bytes) / (1024.0 * 1024.0) / recorded_s * 3600.0,
           "the files' growth at the shipped rates");
-    r.add("recording_cycle_us_mean", recording_costs->status.meanUs() + 1.0 * recording_costs->message.meanUs(),
+    r.add("recording_cycle_us_mean", recording_costs->status.meanUs() + recording_costs->message.meanUs(),
           "network thread, per control cycle: status, joint state, horizon (encode + queue)");
+    r.add("recording_status_us_mean", recording_costs->status.meanUs(), "network thread, per cycle: status and joint state");
     r.add("recording_status_us_max", recording_costs->status.us_max, "");
+    r.add("recording_message_us_mean", recording_costs->message.meanUs(), "network thread, per event, horizon or reference");
     r.add("recording_slice_us_mean", recording_costs->slice.meanUs(), "network thread, per edf slice (build + encode + queue)");
     r.add("recording_slice_us_max", recording_costs->slice.us_max, "");
     r.add("recording_clouds_us_mean", recording_costs->clouds.meanUs(), "perception thread, per recorded step (thin + encode + queue)");
     r.add("recording_clouds_us_max", recording_costs->clouds.us_max, "");
     r.add("recording_command_us_mean", recording_costs->command.meanUs(), "network thread, per command answered");
+    r.add("recording_encode_us_mean", recording_costs->encode.meanUs(), "the recording's encoder thread, per slice or cloud");
+    r.add("recording_encode_us_max", recording_costs->encode.us_max, "");
+    r.add("recording_encode_dropped", static_cast<double>(recording_costs->encode_dropped), "slices and clouds dropped, the encoder behind");
   }
   r.add("tls", tls ? 1 : 0, "1: every connection over TLS (HTTPS/WSS, ECDSA P-256), 0: plain loopback");
   r.add("connect_ms_p50", perception::percentile(connects, 0.5),

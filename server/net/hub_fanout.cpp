@@ -128,7 +128,7 @@ void Hub::deliver(const std::shared_ptr<const ControlSnapshot>& snap) {
     f->horizon_text = makeText(protocol::horizonJson(snap->horizon));
     rec->message(Recording::kHorizon, utc, *f->horizon_text);
     if (rec->sliceDue(utc)) {
-      if (const auto field = ctx_.perception.field()) rec->slice(utc, *field);
+      if (const auto field = ctx_.perception.field()) rec->slice(utc, field);
     }
   }
   f->reference_text = reference_text_;

@@ -133,6 +133,7 @@ TEST(BlackBox, TheEventHistoryIsTheNewestEventsBeforeItsTimeAcrossRotationsWitho
       }
       r.detail = std::string(120, 'x');
       box.append(std::move(r));
+      if (i % 500 == 0) box.flush();  // rotation is judged per committed batch
     }
     box.flush();
     EXPECT_GE(box.stats().rotations, 2u) << "the test means to read across rotated files";
