@@ -29,10 +29,12 @@ stage "built"
 if command -v npm >/dev/null 2>&1; then
   (cd protocol/test/ajv && npm ci --no-audit --no-fund)
 fi
+# The web files before CTest: the recordings' tests read MCAP files with web/'s
+# @mcap/core (web/test/mcap_read.mjs), and the service's pages are then there to serve.
+(cd web && npm ci --no-audit --no-fund && npx vite build)
 (cd "${BUILD_DIR:-build}" && ctest --output-on-failure -j "$(nproc)" --timeout 600)
 stage "CTest passed"
-# The web files and the browser tests (screenshots into artifacts/screenshots/).
-(cd web && npm ci --no-audit --no-fund && npx vite build)
+# The browser tests (screenshots into artifacts/screenshots/).
 node web/test/run.mjs --bin "${BUILD_DIR:-build}/server/craneassist"
 stage "browser tests passed"
 

@@ -433,6 +433,10 @@ TEST_F(Api, JoystickInAssistModeSlewsTheCraneAndItsSilenceStopsWithJoystickLost)
   auto viewer = join("viewer");
   EXPECT_EQ(welcome.at("modes"), json({"manual", "assist", "tip", "auto"}));
   ASSERT_NO_FATAL_FAILURE(waitForMap(*op));
+  // A second of scans first, as the scenarios map before they move: on the first scan
+  // alone much of the slew's sweep is still unobserved, and the gate rightly creeps there
+  // (seen once: 0.19 rad in 3 s instead of about 0.6).
+  ASSERT_TRUE(readStatusesUntil(*op, [](const json& s) { return s.at("map_version").get<std::uint64_t>() >= 10; }, 5.0).matched);
 
   ASSERT_TRUE(op->send(json{{"type", "mode"}, {"id", "m1"}, {"mode", "assist"}}));
   const std::optional<json> a = op->ack("m1", 2.0);
@@ -461,7 +465,7 @@ TEST_F(Api, JoystickInAssistModeSlewsTheCraneAndItsSilenceStopsWithJoystickLost)
   const json during = op->allOf("status").back();
   EXPECT_EQ(during.at("state"), "moving") << during.dump();
   EXPECT_EQ(during.at("mode"), "assist");
-  EXPECT_GT(during.at("q").at(0).get<double>() - slew0, 0.2) << "the slew hardly moved";
+  EXPECT_GT(during.at("q").at(0).get<double>() - slew0, 0.2) << "the slew hardly moved: " << during.dump();
   EXPECT_GT(during.at("qd").at(0).get<double>(), 0.05);
 
   // The sticks fall silent mid-move: joystick_lost (server.json joystick_s 0.2 s, plus a

@@ -245,6 +245,60 @@ TEST_F(Security, ThirtyViewersFloodingTheWorstFramesDoNotDelayTheOperatorsAcks) 
   EXPECT_LT(p99, 20.0) << "command ack p99 " << p99 << " ms under the flood";
 }
 
+TEST_F(Security, ThirtyViewersFloodingHistoryRequestsDoNotDelayTheOperatorsAcks) {
+  // Each history request reads the black box (on the history reader, at nice 10) and
+  // answers with up to 500 events; 30 viewers asking as fast as their command budget
+  // allows get `busy` or `rate_limited` beyond it, and the operator's acks keep their time.
+  start();
+  auto op = join("operator");
+  ASSERT_TRUE(op);
+  std::atomic<long> answered{0}, busy{0};
+  std::jthread flood([&](std::stop_token stop) {
+    std::vector<std::unique_ptr<RawWs>> viewers;
+    for (int i = 0; i < 30; ++i) {
+      auto v = std::make_unique<RawWs>(sourceAddress(11, i), port());
+      if (!v->upgraded) continue;
+      v->send(json({{"type", "hello"}, {"role", "viewer"}, {"token", server::firstPlainToken(config_.viewer_tokens)}}).dump());
+      int nonblocking = 1;
+      ::ioctl(v->fd, FIONBIO, &nonblocking);
+      viewers.push_back(std::move(v));
+    }
+    const std::string frame = wsFrame(R"({"type":"history","id":"h","limit":500})");
+    std::string drain(1 << 20, '\0');
+    while (!stop.stop_requested()) {
+      for (auto& v : viewers) {
+        ::send(v->fd, frame.data(), frame.size(), MSG_NOSIGNAL | MSG_DONTWAIT);
+        for (ssize_t n; (n = ::recv(v->fd, drain.data(), drain.size(), MSG_DONTWAIT)) > 0;) {
+          const std::string_view got(drain.data(), static_cast<std::size_t>(n));
+          for (std::size_t at = 0; (at = got.find("event_history", at)) != std::string_view::npos; ++at) ++answered;
+          for (std::size_t at = 0; (at = got.find("\"busy\"", at)) != std::string_view::npos; ++at) ++busy;
+        }
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(1));
+    }
+  });
+  op->pump(1.0);
+  std::vector<double> ack_ms;
+  for (int i = 0; i < 40; ++i) {
+    const std::string id = idOf("h", i);
+    const auto t = Clock::now();
+    op->send(msg::claim(id));
+    const auto a = op->ack(id, 2.0);
+    ASSERT_TRUE(a) << "no ack for " << id;
+    ack_ms.push_back(1000 * secondsSince(t));
+    op->pump(0.1);
+  }
+  flood.request_stop();
+  flood.join();
+  std::sort(ack_ms.begin(), ack_ms.end());
+  const double p99 = ack_ms[static_cast<std::size_t>(0.99 * (ack_ms.size() - 1))];
+  std::cout << "[ info ] command ack under a history flood: median " << ack_ms[ack_ms.size() / 2] << " ms, p99 " << p99
+            << " ms; " << answered.load() << " histories answered, " << busy.load() << " busy\n";
+  EXPECT_GT(answered.load(), 10) << "the flood's requests were not answered at all";
+  EXPECT_LT(p99, 20.0) << "command ack p99 " << p99 << " ms under the history flood";
+  EXPECT_TRUE(op->isOpen());
+}
+
 // ---- 8. small fixes --------------------------------------------------------------------------------
 
 TEST_F(Security, HealthTellsNamesAndAddressesOnlyToAValidToken) {

@@ -2,6 +2,9 @@
 
 #include <exception>
 
+#include <sys/resource.h>
+#include <unistd.h>
+
 #include "server/blackbox.hpp"
 #include "server/log.hpp"
 
@@ -31,6 +34,9 @@ bool HistoryReader::submit(std::string id, double before_utc, int limit, Done do
 }
 
 void HistoryReader::run() {
+  // Below the network thread (nice 10): a flood of history requests costs only the
+  // history's own time, never the acks' or the status's.
+  ::setpriority(PRIO_PROCESS, static_cast<id_t>(::gettid()), 10);
   for (;;) {
     Request r;
     {

@@ -5,7 +5,8 @@
 // A request first waits until every record queued before it is committed (so the events of
 // the moments before the session's welcome are there), then reads the newest events from
 // before that welcome (readEventRows). At most kMaxWaiting requests wait at once; the hub
-// answers more with `busy`, and lets one session have only one in flight.
+// answers more with `busy`, and lets one session have only one in flight. The thread runs
+// at nice 10, below the network thread.
 #pragma once
 
 #include <condition_variable>

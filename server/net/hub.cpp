@@ -69,13 +69,13 @@ void Hub::PendingAnswer::send() {
 }
 
 void Hub::answer(WsSession& s, const std::string& id, const Text& text, bool exempt, const std::string& code,
-                 const std::string& message) {
+                 const std::string& message, bool changes_nothing) {
   const double utc = utcNow(), now = serviceTime();
   const std::string role = s.is_authenticated ? protocol::toString(s.role) : "";
-  // Refusals are recorded one by one up to refusal_records_'s rate, in the black box and
-  // in a recording alike: a flood of refused frames neither fills them nor crowds out the
-  // crane's own channels.
-  const bool refusal = !code.empty();
+  // Refusals (and the acks of reads) are recorded one by one up to refusal_records_'s
+  // rate, in the black box and in a recording alike: a flood of them neither fills them
+  // nor crowds out the crane's own channels.
+  const bool refusal = !code.empty() || changes_nothing;
   const bool record_it = !refusal || refusal_records_.take(now);
   if (!record_it) ++refusals_unrecorded_;
   if (ctx_.recording && record_it) ctx_.recording->command(utc, s.name, role, id, current_frame_, code, message);
@@ -477,7 +477,7 @@ void Hub::history(WsSession& s, const protocol::History& h) {
     return;
   }
   s.history_pending = true;
-  ack(s, h.id);
+  answer(s, h.id, makeText(protocol::ackJson(h.id)), false, "", "ack", true);
 }
 
 void Hub::updateMapWanted() {

@@ -89,9 +89,11 @@ class Hub {
   void subscribe(WsSession& s, const protocol::Subscribe& sub);
   void ack(WsSession& s, const std::string& id, bool exempt = false);
   void refuse(WsSession& s, const std::string& id, const std::string& code, const std::string& message);
-  // A command's answer: recorded in the black box, then sent (see above).
+  // A command's answer: recorded in the black box, then sent (see above). `changes_nothing`
+  // (a refusal, or the ack of a read such as history): sent at once and recorded under the
+  // refusals' rate, so that a flood of them keeps the writer from the acks that wait for it.
   void answer(WsSession& s, const std::string& id, const Text& text, bool exempt, const std::string& code,
-              const std::string& message);
+              const std::string& message, bool changes_nothing = false);
   void record(const std::string& kind, double time, const std::string& text, const std::string& code,
               const std::string& session);
   void sendLateAnswers();
