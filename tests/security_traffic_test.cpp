@@ -194,6 +194,25 @@ TEST_F(Security, APingFloodIsClosedAndNeverAnsweredBeyondTheFrameLimit) {
   EXPECT_LE(pongs, static_cast<std::size_t>(config_.viewer_frame_burst) + 5);
 }
 
+// 40 claims from the operator, 0.1 s apart: each one's time to its ack, ms, sorted; empty
+// (and the test failed) when one had no ack within 2 s.
+std::vector<double> claimAckTimes(WsTestClient& op, const char* prefix) {
+  std::vector<double> ack_ms;
+  for (int i = 0; i < 40; ++i) {
+    const std::string id = idOf(prefix, i);
+    const auto t = Clock::now();
+    op.send(msg::claim(id));
+    if (!op.ack(id, 2.0)) {
+      ADD_FAILURE() << "no ack for " << id;
+      return {};
+    }
+    ack_ms.push_back(1000 * secondsSince(t));
+    op.pump(0.1);
+  }
+  std::sort(ack_ms.begin(), ack_ms.end());
+  return ack_ms;
+}
+
 TEST_F(Security, ThirtyViewersFloodingTheWorstFramesDoNotDelayTheOperatorsAcks) {
   // Before: 64 KiB nested frames from 30 viewers took goal acks from 1-3 ms to 305-453 ms.
   // Now a viewer's frames are at most 4 KiB, read at its frame rate, and nesting is cut
@@ -226,19 +245,10 @@ TEST_F(Security, ThirtyViewersFloodingTheWorstFramesDoNotDelayTheOperatorsAcks) 
     }
   });
   op->pump(1.0);
-  std::vector<double> ack_ms;
-  for (int i = 0; i < 40; ++i) {
-    const std::string id = idOf("c", i);
-    const auto t = Clock::now();
-    op->send(msg::claim(id));
-    const auto a = op->ack(id, 2.0);
-    ASSERT_TRUE(a) << "no ack for " << id;
-    ack_ms.push_back(1000 * secondsSince(t));
-    op->pump(0.1);
-  }
+  const std::vector<double> ack_ms = claimAckTimes(*op, "c");
   flood.request_stop();
   flood.join();
-  std::sort(ack_ms.begin(), ack_ms.end());
+  ASSERT_FALSE(ack_ms.empty());
   const double p99 = ack_ms[static_cast<std::size_t>(0.99 * (ack_ms.size() - 1))];
   std::cout << "[ info ] command ack under the flood: median " << ack_ms[ack_ms.size() / 2] << " ms, p99 " << p99
             << " ms, max " << ack_ms.back() << " ms\n";
@@ -278,19 +288,10 @@ TEST_F(Security, ThirtyViewersFloodingHistoryRequestsDoNotDelayTheOperatorsAcks)
     }
   });
   op->pump(1.0);
-  std::vector<double> ack_ms;
-  for (int i = 0; i < 40; ++i) {
-    const std::string id = idOf("h", i);
-    const auto t = Clock::now();
-    op->send(msg::claim(id));
-    const auto a = op->ack(id, 2.0);
-    ASSERT_TRUE(a) << "no ack for " << id;
-    ack_ms.push_back(1000 * secondsSince(t));
-    op->pump(0.1);
-  }
+  const std::vector<double> ack_ms = claimAckTimes(*op, "h");
   flood.request_stop();
   flood.join();
-  std::sort(ack_ms.begin(), ack_ms.end());
+  ASSERT_FALSE(ack_ms.empty());
   const double p99 = ack_ms[static_cast<std::size_t>(0.99 * (ack_ms.size() - 1))];
   std::cout << "[ info ] command ack under a history flood: median " << ack_ms[ack_ms.size() / 2] << " ms, p99 " << p99
             << " ms; " << answered.load() << " histories answered, " << busy.load() << " busy\n";
