@@ -18,7 +18,7 @@ target_link_libraries(craneassist_runtime PUBLIC Boost::system Threads::Threads)
 # besides by ws_server.cpp, io_thread.cpp and crane_backend.cpp (the CAN socket on its own I/O thread).
 add_library(craneassist_server
   server_config.cpp tokens.cpp blackbox.cpp blackbox_command.cpp configuration.cpp paths.cpp sim_backend.cpp crane_backend.cpp planner_worker.cpp perception_worker.cpp
-  control_loop.cpp net/static_files.cpp net/admission.cpp net/ws_session.cpp net/http_session.cpp net/hub.cpp net/hub_fanout.cpp net/hub_simulation.cpp net/history_reader.cpp net/command_gate.cpp
+  control_loop.cpp net/static_files.cpp net/admission.cpp net/ws_session.cpp net/http_session.cpp net/hub.cpp net/hub_fanout.cpp net/hub_simulation.cpp net/hub_history.cpp net/history_reader.cpp net/command_gate.cpp
   lidar_scans.cpp replay_scans.cpp ws_server.cpp service.cpp recording.cpp field_slice.cpp cycle_messages.cpp scenario_recording.cpp)
 target_link_libraries(craneassist_server PUBLIC craneassist_runtime craneassist_lidar_io protocol record assist crane_sim perception planning mpc craneassist_can Boost::system Threads::Threads)
 # OpenSSL: TLS on the listener (net/flex_stream.hpp, ws_server.cpp) and the tokens' hashes.

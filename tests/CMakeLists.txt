@@ -127,9 +127,9 @@ target_link_libraries(observed_space_scenarios_test PRIVATE crane_sim GTest::gte
 target_compile_definitions(observed_space_scenarios_test PRIVATE CRANEASSIST_SOURCE_DIR="${CRANEASSIST_ROOT}")
 gtest_discover_tests(observed_space_scenarios_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600 LABELS scenario)
 
-# The WebSocket API against the simulated crane, through real sockets (tests/api_session_test.cpp, tests/api_motion_test.cpp).
+# The WebSocket API against the simulated crane, through real sockets (tests/api_session_test.cpp, api_record_test.cpp, api_motion_test.cpp, ...).
 # One at a time: each test runs the service's control loop in real time on the two cores.
-add_executable(api_test ws_test_client.cpp api_session_test.cpp api_motion_test.cpp api_fault_test.cpp api_crane_test.cpp api_process_test.cpp)
+add_executable(api_test ws_test_client.cpp api_session_test.cpp api_record_test.cpp api_motion_test.cpp api_fault_test.cpp api_crane_test.cpp api_process_test.cpp)
 target_link_libraries(api_test PRIVATE craneassist_server craneassist_machine GTest::gtest_main Boost::system Threads::Threads)
 target_compile_definitions(api_test PRIVATE CRANEASSIST_SOURCE_DIR="${CRANEASSIST_ROOT}" CRANEASSIST_BIN="$<TARGET_FILE:craneassist>")
 add_dependencies(api_test craneassist)  # api_process_test runs the binary
