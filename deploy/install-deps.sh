@@ -20,6 +20,7 @@ packages=(
   libompl-dev
   chromium
   clang libclang-rt-14-dev
+  mosquitto mosquitto-clients libmosquitto-dev
 )
 
 # Node.js: a machine may carry a Node.js build that bundles npm (and conflicts with
