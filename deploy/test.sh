@@ -26,8 +26,11 @@ deploy/build.sh
 stage "built"
 # The ajv cross-check of the protocol's schemas (CTest protocol.ajv_cross_check) needs its
 # npm packages, pinned by protocol/test/ajv/package-lock.json; without npm that test is skipped.
+# The Foxglove test's client and schemas (CTest foxglove.client_reads_every_channel) are
+# pinned by tests/foxglove/package-lock.json.
 if command -v npm >/dev/null 2>&1; then
   (cd protocol/test/ajv && npm ci --no-audit --no-fund)
+  (cd tests/foxglove && npm ci --no-audit --no-fund)
 fi
 # The web files before CTest: the recordings' tests read MCAP files with web/'s
 # @mcap/core (web/test/mcap_read.mjs), and the service's pages are then there to serve.

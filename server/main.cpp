@@ -14,6 +14,7 @@
 #include "control/sim/scenario_runner.hpp"
 #include "perception/perception_config.hpp"
 #include "server/bench/bench_edf.hpp"
+#include "server/bench/bench_fleet.hpp"
 #include "server/bench/bench_model.hpp"
 #include "server/bench/bench_mpc.hpp"
 #include "server/bench/bench_plan.hpp"
@@ -105,6 +106,7 @@ struct ServerBenchOptions {
   double soak_minutes = 30;      // bench soak
   bool tls = false;              // bench server over TLS
   bool record = false;           // bench server with the MCAP recording on
+  int fleet_cranes = 20;         // bench fleet
 };
 
 // `bench --check`: the figures with a target, met or not; 1 when a machine-independent
@@ -172,6 +174,11 @@ int runBenchCommand(const std::string& name, bool json, bool check, const std::s
                                                                            : c.realtime_priority,
                                      server_options.backend, server_options.tls, server_options.record));
   }
+  if (name == "fleet") {  // not in "all": it needs mosquitto (the Debian package)
+    std::fprintf(stderr, "craneassist bench: fleet (%d cranes' MQTT telemetry to a local mosquitto, %.0f s) ...\n",
+                 server_options.fleet_cranes, server_options.seconds);
+    report.append(bench::benchFleet(server_options.fleet_cranes, server_options.seconds));
+  }
   if (name == "soak") {  // not in "all": it runs for minutes
     std::fprintf(stderr, "craneassist bench: soak (the service as a process under a yard's traffic, %.1f min) ...\n",
                  server_options.soak_minutes);
@@ -223,11 +230,13 @@ int main(int argc, char** argv) {
   bool bench_json = false;
   CLI::App* bench = app.add_subcommand("bench", "Run the benchmarks: a human table, or --json for a flat object");
   bench->add_option("name", bench_name, "Which benchmark")
-      ->check(CLI::IsMember({"model", "edf", "plan", "mpc", "lidar", "server", "soak", "all"}));
+      ->check(CLI::IsMember({"model", "edf", "plan", "mpc", "lidar", "server", "soak", "fleet", "all"}));
   ServerBenchOptions server_bench;
   bench->add_option("--viewers", server_bench.viewers, "server: viewer connections (default 100)")->check(CLI::Range(0, 2000));
-  bench->add_option("--seconds", server_bench.seconds, "server: length of the loaded phase, s (default 30)")
+  bench->add_option("--seconds", server_bench.seconds, "server, lidar, fleet: length of the loaded phase, s (default 30)")
       ->check(CLI::Range(4.0, 3600.0));
+  bench->add_option("--cranes", server_bench.fleet_cranes, "fleet: cranes publishing to the one broker (default 20)")
+      ->check(CLI::Range(1, 200));
   bench->add_option("--minutes", server_bench.soak_minutes, "soak: length of the loaded run, min (default 30)")
       ->check(CLI::Range(0.5, 24 * 60.0));
   bench->add_option("--realtime-priority", server_bench.realtime_priority,
@@ -322,6 +331,12 @@ int main(int argc, char** argv) {
                     "events, commands, horizon, reference, point clouds and distance-field slices");
   serve->add_option("--log-level", serve_log_level, "debug, info, warning or error; overrides the config's")
       ->check(CLI::IsMember({"debug", "info", "warning", "error"}));
+  serve->add_option("--fleet", serve_options.fleet_broker,
+                    "Fleet telemetry over MQTT to this broker, HOST:PORT (fleet/README.md): enables server.json's fleet "
+                    "section and overrides its host and port");
+  serve->add_option("--crane-id", serve_options.crane_id, "This crane's id on the fleet's topics; overrides fleet.crane_id");
+  serve->add_option("--dashboard-url", serve_options.dashboard_url,
+                    "The dashboard's address in the fleet's online message; overrides fleet.dashboard_url");
 
   server::TokenAddOptions token_add_options;
   CLI::App* token_command = app.add_subcommand("token", "The tokens that open the operator and viewer roles");

@@ -14,6 +14,7 @@
 #include "perception/point_cloud.hpp"
 #include "perception/stopwatch.hpp"
 #include "server/field_slice.hpp"
+#include "server/foxglove_messages.hpp"
 
 namespace craneassist::server {
 
@@ -21,23 +22,10 @@ namespace {
 
 using ojson = nlohmann::ordered_json;
 
-// The parts the schemas below share: a time, a pose, a packed field (Foxglove's shapes).
+// The time the schemas below share (Foxglove's shape).
 constexpr const char* kTimeSchema =
     R"({"type":"object","description":"UTC","properties":{"sec":{"type":"integer","minimum":0},"nsec":{"type":"integer","minimum":0,"maximum":999999999}},"required":["sec","nsec"]})";
-constexpr const char* kVector3Schema =
-    R"({"type":"object","properties":{"x":{"type":"number"},"y":{"type":"number"},"z":{"type":"number"}},"required":["x","y","z"]})";
-constexpr const char* kQuaternionSchema =
-    R"({"type":"object","properties":{"x":{"type":"number"},"y":{"type":"number"},"z":{"type":"number"},"w":{"type":"number"}},"required":["x","y","z","w"]})";
-constexpr const char* kFieldSchema =
-    R"({"type":"object","properties":{"name":{"type":"string"},"offset":{"type":"integer","minimum":0},"type":{"type":"integer","description":"1 UINT8, 2 INT8, 3 UINT16, 4 INT16, 5 UINT32, 6 INT32, 7 FLOAT32, 8 FLOAT64","minimum":0,"maximum":8}},"required":["name","offset","type"]})";
-
 nlohmann::json part(const char* text) { return nlohmann::json::parse(text); }
-
-nlohmann::json poseSchema() {
-  return {{"type", "object"},
-          {"properties", {{"position", part(kVector3Schema)}, {"orientation", part(kQuaternionSchema)}}},
-          {"required", {"position", "orientation"}}};
-}
 
 std::string jointStateSchema() {
   nlohmann::json s = {
@@ -71,44 +59,6 @@ std::string commandSchema() {
   return s.dump();
 }
 
-std::string pointCloudSchema() {
-  nlohmann::json s = {
-      {"title", "foxglove.PointCloud"},
-      {"description", "Every sensor's returns of one perception step, world frame, float32 x, y, z per point."},
-      {"type", "object"},
-      {"properties",
-       {{"timestamp", part(kTimeSchema)},
-        {"frame_id", {{"type", "string"}}},
-        {"pose", poseSchema()},
-        {"point_stride", {{"type", "integer"}, {"minimum", 0}}},
-        {"fields", {{"type", "array"}, {"items", part(kFieldSchema)}}},
-        {"data", {{"type", "string"}, {"contentEncoding", "base64"}}}}},
-      {"required", {"timestamp", "frame_id", "pose", "point_stride", "fields", "data"}}};
-  return s.dump();
-}
-
-std::string gridSchema() {
-  nlohmann::json s = {
-      {"title", "foxglove.Grid"},
-      {"description",
-       "A horizontal slice of the distance field: per cell distance_mm (uint16, the distance to the nearest "
-       "obstacle in mm, capped at the field's range) and unobserved (uint8: 1 where neither a sensor nor the "
-       "crane's sweep has vouched for the space, else 0)."},
-      {"type", "object"},
-      {"properties",
-       {{"timestamp", part(kTimeSchema)},
-        {"frame_id", {{"type", "string"}}},
-        {"pose", poseSchema()},
-        {"column_count", {{"type", "integer"}, {"minimum", 0}}},
-        {"cell_size", {{"type", "object"}, {"properties", {{"x", {{"type", "number"}}}, {"y", {{"type", "number"}}}}}, {"required", {"x", "y"}}}},
-        {"row_stride", {{"type", "integer"}, {"minimum", 0}}},
-        {"cell_stride", {{"type", "integer"}, {"minimum", 0}}},
-        {"fields", {{"type", "array"}, {"items", part(kFieldSchema)}}},
-        {"data", {{"type", "string"}, {"contentEncoding", "base64"}}}}},
-      {"required", {"timestamp", "frame_id", "pose", "column_count", "cell_size", "row_stride", "cell_stride", "fields", "data"}}};
-  return s.dump();
-}
-
 record::ChannelSpec protocolChannel(const char* topic, const char* type) {
   const std::string_view text = protocol::schemaText(type);
   if (text.empty()) throw std::logic_error(std::string("recording: no protocol schema for ") + type);
@@ -119,10 +69,6 @@ ojson stampOf(double utc) {
   const double sec = std::floor(std::max(utc, 0.0));
   const auto nsec = std::min<std::int64_t>(std::llround((std::max(utc, 0.0) - sec) * 1e9), 999999999);
   return ojson{{"sec", static_cast<std::int64_t>(sec)}, {"nsec", nsec}};
-}
-
-ojson identityPose(double x, double y, double z) {
-  return ojson{{"position", {{"x", x}, {"y", y}, {"z", z}}}, {"orientation", {{"x", 0}, {"y", 0}, {"z", 0}, {"w", 1}}}};
 }
 
 // A recording yields to everything else of the service: its encoder and writer threads run
@@ -136,31 +82,6 @@ record::RecorderConfig withNice(record::RecorderConfig c) {
 std::uint64_t toNs(double utc) { return static_cast<std::uint64_t>(std::llround(std::max(utc, 0.0) * 1e9)); }
 
 }  // namespace
-
-std::string base64(std::string_view bytes) {
-  static constexpr char kAlphabet[] = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
-  std::string out;
-  out.reserve((bytes.size() + 2) / 3 * 4);
-  std::size_t i = 0;
-  for (; i + 2 < bytes.size(); i += 3) {
-    const std::uint32_t v = (std::uint32_t{static_cast<unsigned char>(bytes[i])} << 16) |
-                            (std::uint32_t{static_cast<unsigned char>(bytes[i + 1])} << 8) |
-                            static_cast<unsigned char>(bytes[i + 2]);
-    out += kAlphabet[(v >> 18) & 63];
-    out += kAlphabet[(v >> 12) & 63];
-    out += kAlphabet[(v >> 6) & 63];
-    out += kAlphabet[v & 63];
-  }
-  if (const std::size_t rest = bytes.size() - i; rest > 0) {
-    std::uint32_t v = std::uint32_t{static_cast<unsigned char>(bytes[i])} << 16;
-    if (rest == 2) v |= std::uint32_t{static_cast<unsigned char>(bytes[i + 1])} << 8;
-    out += kAlphabet[(v >> 18) & 63];
-    out += kAlphabet[(v >> 12) & 63];
-    out += rest == 2 ? kAlphabet[(v >> 6) & 63] : '=';
-    out += '=';
-  }
-  return out;
-}
 
 const char* Recording::topic(Channel c) {
   static const char* const kTopics[] = {"/joint_states", "/status",    "/events",       "/commands",
@@ -176,8 +97,8 @@ std::vector<record::ChannelSpec> Recording::channels() {
   c[kCommands] = {topic(kCommands), "craneassist.Command", commandSchema(), "json", "jsonschema", {}};
   c[kHorizon] = protocolChannel(topic(kHorizon), "horizon");
   c[kReference] = protocolChannel(topic(kReference), "reference");
-  c[kPoints] = {topic(kPoints), "foxglove.PointCloud", pointCloudSchema(), "json", "jsonschema", {}};
-  c[kEdfSlice] = {topic(kEdfSlice), "foxglove.Grid", gridSchema(), "json", "jsonschema", {}};
+  c[kPoints] = {topic(kPoints), "foxglove.PointCloud", foxglove::pointCloudSchema(), "json", "jsonschema", {}};
+  c[kEdfSlice] = {topic(kEdfSlice), "foxglove.Grid", foxglove::gridSchema(), "json", "jsonschema", {}};
   return c;
 }
 
@@ -294,33 +215,8 @@ bool Recording::clouds(double utc, const std::vector<perception::PointCloud>& sc
     last_cloud_ = utc;
   }
   const auto started = std::chrono::steady_clock::now();
-  std::size_t total = 0;
-  for (const perception::PointCloud& c : scans) total += c.points.size();
-  const std::size_t cap = static_cast<std::size_t>(std::max(settings_.cloud_max_points, 1));
-  // Every k-th point of the step's clouds, so that all sensors and the whole field of view
-  // stay in the picture at the reduced count.
-  const std::size_t step = total > cap ? (total + cap - 1) / cap : 1;
-  std::string data;
-  data.reserve(12 * (total / step + 1));
-  std::size_t k = 0;
-  for (const perception::PointCloud& c : scans) {
-    for (const Eigen::Vector3f& p : c.points) {
-      if (k++ % step != 0) continue;
-      char bytes[12];
-      std::memcpy(bytes, p.data(), 12);
-      data.append(bytes, 12);
-    }
-  }
-  encodeLater([this, utc, data = std::move(data)] {
-    ojson j{{"timestamp", stampOf(utc)},
-            {"frame_id", "world"},
-            {"pose", identityPose(0, 0, 0)},
-            {"point_stride", 12},
-            {"fields", ojson::array({ojson{{"name", "x"}, {"offset", 0}, {"type", 7}}, ojson{{"name", "y"}, {"offset", 4}, {"type", 7}},
-                                     ojson{{"name", "z"}, {"offset", 8}, {"type", 7}}})},
-            {"data", base64(data)}};
-    post(kPoints, utc, j.dump());
-  });
+  std::string data = foxglove::thinnedPoints(scans, settings_.cloud_max_points);
+  encodeLater([this, utc, data = std::move(data)] { post(kPoints, utc, foxglove::pointCloudJson(utc, data)); });
   count(&RecordingCosts::clouds, 1e3 * perception::msSince(started));
   return true;
 }
@@ -337,31 +233,7 @@ void Recording::slice(double utc, std::shared_ptr<const perception::DistanceFiel
     last_slice_ = utc;
   }
   encodeLater([this, utc, field = std::move(field)] {
-    const protocol::EdfSlice s = edfSliceOf(*field, settings_.edf_z);
-    // Per cell: the distance in mm (uint16, little-endian; the slice's byte scaled by its
-    // max distance) and the unobserved flag (uint8).
-    const std::size_t n = static_cast<std::size_t>(s.nx) * s.ny;
-    std::string data(3 * n, '\0');
-    const double mm_per_step = 1e3 * s.max_distance / 255.0;
-    for (std::size_t i = 0; i < n && i < s.cells.size(); ++i) {
-      const auto mm = static_cast<std::uint16_t>(std::min(65535L, std::lround(s.cells[i] * mm_per_step)));
-      data[3 * i] = static_cast<char>(mm & 0xff);
-      data[3 * i + 1] = static_cast<char>(mm >> 8);
-      data[3 * i + 2] = static_cast<char>(i < s.unobserved.size() ? s.unobserved[i] : 0);
-    }
-    // The grid's pose is its corner; the slice names the centre of cell (0, 0).
-    const double half = 0.5 * s.resolution;
-    ojson j{{"timestamp", stampOf(utc)},
-            {"frame_id", "world"},
-            {"pose", identityPose(s.x0 - half, s.y0 - half, s.z)},
-            {"column_count", s.nx},
-            {"cell_size", {{"x", s.resolution}, {"y", s.resolution}}},
-            {"row_stride", 3 * s.nx},
-            {"cell_stride", 3},
-            {"fields", ojson::array({ojson{{"name", "distance_mm"}, {"offset", 0}, {"type", 3}},
-                                     ojson{{"name", "unobserved"}, {"offset", 2}, {"type", 1}}})},
-            {"data", base64(data)}};
-    post(kEdfSlice, utc, j.dump());
+    post(kEdfSlice, utc, foxglove::gridJson(utc, edfSliceOf(*field, settings_.edf_z)));
   });
   count(&RecordingCosts::slice, 1e3 * perception::msSince(started));
 }

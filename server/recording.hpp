@@ -100,7 +100,4 @@ class Recording {
   std::thread encoder_;  // last: started once everything above exists
 };
 
-// Base64 (RFC 4648, with padding): the bytes fields of the Foxglove schemas in JSON.
-std::string base64(std::string_view bytes);
-
 }  // namespace craneassist::server

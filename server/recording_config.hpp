@@ -31,4 +31,14 @@ struct RecordingCosts {
   std::uint64_t encode_dropped = 0;  // slices and clouds dropped, the encoder being behind
 };
 
+// server.json "foxglove": the live Foxglove WebSocket (`/foxglove`, net/foxglove_hub.hpp).
+struct FoxgloveConfig {
+  bool enabled = true;
+  int max_sessions = 8;         // Foxglove connections at once (each also takes a viewer slot)
+  double cloud_hz = 1;          // /lidar/points, at most (0: not offered)
+  int cloud_max_points = 5000;  // per message, evenly thinned
+  double edf_hz = 0.5;          // /edf_slice, at most (0: not offered)
+  double edf_z = 1.0;           // m, the slice's height
+};
+
 }  // namespace craneassist::server

@@ -130,6 +130,28 @@ ServerConfig parseServerConfig(const nlohmann::json& j, const std::string& base_
     rc.edf_z = rr.number("edf_z");
     if (rc.edf_z < -10 || rc.edf_z > 30) fail(rr.pathOf("edf_z"), "must be in [-10, 30] m");
   }
+  if (r.has("foxglove")) {
+    Reader fr(r.at("foxglove"), r.pathOf("foxglove"));
+    FoxgloveConfig& fc = c.foxglove;
+    fc.enabled = fr.boolean("enabled");
+    fc.max_sessions = static_cast<int>(count(fr, "max_sessions", 1, 64));
+    fc.cloud_hz = fr.nonNegative("cloud_hz");
+    if (fc.cloud_hz > 10) fail(fr.pathOf("cloud_hz"), "must be at most 10 Hz (the sensors' frame rate)");
+    fc.cloud_max_points = static_cast<int>(count(fr, "cloud_max_points", 1, 100000));
+    fc.edf_hz = fr.nonNegative("edf_hz");
+    if (fc.edf_hz > 10) fail(fr.pathOf("edf_hz"), "must be at most 10 Hz (the field's update rate)");
+    fc.edf_z = fr.number("edf_z");
+    if (fc.edf_z < -10 || fc.edf_z > 30) fail(fr.pathOf("edf_z"), "must be in [-10, 30] m");
+  }
+  if (r.has("fleet")) {
+    // Parsed by the fleet module, which refuses its own unknown keys and names the field.
+    const nlohmann::json& f = r.at("fleet");
+    try {
+      c.fleet = fleet::parseFleetConfig(f, r.pathOf("fleet"), base_dir);
+    } catch (const fleet::ConfigError& e) {
+      throw crane::ConfigError(e.what());
+    }
+  }
   {
     Reader rr(r.at("rates"), r.pathOf("rates"));
     c.control_hz = rate(rr, "control_hz", 100);
@@ -318,7 +340,8 @@ void checkWebRootHoldsNoConfiguration(const ServerConfig& c, const std::string& 
       {"this configuration", config_file},     {"backend.crane", c.crane_file},
       {"backend.mpc", c.mpc_file},             {"backend.navigator", c.navigator_file},
       {"backend.perception", c.perception_file}, {"backend.crane_io.can_config", c.can_config_file},
-      {"backend.sim.scene", c.scene_file},     {"tls.private_key", c.tls_private_key}};
+      {"backend.sim.scene", c.scene_file},     {"tls.private_key", c.tls_private_key},
+      {"fleet.password_file", c.fleet.password_file}, {"fleet.tls.key_file", c.fleet.tls.key_file}};
   for (const auto& [what, file] : files) {
     if (!file.empty() && net::isInside(file, c.web_root)) {
       fail("server.web_root", "must not hold configuration files, but " + std::string(what) + " ('" + file +

@@ -13,6 +13,7 @@
 
 #include "control/assist/joint_check.hpp"
 #include "control/sim/faults.hpp"
+#include "fleet/fleet_config.hpp"
 #include "server/blackbox.hpp"
 #include "server/recording_config.hpp"
 #include "server/tokens.hpp"
@@ -38,6 +39,10 @@ struct ServerConfig {
   // serve --record DIR: MCAP recordings into that folder (empty: none), at these rates.
   std::string record_dir;
   RecordingConfig recording;
+  // The live Foxglove WebSocket on /foxglove (read-only, a viewer's or operator's token).
+  FoxgloveConfig foxglove;
+  // Fleet telemetry over MQTT (fleet/README.md); enabled false: none.
+  fleet::FleetConfig fleet;
   // Roles: the tokens that open each role (hashed, or plain demo tokens; tokens.hpp).
   std::vector<StoredToken> operator_tokens, viewer_tokens;
 

@@ -1,8 +1,10 @@
 #include "server/service.hpp"
 
+#include <atomic>
 #include <cmath>
 #include <csignal>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <iterator>
@@ -19,12 +21,14 @@
 #include "perception/perception_config.hpp"
 #include "perception/scene.hpp"
 #include "server/blackbox.hpp"
+#include "server/foxglove_live.hpp"
 #include "server/recording.hpp"
 #include "server/can/can_socket.hpp"
 #include "server/can/frame_map.hpp"
 #include "server/configuration.hpp"
 #include "server/control_loop.hpp"
 #include "server/crane_backend.hpp"
+#include "server/fleet_telemetry.hpp"
 #include "server/io_thread.hpp"
 #include "server/log.hpp"
 #include "server/paths.hpp"
@@ -42,6 +46,23 @@ namespace craneassist::server {
 using namespace craneassist::crane;
 
 namespace {
+
+// The network's own events and the authority holder, to the fleet telemetry once it is
+// there: it is made after the network thread has started (the dashboard's address needs
+// the bound port), so the pointer is atomic.
+class FleetForward : public NetworkEventSink {
+ public:
+  void attach(FleetTelemetry* fleet) { fleet_.store(fleet); }
+  void event(const protocol::Event& e) override {
+    if (FleetTelemetry* f = fleet_.load()) f->event(e);
+  }
+  void authorityHolder(const std::string& label) override {
+    if (FleetTelemetry* f = fleet_.load()) f->authorityHolder(label);
+  }
+
+ private:
+  std::atomic<FleetTelemetry*> fleet_{nullptr};
+};
 
 protocol::CraneDescription describe(const CraneModel& m) {
   protocol::CraneDescription d;
@@ -109,6 +130,23 @@ ServerConfig resolveServeConfig(const ServeOptions& o) {
     if (!c.blackbox) c.blackbox = BlackBoxConfig{};
     c.blackbox->path = std::filesystem::absolute(*o.blackbox_path).string();
   }
+  if (!o.fleet_broker.empty()) {
+    const std::size_t colon = o.fleet_broker.rfind(':');
+    const std::string port = colon == std::string::npos ? "" : o.fleet_broker.substr(colon + 1);
+    char* end = nullptr;
+    const long n = port.empty() ? 0 : std::strtol(port.c_str(), &end, 10);
+    if (colon == 0 || colon == std::string::npos || *end != '\0' || n < 1 || n > 65535) {
+      throw ConfigError("--fleet: must be HOST:PORT with a port in 1..65535 (got '" + o.fleet_broker + "')");
+    }
+    c.fleet.enabled = true;
+    c.fleet.host = o.fleet_broker.substr(0, colon);
+    c.fleet.port = static_cast<int>(n);
+  }
+  if (!o.crane_id.empty()) {
+    if (!fleet::validCraneId(o.crane_id)) throw ConfigError("--crane-id: must be 1 to 64 of A-Z a-z 0-9 _ - (got '" + o.crane_id + "')");
+    c.fleet.crane_id = o.crane_id;
+  }
+  if (!o.dashboard_url.empty()) c.fleet.dashboard_url = o.dashboard_url;
   checkWebRootHoldsNoConfiguration(c, std::filesystem::absolute(file).string());
   return c;
 }
@@ -127,10 +165,15 @@ struct Service::Parts {
   std::unique_ptr<ControlLoop> control;
   std::unique_ptr<BlackBox> blackbox;  // before the network: it outlives the sessions' acks
   std::unique_ptr<Recording> recording;  // serve --record; closed at shutdown, once nothing feeds it
+  std::unique_ptr<FoxgloveLive> foxglove;  // the /foxglove channels' encoder (server.json foxglove.enabled)
   std::optional<record::RecorderStats> recording_final;  // its figures once closed
   std::optional<RecordingCosts> recording_final_costs;
   std::string config_sha256;             // of the resolved configuration, recorded at start
+  FleetForward fleet_forward;  // before the network: its thread calls it until stop()
   std::unique_ptr<NetworkServer> network;
+  // Fleet telemetry (fleet.enabled): made once the port is bound (the dashboard's address);
+  // fed by the control thread's publish, stopped after the control loop.
+  std::unique_ptr<FleetTelemetry> fleet;
   std::unique_ptr<IoThread> can_io;    // the crane backend's CAN socket, on a thread of its own
   std::unique_ptr<IoThread> lidar_io;  // ... and its live LiDARs, on another
   bool started = false, stopped = false;
@@ -235,6 +278,7 @@ Service::Service(const ServerConfig& config, ServiceSeams seams) : config_(confi
   Parts* parts = &p;
   p.control = std::make_unique<ControlLoop>(*p.backend, p.mpc_config, p.nav_config, loop, field, *p.planner,
                                             [parts](std::shared_ptr<const ControlSnapshot> s) {
+                                              if (parts->fleet) parts->fleet->snapshot(s);  // a queue push
                                               parts->network->publish(std::move(s));
                                             });
   // The perception step places the crane at the joint readings: only at plausible ones,
@@ -268,13 +312,23 @@ Service::Service(const ServerConfig& config, ServiceSeams seams) : config_(confi
     std::vector<std::string> names;
     for (const protocol::JointDescription& j : w.crane.joints) names.push_back(j.name);
     p.recording = std::make_unique<Recording>(file, config_.recording, names);
-    Recording* rec = p.recording.get();
-    p.perception->setScanTap([rec](const std::vector<perception::PointCloud>& scans) { rec->clouds(utcNow(), scans); });
     log::write(log::kInfo, "service", "recording into %s (MCAP, a new file every %.0f MiB, %d kept)", config_.record_dir.c_str(),
                config_.recording.max_file_mib, config_.recording.max_files);
   }
+  if (config_.foxglove.enabled) p.foxglove = std::make_unique<FoxgloveLive>(config_.foxglove);
+  // A step's clouds, for the recording and the Foxglove view (each at its own rate).
+  if (p.recording || p.foxglove) {
+    Recording* rec = p.recording.get();
+    FoxgloveLive* fox = p.foxglove.get();
+    p.perception->setScanTap([rec, fox](const std::vector<perception::PointCloud>& scans) {
+      const double utc = utcNow();
+      if (rec) rec->clouds(utc, scans);
+      if (fox) fox->clouds(utc, scans);
+    });
+  }
   NetworkContext ctx{config_, w, p.backend->model(), p.ground_z, p.nav_config.map_stale_s, *p.control, *p.perception, p.sim,
-                     p.blackbox.get(), p.recording.get()};
+                     p.blackbox.get(), p.recording.get(), p.foxglove.get(),
+                     config_.fleet.enabled ? &p.fleet_forward : nullptr};
   p.network = std::make_unique<NetworkServer>(ctx);
   // The CAN socket runs on a loop of its own: no viewer's traffic delays a valve frame.
   if (p.crane) {
@@ -327,6 +381,16 @@ void Service::start() {
   p.perception->start();
   p.planner->start();
   p.network->start();
+  if (config_.fleet.enabled) {
+    std::string dashboard = config_.fleet.dashboard_url;
+    if (dashboard.empty()) {
+      dashboard = std::string(config_.tls() ? "https://" : "http://") + config_.bind_address + ":" +
+                  std::to_string(p.network->port()) + "/dashboard";
+    }
+    p.fleet = std::make_unique<FleetTelemetry>(config_.fleet, CRANEASSIST_VERSION, dashboard);
+    p.fleet->start();
+    p.fleet_forward.attach(p.fleet.get());
+  }
   p.control->start();
 }
 
@@ -356,6 +420,8 @@ void Service::shutdown() {
     std::this_thread::sleep_for(std::chrono::milliseconds(50));
   }
   p.control->stop();  // valves neutral
+  // Every event of the run has been handed over: the last of them, then offline.
+  if (p.fleet) p.fleet->stop();
   p.network->stop();
   p.planner->stop();
   p.perception->stop();
@@ -401,6 +467,10 @@ std::optional<RecordingCosts> Service::recordingCosts() const {
 std::optional<BlackBoxStats> Service::blackbox() const {
   if (!parts_->blackbox) return std::nullopt;
   return parts_->blackbox->stats();
+}
+std::optional<fleet::PublisherStats> Service::fleet() const {
+  if (!parts_->fleet) return std::nullopt;
+  return parts_->fleet->stats();
 }
 ControlLoop& Service::control() { return *parts_->control; }
 PerceptionWorker& Service::perception() { return *parts_->perception; }

@@ -14,6 +14,7 @@
 #include <optional>
 #include <string>
 
+#include "fleet/mqtt_publisher.hpp"
 #include "record/recorder.hpp"
 #include "server/server_config.hpp"
 
@@ -33,6 +34,9 @@ struct ServeOptions {
   std::optional<std::string> log_level;
   std::optional<std::string> blackbox_path;  // overrides the config's blackbox.path (one is made with its defaults)
   std::string record_dir;                    // MCAP recordings into this folder (server.json recording's rates)
+  std::string fleet_broker;                  // --fleet HOST:PORT: fleet telemetry on, to this broker
+  std::string crane_id;                      // --crane-id: overrides fleet.crane_id
+  std::string dashboard_url;                 // --dashboard-url: overrides fleet.dashboard_url
   // For tests of the service as a process: an inherited descriptor carrying can_frame
   // datagrams (one end of a socketpair) instead of the frame map's CAN interface; -1: none.
   int can_fd = -1;
@@ -52,6 +56,11 @@ struct NetworkStats {
   std::uint64_t frames_in = 0, frames_out = 0, bytes_out = 0;
   std::uint64_t client_events_coalesced = 0;  // client-caused events summed up instead of broadcast
   std::uint64_t control_events = 0;      // the control loop's events (state, stop, mode, plan), each to every session
+  // The Foxglove WebSocket (/foxglove): connections now, refused upgrades (token, subprotocol,
+  // full), messages written, and latest-only messages a newer one replaced before it went out.
+  std::size_t foxglove_sessions = 0;
+  std::uint64_t foxglove_refused = 0, foxglove_messages = 0, foxglove_replaced = 0;
+  double foxglove_cycle_us_mean = 0, foxglove_cycle_us_max = 0;  // the network thread's cost per cycle for them
 };
 
 // What tests replace. The default is what the service runs with.
@@ -87,6 +96,8 @@ class Service {
   // serve --record: what the recording holds so far (none without one).
   std::optional<record::RecorderStats> recording() const;
   std::optional<RecordingCosts> recordingCosts() const;
+  // Fleet telemetry's counters (none when fleet.enabled is false).
+  std::optional<fleet::PublisherStats> fleet() const;
 
  private:
   struct Parts;

@@ -25,10 +25,21 @@
 namespace craneassist::server {
 
 class Recording;
+class FoxgloveLive;
 
 class PerceptionWorker;
 class SimBackend;
 class BlackBox;
+
+// Where the network's own events (connections, authority, commands' echoes, as far as
+// they are broadcast) also go, and who holds command authority: the fleet telemetry's
+// (server/fleet_telemetry.hpp). Called on the network thread; must not block.
+class NetworkEventSink {
+ public:
+  virtual ~NetworkEventSink() = default;
+  virtual void event(const protocol::Event& e) = 0;
+  virtual void authorityHolder(const std::string& label) = 0;  // empty: nobody
+};
 
 struct NetworkContext {
   const ServerConfig& config;
@@ -41,6 +52,8 @@ struct NetworkContext {
   SimBackend* sim;                 // nullptr on the real crane
   BlackBox* blackbox = nullptr;    // commands, answers and events are recorded there when set
   Recording* recording = nullptr;  // serve --record: the cycles, commands, events and slices
+  FoxgloveLive* foxglove = nullptr;  // the /foxglove channels' encoder (null: no Foxglove endpoint)
+  NetworkEventSink* events = nullptr;  // the fleet telemetry's (null: none)
 };
 
 class NetworkServer {

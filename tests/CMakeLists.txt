@@ -200,6 +200,14 @@ add_test(NAME bench.lidar_check COMMAND ${CLI} bench lidar --seconds 5 --check)
 set_tests_properties(bench.lidar_check PROPERTIES RUN_SERIAL TRUE TIMEOUT 120 LABELS bench
   PASS_REGULAR_EXPRESSION "every machine-independent target met")
 
+# `bench fleet --check` (issue 19): 20 cranes' telemetry to a local mosquitto for 12 s with
+# a broker restart half-way; no event missing or dropped. Skipped without mosquitto.
+if(EXISTS /usr/sbin/mosquitto)
+  add_test(NAME bench.fleet_check COMMAND ${CLI} bench fleet --seconds 12 --check)
+  set_tests_properties(bench.fleet_check PROPERTIES RUN_SERIAL TRUE TIMEOUT 120 LABELS bench
+    PASS_REGULAR_EXPRESSION "every machine-independent target met")
+endif()
+
 # `lidar-sim` and `lidar-dump` as an integrator runs them: the simulated Avia (the shipped
 # crane's first LiDAR in the shipped yard) found, started and streaming at its rate with
 # nothing lost or dropped, through the real UDP code.
@@ -257,3 +265,13 @@ gtest_discover_tests(security_test DISCOVERY_TIMEOUT 60 PROPERTIES RUN_SERIAL TR
 add_test(NAME bench.soak_check COMMAND ${CLI} bench soak --minutes 2 --check)
 set_tests_properties(bench.soak_check PROPERTIES RUN_SERIAL TRUE TIMEOUT 400 LABELS bench
   PASS_REGULAR_EXPRESSION "every machine-independent target met")
+
+# The live Foxglove view read by Foxglove's own client (@foxglove/ws-protocol) and checked
+# against @foxglove/schemas: every channel, the token, read-only, the cap, a slow client.
+# Skipped (77) where Node.js or tests/foxglove/node_modules is missing (deploy/test.sh runs
+# `npm ci` there).
+add_test(NAME foxglove.client_reads_every_channel
+         COMMAND sh -c "command -v node >/dev/null && test -d node_modules/@foxglove/ws-protocol || { echo 'node or tests/foxglove/node_modules missing (npm ci in tests/foxglove/): skipped'; exit 77; }; node foxglove_client_test.mjs --bin \"$0\""
+                 $<TARGET_FILE:craneassist>
+         WORKING_DIRECTORY ${CRANEASSIST_ROOT}/tests/foxglove)
+set_tests_properties(foxglove.client_reads_every_channel PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 180 LABELS threaded)

@@ -24,7 +24,8 @@ inline double secondsSince(Clock::time_point t) { return std::chrono::duration<d
 // deploy/config/server.json on the simulated crane in the open yard, port 0, 5 s shutdown.
 inline server::ServerConfig shippedTestConfig() {
   server::ServerConfig c = server::resolveServeConfig(
-      {.config_file = kRoot + "/deploy/config/server.json", .sim = true, .scene_file = "", .port = 0, .log_level = {}, .blackbox_path = {}, .record_dir = {}});
+      {.config_file = kRoot + "/deploy/config/server.json", .sim = true, .scene_file = "", .port = 0, .log_level = {}, .blackbox_path = {}, .record_dir = {},
+       .fleet_broker = {}, .crane_id = {}, .dashboard_url = {}});
   c.scene_file = kRoot + "/deploy/scenes/yard_open.json";
   c.shutdown_timeout_s = 5;
   // The black box of this test process, never the shipped /var/lib path.

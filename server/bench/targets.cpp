@@ -28,6 +28,10 @@ const std::vector<Target>& targets() {
       {"ack_ms_p99", Op::kAtMost, 20.0, false},
       {"status_rate_hz_min", Op::kAtLeast, 9.5, false},
       {"control_jitter_ms_p99", Op::kAtMost, 5.0, false},
+      // bench fleet (issue 19)
+      {"fleet_events_missing", Op::kAtMost, 0.0, true},
+      {"fleet_events_lost", Op::kAtMost, 0.0, true},
+      {"fleet_recovery_s_max", Op::kAtMost, 5.0, false},
       // bench lidar (issue 16)
       {"lidar_connected", Op::kAtLeast, 1.0, true},
       {"lidar_packets_lost", Op::kAtMost, 0.0, true},

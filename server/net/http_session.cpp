@@ -9,6 +9,7 @@
 
 #include "server/clock.hpp"
 #include "server/log.hpp"
+#include "server/net/foxglove_hub.hpp"
 #include "server/net/hub.hpp"
 #include "server/net/ws_session.hpp"
 
@@ -29,6 +30,39 @@ void secureHeaders(Response& res, bool tls) {
   res.set("Referrer-Policy", "no-referrer");     // nothing of the page's address leaves it
   // Once a browser has seen the cab over HTTPS it refuses a plain-HTTP impostor for a year.
   if (tls) res.set(http::field::strict_transport_security, "max-age=31536000");
+}
+// Whether a Sec-WebSocket-Protocol list ("a, b") offers `wanted`.
+bool offersSubprotocol(const std::string& list, std::string_view wanted) {
+  std::size_t start = 0;
+  while (start <= list.size()) {
+    const std::size_t end = std::min(list.find(',', start), list.size());
+    std::string_view item(list.data() + start, end - start);
+    while (!item.empty() && (item.front() == ' ' || item.front() == '\t')) item.remove_prefix(1);
+    while (!item.empty() && (item.back() == ' ' || item.back() == '\t')) item.remove_suffix(1);
+    if (item == wanted) return true;
+    start = end + 1;
+  }
+  return false;
+}
+
+// The token of an upgrade: `Authorization: Bearer <token>`, else the query's `token=`.
+std::string upgradeToken(const http::request<http::string_body>& req) {
+  if (const auto auth = req.find(http::field::authorization); auth != req.end()) {
+    const std::string value(auth->value());
+    constexpr std::string_view kBearer = "Bearer ";
+    return value.rfind(kBearer, 0) == 0 ? value.substr(kBearer.size()) : std::string();
+  }
+  const std::string_view target(req.target().data(), req.target().size());
+  const std::size_t q = target.find('?');
+  if (q == std::string_view::npos) return {};
+  std::string_view query = target.substr(q + 1);
+  while (!query.empty()) {
+    const std::size_t amp = std::min(query.find('&'), query.size());
+    const std::string_view pair = query.substr(0, amp);
+    if (pair.rfind("token=", 0) == 0) return std::string(pair.substr(6));
+    query.remove_prefix(std::min(amp + 1, query.size()));
+  }
+  return {};
 }
 }  // namespace
 
@@ -107,6 +141,10 @@ void HttpSession::onRead(beast::error_code ec, std::size_t) {
 
 void HttpSession::upgrade(Request req) {
   const std::string target(req.target());
+  if (target == "/foxglove" || target.rfind("/foxglove?", 0) == 0) {
+    foxglove(std::move(req));
+    return;
+  }
   if (target != "/ws" && target.rfind("/ws?", 0) != 0) {
     respondText(req, 404, "Not found\n");
     return;
@@ -139,6 +177,68 @@ void HttpSession::upgrade(Request req) {
   }
   ticket_ = 0;  // the WebSocket session owns the slot now
   auto session = std::make_shared<WsSession>(std::move(stream_), hub, hub.nextId(), address_, peer_, ticket);
+  *evictable = session;
+  session->run(std::move(req));
+}
+
+void HttpSession::foxglove(Request req) {
+  Hub& hub = shared_.hub;
+  FoxgloveHub* fox = hub.foxglove();
+  if (!fox) {
+    respondText(req, 404, "The Foxglove endpoint is off (server.json foxglove.enabled).\n");
+    return;
+  }
+  const auto offered = req.find(http::field::sec_websocket_protocol);
+  if (offered == req.end() || !offersSubprotocol(std::string(offered->value()), kFoxgloveSubprotocol)) {
+    ++hub.stats().foxglove_refused;
+    respondText(req, 400, std::string("This endpoint speaks the WebSocket subprotocol ").append(kFoxgloveSubprotocol).append(" only.\n"));
+    return;
+  }
+  // No origin check here: Foxglove's app runs from its own origin. The token is the key,
+  // and a wrong one costs what a wrong hello costs.
+  if (!hub.tokenValid(upgradeToken(req))) {
+    ++hub.stats().foxglove_refused;
+    const HelloFailure f = hub.admission().helloFailed(address_, serviceTime());
+    if (f.log) log::write(log::kWarning, "network", "%s: /foxglove with a token that opens nothing", peer_.c_str());
+    auto req_copy = std::make_shared<Request>(std::move(req));
+    delay_.expires_after(std::chrono::duration_cast<std::chrono::steady_clock::duration>(std::chrono::duration<double>(f.delay_s)));
+    delay_.async_wait([self = shared_from_this(), req_copy](beast::error_code ec) {
+      if (ec || self->ticket_ == 0) {
+        self->end();
+        return;
+      }
+      self->respondText(*req_copy, 401, "The token opens nothing here (Authorization: Bearer, or ?token=).\n");
+    });
+    return;
+  }
+  Admission::Ticket ticket = ticket_;
+  auto evictable = std::make_shared<std::weak_ptr<FoxgloveSession>>();
+  const auto evict = [evictable] {
+    if (auto s = evictable->lock()) {
+      s->ticket = 0;
+      s->abort();
+    }
+  };
+  if (!fox->hasRoom() || hub.admission().upgrade(ticket, evict) != Refusal::kNone) {
+    ++hub.stats().foxglove_refused;
+    respondText(req, 503, "Every Foxglove slot is taken.\n");
+    return;
+  }
+  ticket_ = 0;  // the session owns the slot now (refused below: freed here)
+  if (hub.admission().authenticate(ticket, false) != Refusal::kNone) {
+    hub.admission().leave(ticket);
+    ++hub.stats().foxglove_refused;
+    // The connection's admission is gone: answer without keeping it open.
+    auto res = std::make_shared<http::response<http::string_body>>(http::status::service_unavailable, req.version());
+    secureHeaders(*res, stream_.isTls());
+    res->set(http::field::content_type, "text/plain; charset=utf-8");
+    res->keep_alive(false);
+    res->body() = "Every viewer slot is taken.\n";
+    res->prepare_payload();
+    send(std::move(res));
+    return;
+  }
+  auto session = std::make_shared<FoxgloveSession>(std::move(stream_), *fox, fox->nextId(), address_, peer_, ticket);
   *evictable = session;
   session->run(std::move(req));
 }

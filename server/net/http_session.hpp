@@ -1,4 +1,4 @@
-// One HTTP connection, over TLS (HTTPS) or, on a loopback bind only, plain: GET/HEAD of the web pages (static_files.hpp), /health, and the
+// One HTTP connection, over TLS (HTTPS) or, on a loopback bind only, plain: GET/HEAD of the web pages (static_files.hpp), /health, the upgrade on /foxglove (foxglove_hub.hpp), and the
 // WebSocket upgrade on /ws, which hands the socket to a WsSession. Network thread only.
 // A request must arrive within http_request_timeout_s (the first, and each next one on a
 // kept-alive connection); headers are capped at 8 KiB and bodies at 1 KiB.
@@ -43,6 +43,7 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
   void doRead();
   void onRead(boost::beast::error_code ec, std::size_t bytes);
   void upgrade(Request req);
+  void foxglove(Request req);  // the upgrade on /foxglove (foxglove_hub.hpp)
   void serve(const Request& req);
   void health(const Request& req);
   void respondText(const Request& req, unsigned status, const std::string& body,

@@ -55,6 +55,7 @@ Hub::Hub(const NetworkContext& ctx, boost::asio::io_context& ioc)
       poster_(std::make_shared<Poster>()) {
   poster_->ioc = &ioc_;
   if (ctx.blackbox) history_ = std::make_unique<HistoryReader>(*ctx.blackbox, utcNow());
+  if (ctx.foxglove && ctx.config.foxglove.enabled) foxglove_ = std::make_unique<FoxgloveHub>(ctx_, ioc_, stats_, admission_);
 }
 
 Hub::~Hub() {
@@ -149,20 +150,6 @@ void Hub::record(const std::string& kind, double time, const std::string& text, 
   ctx_.blackbox->append(std::move(r));
 }
 
-NetworkStats Hub::statsNow() const {
-  NetworkStats s = stats_;
-  const AdmissionCounts c = admission_.counts();
-  s.sessions = sessions_.size();
-  s.http_connections = c.http;
-  s.pending_hello = c.pending;
-  s.viewers = c.viewers;
-  s.operators = c.operators;
-  s.refused += c.refused;
-  s.evicted = c.evicted;
-  s.hello_failures = c.hello_failures;
-  return s;
-}
-
 std::vector<std::shared_ptr<WsSession>> Hub::live() const {
   // Copied: sending may close a session, and closing erases it from sessions_.
   std::vector<std::shared_ptr<WsSession>> out;
@@ -210,6 +197,7 @@ bool Hub::takeAuthority(WsSession& s) {
                   now);
   s.resetPongClock(now);
   ctx_.control.heartbeat(now);
+  if (ctx_.events) ctx_.events->authorityHolder(authority_.label());
   clientEvent("authority", "Command authority: " + authority_.label() + ".", "", s.name);
   return true;
 }
@@ -217,6 +205,7 @@ bool Hub::takeAuthority(WsSession& s) {
 void Hub::releaseAuthority(const std::string& why) {
   if (!authority_.held()) return;
   const std::string who = authority_.release();
+  if (ctx_.events) ctx_.events->authorityHolder("");
   clientEvent("authority", "Command authority released by " + who + ": " + why + ".", "", "");
 }
 
@@ -280,8 +269,11 @@ void Hub::tick() {
     e.text = std::to_string(events_suppressed_) + " further events caused by clients were not shown (too many at once).";
     stats_.client_events_coalesced += events_suppressed_;
     events_suppressed_ = 0;
-    broadcast(makeText(protocol::eventJson(e)));
+    const Text frame = makeText(protocol::eventJson(e));
+    broadcast(frame);
+    if (foxglove_) foxglove_->event(e, frame);
   }
+  if (foxglove_) foxglove_->tick(now);
 }
 
 bool Hub::message(WsSession& s, const std::string& text, bool binary) {
@@ -564,26 +556,7 @@ void Hub::beginShutdown() {
 
 void Hub::closeAll() {
   for (const auto& s : live()) s->closeAfterFlush(CloseCode::going_away, "shutting_down");
-}
-
-std::string Hub::health(bool detailed) const {
-  nlohmann::json j;
-  j["ok"] = latest_ != nullptr;
-  j["state"] = latest_ ? latest_->status.state : "starting";
-  j["protocol"] = protocol::kVersion;
-  if (detailed) {
-    const AdmissionCounts c = admission_.counts();
-    j["sessions"] = sessions_.size();
-    j["viewers"] = c.viewers;
-    j["operators"] = c.operators;
-    j["authority_holder"] = holderName();
-    const NetworkStats n = statsNow();
-    j["events"] = {{"control", n.control_events}, {"client_coalesced", n.client_events_coalesced}};
-    j["connections"] = {{"accepted", n.accepted},         {"refused", n.refused},
-                        {"closed_slow", n.closed_slow},   {"closed_flooding", n.closed_flooding}, {"tls_failures", n.tls_failures},
-                        {"evicted", n.evicted},           {"hello_failures", n.hello_failures}};
-  }
-  return j.dump();
+  if (foxglove_) foxglove_->closeAll();
 }
 
 }  // namespace craneassist::server::net

@@ -38,6 +38,7 @@
 #include "server/net/admission.hpp"
 #include "server/net/authority.hpp"
 #include "server/net/command_gate.hpp"
+#include "server/net/foxglove_hub.hpp"
 #include "server/net/history_reader.hpp"
 #include "server/net/token_bucket.hpp"
 #include "server/net/ws_session.hpp"
@@ -75,6 +76,8 @@ class Hub {
   // (the request carried a valid token).
   std::string health(bool detailed) const;
   bool tokenValid(const std::string& token) const;
+  // The /foxglove endpoint (null when server.json's foxglove is disabled).
+  FoxgloveHub* foxglove() { return foxglove_.get(); }
 
  private:
   struct Fanout;
@@ -157,6 +160,7 @@ class Hub {
   TokenBucket refusal_records_{20.0, 40.0};
   std::uint64_t refusals_unrecorded_ = 0;
   double last_refusal_summary_ = -1e9;
+  std::unique_ptr<FoxgloveHub> foxglove_;  // last: it holds references to the members above
 };
 
 }  // namespace craneassist::server::net

@@ -53,6 +53,8 @@ void Hub::clientEvent(const std::string& kind, const std::string& text, const st
   const Text frame = makeText(protocol::eventJson(e));
   if (ctx_.recording) ctx_.recording->message(Recording::kEvents, utcNow(), *frame);
   broadcast(frame);
+  if (foxglove_) foxglove_->event(e, frame);
+  if (ctx_.events) ctx_.events->event(e);
 }
 
 void Hub::flushStopEvents() {
@@ -116,6 +118,7 @@ void Hub::deliver(const std::shared_ptr<const ControlSnapshot>& snap) {
     f->events.push_back(makeText(protocol::eventJson(e)));
     record(e.kind, e.time, e.text, e.code, e.session);
     if (rec) rec->message(Recording::kEvents, utc, *f->events.back());
+    if (foxglove_) foxglove_->event(e, f->events.back());
   }
   stats_.control_events += snap->events.size();
   if (const std::uint64_t id = snap->reference ? snap->reference->plan_id : 0; id != reference_plan_id_) {
@@ -132,6 +135,7 @@ void Hub::deliver(const std::shared_ptr<const ControlSnapshot>& snap) {
     }
   }
   f->reference_text = reference_text_;
+  if (foxglove_) foxglove_->snapshot(*snap, f->status_text);
   f->map = ctx_.perception.mapMessage();
   // The holder first: the operator's picture is never behind the viewers'.
   if (const auto h = sessions_.find(authority_.holder()); h != sessions_.end()) f->targets.push_back(h->second);
