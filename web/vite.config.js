@@ -1,7 +1,8 @@
 import { resolve } from 'node:path';
 import { defineConfig } from 'vite';
 
-// Two pages: the cab display (/) and the dashboard (/dashboard -> dashboard.html).
+// Three pages: the cab display (/), the dashboard (/dashboard -> dashboard.html) and the
+// fleet page (/fleet -> fleet.html).
 export default defineConfig({
   root: import.meta.dirname,
   base: '/',
@@ -10,7 +11,7 @@ export default defineConfig({
     emptyOutDir: true,
     chunkSizeWarningLimit: 1200,
     rollupOptions: {
-      input: { index: resolve(import.meta.dirname, 'index.html'), dashboard: resolve(import.meta.dirname, 'dashboard.html') },
+      input: { index: resolve(import.meta.dirname, 'index.html'), dashboard: resolve(import.meta.dirname, 'dashboard.html'), fleet: resolve(import.meta.dirname, 'fleet.html') },
     },
   },
 });

@@ -20,6 +20,7 @@ std::optional<std::string> relativeName(std::string_view target) {
   }
   if (target == "/") return "index.html";
   if (target == "/dashboard" || target == "/dashboard/") return "dashboard.html";
+  if (target == "/fleet" || target == "/fleet/") return "fleet.html";
   const std::string_view rel = target.substr(1);
   std::size_t start = 0;
   while (start <= rel.size()) {

@@ -30,6 +30,7 @@ class WebRoot : public ::testing::Test {
     fs::create_directories(root_ / "assets");
     write(root_ / "index.html", "<html>cab</html>");
     write(root_ / "dashboard.html", "<html>dashboard</html>");
+    write(root_ / "fleet.html", "<html>fleet</html>");
     write(root_ / "assets" / "app.js", "console.log(1)");
     write(root_ / ".env", "SECRET=1");
     write(root_ / "notes.txt", "text");
@@ -54,6 +55,9 @@ TEST_F(WebRoot, PagesAndAssetsResolveToTheirFilesWithTheirTypes) {
   ASSERT_TRUE(files.resolve("/dashboard"));
   EXPECT_EQ(files.resolve("/dashboard")->file.filename(), "dashboard.html");
   EXPECT_EQ(files.resolve("/dashboard/")->file.filename(), "dashboard.html");
+  ASSERT_TRUE(files.resolve("/fleet"));
+  EXPECT_EQ(files.resolve("/fleet")->file.filename(), "fleet.html");
+  EXPECT_EQ(files.resolve("/fleet/?broker=ws://h:9001")->file.filename(), "fleet.html");
   const auto js = files.resolve("/assets/app.js?v=3");
   ASSERT_TRUE(js);
   EXPECT_EQ(js->mime, "text/javascript; charset=utf-8");

@@ -11,6 +11,7 @@ import path from 'node:path';
 import { fileURLToPath } from 'node:url';
 import { chromium } from 'playwright-core';
 import { decodeEdfSlice } from '../src/protocol.js';
+import { runFleetTests, FLEET_TEST_COUNT } from './fleet_test.mjs';
 
 const HERE = path.dirname(fileURLToPath(import.meta.url));
 const REPO = path.resolve(HERE, '../..');
@@ -562,9 +563,12 @@ async function main() {
     if (!args.includes('--keep')) fs.rmSync(dir, { recursive: true, force: true });
   }
   if (heartbeat) log(`cab heartbeats: ${JSON.stringify(heartbeat)}`);
+  // The fleet page against 20 simulated cranes on one mosquitto (fleet_test.mjs), after the
+  // tests above have stopped their servers and their browser.
+  await runFleetTests({ bin: BIN, test, log, keep: args.includes('--keep') });
   const failed = results.filter((r) => !r.ok);
   log(`${results.length - failed.length}/${results.length} passed in ${((Date.now() - t0) / 1000).toFixed(1)} s; screenshots in ${path.relative(process.cwd(), SHOTS) || SHOTS}`);
-  return failed.length === 0 && results.length === 9 ? 0 : 1;
+  return failed.length === 0 && results.length === 9 + FLEET_TEST_COUNT ? 0 : 1;
 }
 
 main().then((code) => process.exit(code), (e) => { console.error(e); process.exit(1); });
