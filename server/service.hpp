@@ -60,7 +60,8 @@ struct NetworkStats {
   // full), messages written, and latest-only messages a newer one replaced before it went out.
   std::size_t foxglove_sessions = 0;
   std::uint64_t foxglove_refused = 0, foxglove_messages = 0, foxglove_replaced = 0;
-  double foxglove_cycle_us_mean = 0, foxglove_cycle_us_max = 0;  // the network thread's cost per cycle for them
+  double foxglove_cycle_us_mean = 0, foxglove_cycle_us_max = 0;  // the network thread's cost per cycle for them (wall)
+  double foxglove_cycle_cpu_us_mean = 0, foxglove_cycle_cpu_us_max = 0;  // ... its CPU time
 };
 
 // What tests replace. The default is what the service runs with.

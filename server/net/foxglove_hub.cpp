@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <ctime>
 #include <cmath>
 
 #include <boost/asio/post.hpp>
@@ -16,6 +17,14 @@
 namespace craneassist::server::net {
 
 namespace {
+
+// This thread's CPU time, s: the cost of its own work, whatever else runs on the cores.
+double threadCpuS() {
+  timespec t{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
+  return static_cast<double>(t.tv_sec) + 1e-9 * static_cast<double>(t.tv_nsec);
+}
+
 
 using json = nlohmann::json;
 
@@ -218,6 +227,7 @@ void FoxgloveHub::snapshot(const ControlSnapshot& snap, const Text& status_text)
   }
   if (sessions_.empty()) return;
   const auto started = std::chrono::steady_clock::now();
+  const double cpu_started = threadCpuS();
   const double utc = utcNow();
   const std::uint64_t ns = toNs(utc);
   const protocol::Status& st = snap.status;
@@ -235,9 +245,12 @@ void FoxgloveHub::snapshot(const ControlSnapshot& snap, const Text& status_text)
   }
   if (ctx_.foxglove && ctx_.foxglove->sliceDue(utc)) ctx_.foxglove->slice(utc, ctx_.perception.field());
   const double us = 1e6 * std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+  const double cpu_us = 1e6 * (threadCpuS() - cpu_started);
   ++cycles_;
   cycle_us_total_ += us;
   cycle_us_max_ = std::max(cycle_us_max_, us);
+  cycle_cpu_us_total_ += cpu_us;
+  cycle_cpu_us_max_ = std::max(cycle_cpu_us_max_, cpu_us);
 }
 
 Text FoxgloveHub::referenceText() {

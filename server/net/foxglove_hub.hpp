@@ -68,9 +68,12 @@ class FoxgloveHub {
   void event(const protocol::Event& e, const Text& frame);
   void tick(double now);
   void closeAll();
-  // The network thread's cost of the per-cycle channels (µs).
+  // The network thread's cost of the per-cycle channels (µs): wall time (preemption by the
+  // other threads included) and this thread's CPU time.
   double cycleUsMean() const { return cycles_ ? cycle_us_total_ / static_cast<double>(cycles_) : 0; }
   double cycleUsMax() const { return cycle_us_max_; }
+  double cycleCpuUsMean() const { return cycles_ ? cycle_cpu_us_total_ / static_cast<double>(cycles_) : 0; }
+  double cycleCpuUsMax() const { return cycle_cpu_us_max_; }
 
   static const std::vector<ChannelInfo>& channels();
 
@@ -98,7 +101,7 @@ class FoxgloveHub {
   Text reference_;
   std::uint64_t reference_ns_ = 0;
   std::uint64_t cycles_ = 0;
-  double cycle_us_total_ = 0, cycle_us_max_ = 0;
+  double cycle_us_total_ = 0, cycle_us_max_ = 0, cycle_cpu_us_total_ = 0, cycle_cpu_us_max_ = 0;
   // FoxgloveLive's way back to this thread: emptied when the hub ends.
   struct Poster {
     std::mutex m;

@@ -21,6 +21,8 @@ NetworkStats Hub::statsNow() const {
     s.foxglove_sessions = foxglove_->count();
     s.foxglove_cycle_us_mean = foxglove_->cycleUsMean();
     s.foxglove_cycle_us_max = foxglove_->cycleUsMax();
+    s.foxglove_cycle_cpu_us_mean = foxglove_->cycleCpuUsMean();
+    s.foxglove_cycle_cpu_us_max = foxglove_->cycleCpuUsMax();
   }
   return s;
 }
@@ -39,7 +41,9 @@ std::string Hub::health(bool detailed) const {
     const NetworkStats n = statsNow();
     j["events"] = {{"control", n.control_events}, {"client_coalesced", n.client_events_coalesced}};
     j["foxglove"] = {{"sessions", n.foxglove_sessions}, {"refused", n.foxglove_refused}, {"messages", n.foxglove_messages},
-                     {"replaced", n.foxglove_replaced}};
+                     {"replaced", n.foxglove_replaced},
+                     {"cycle_us_mean", n.foxglove_cycle_us_mean}, {"cycle_us_max", n.foxglove_cycle_us_max},
+                     {"cycle_cpu_us_mean", n.foxglove_cycle_cpu_us_mean}, {"cycle_cpu_us_max", n.foxglove_cycle_cpu_us_max}};
     j["connections"] = {{"accepted", n.accepted},         {"refused", n.refused},
                         {"closed_slow", n.closed_slow},   {"closed_flooding", n.closed_flooding}, {"tls_failures", n.tls_failures},
                         {"evicted", n.evicted},           {"hello_failures", n.hello_failures}};

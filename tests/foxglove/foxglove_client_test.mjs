@@ -238,7 +238,7 @@ async function main() {
     check(more.every((m) => m.info), 'a Bearer header opens it too (the third connection)');
     check((await upgradeStatus(`${base}?token=${VIEWER}`, sub)) === 503, 'a fourth Foxglove connection: 503 (max_sessions)');
     const health = await (await fetch(`http://127.0.0.1:${port}/health`, { headers: { Authorization: `Bearer ${OPERATOR}` } })).json();
-    check(health.foxglove && health.foxglove.sessions === 3, `health: ${JSON.stringify(health.foxglove)}`);
+    check(health.foxglove && health.foxglove.sessions === 3 && health.foxglove.cycle_cpu_us_max > 0, `health: ${JSON.stringify(health.foxglove)} (per control cycle, the network thread's encoding and hand-over for the Foxglove channels: cycle_us wall time, preemption included; cycle_cpu_us its CPU time)`);
     check(op.acks.some((a) => a.id === 'g1' && !a.error), 'the operator kept command authority and its goal was acked');
 
     // A client that stops reading: latest-only messages wait, then the session is closed
