@@ -58,6 +58,19 @@ std::size_t count(Reader& r, const std::string& key, double min, double max) {
   return static_cast<std::size_t>(v);
 }
 
+// The point clouds' and distance-field slices' rates and sizes, which a recording
+// (RecordingConfig) and the Foxglove view (FoxgloveConfig) both have.
+template <class Settings>
+void readCloudAndSliceRates(Reader& r, Settings& s, double max_points) {
+  s.cloud_hz = r.nonNegative("cloud_hz");
+  if (s.cloud_hz > 10) fail(r.pathOf("cloud_hz"), "must be at most 10 Hz (the sensors' frame rate)");
+  s.cloud_max_points = static_cast<int>(count(r, "cloud_max_points", 1, max_points));
+  s.edf_hz = r.nonNegative("edf_hz");
+  if (s.edf_hz > 10) fail(r.pathOf("edf_hz"), "must be at most 10 Hz (the field's update rate)");
+  s.edf_z = r.number("edf_z");
+  if (s.edf_z < -10 || s.edf_z > 30) fail(r.pathOf("edf_z"), "must be in [-10, 30] m");
+}
+
 }  // namespace
 
 ServerConfig parseServerConfig(const nlohmann::json& j, const std::string& base_dir) {
@@ -122,26 +135,14 @@ ServerConfig parseServerConfig(const nlohmann::json& j, const std::string& base_
     rc.max_file_mib = rr.positive("max_file_mib");
     if (rc.max_file_mib < 1) fail(rr.pathOf("max_file_mib"), "must be at least 1 MiB (a file holds whole chunks of 1 MiB)");
     rc.max_files = static_cast<int>(count(rr, "max_files", 0, 100000));
-    rc.cloud_hz = rr.nonNegative("cloud_hz");
-    if (rc.cloud_hz > 10) fail(rr.pathOf("cloud_hz"), "must be at most 10 Hz (the sensors' frame rate)");
-    rc.cloud_max_points = static_cast<int>(count(rr, "cloud_max_points", 1, 1000000));
-    rc.edf_hz = rr.nonNegative("edf_hz");
-    if (rc.edf_hz > 10) fail(rr.pathOf("edf_hz"), "must be at most 10 Hz (the field's update rate)");
-    rc.edf_z = rr.number("edf_z");
-    if (rc.edf_z < -10 || rc.edf_z > 30) fail(rr.pathOf("edf_z"), "must be in [-10, 30] m");
+    readCloudAndSliceRates(rr, rc, 1000000);
   }
   if (r.has("foxglove")) {
     Reader fr(r.at("foxglove"), r.pathOf("foxglove"));
     FoxgloveConfig& fc = c.foxglove;
     fc.enabled = fr.boolean("enabled");
     fc.max_sessions = static_cast<int>(count(fr, "max_sessions", 1, 64));
-    fc.cloud_hz = fr.nonNegative("cloud_hz");
-    if (fc.cloud_hz > 10) fail(fr.pathOf("cloud_hz"), "must be at most 10 Hz (the sensors' frame rate)");
-    fc.cloud_max_points = static_cast<int>(count(fr, "cloud_max_points", 1, 100000));
-    fc.edf_hz = fr.nonNegative("edf_hz");
-    if (fc.edf_hz > 10) fail(fr.pathOf("edf_hz"), "must be at most 10 Hz (the field's update rate)");
-    fc.edf_z = fr.number("edf_z");
-    if (fc.edf_z < -10 || fc.edf_z > 30) fail(fr.pathOf("edf_z"), "must be in [-10, 30] m");
+    readCloudAndSliceRates(fr, fc, 100000);
   }
   if (r.has("fleet")) {
     // Parsed by the fleet module, which refuses its own unknown keys and names the field.

@@ -271,6 +271,43 @@ TEST(ServerConfig, TheRecordingsRatesAreShippedAndChecked) {
   EXPECT_EQ(parseServerConfig(j, kConfigDir).recording.max_files, RecordingConfig{}.max_files) << "absent: the defaults";
 }
 
+TEST(ServerConfig, TheFoxgloveViewIsShippedOnWithItsBoundsChecked) {
+  nlohmann::json j = shipped();
+  const FoxgloveConfig f = parseServerConfig(j, kConfigDir).foxglove;
+  EXPECT_TRUE(f.enabled);
+  EXPECT_EQ(f.max_sessions, 8);
+  EXPECT_DOUBLE_EQ(f.cloud_hz, 1);
+  EXPECT_EQ(f.cloud_max_points, 5000);
+  EXPECT_DOUBLE_EQ(f.edf_hz, 0.5);
+  EXPECT_DOUBLE_EQ(f.edf_z, 1.0);
+  j["foxglove"]["max_sessions"] = 0;
+  EXPECT_NE(errorOf(j).find("server.foxglove.max_sessions: must be a whole number in [1, 64]"), std::string::npos) << errorOf(j);
+  j = shipped();
+  j["foxglove"]["edf_hz"] = 20;
+  EXPECT_NE(errorOf(j).find("server.foxglove.edf_hz: must be at most 10 Hz"), std::string::npos) << errorOf(j);
+  j = shipped();
+  j["foxglove"]["publish"] = true;
+  EXPECT_NE(errorOf(j).find("server.foxglove.publish: unknown field"), std::string::npos) << errorOf(j);
+}
+
+TEST(ServerConfig, TheFleetIsShippedOffAndItsErrorsNameTheirField) {
+  nlohmann::json j = shipped();
+  const fleet::FleetConfig f = parseServerConfig(j, kConfigDir).fleet;
+  EXPECT_FALSE(f.enabled);
+  EXPECT_EQ(f.crane_id, "crane-01");
+  EXPECT_EQ(f.port, 1883);
+  EXPECT_DOUBLE_EQ(f.status_hz, 1.0);
+  EXPECT_EQ(f.event_hold, 1000u);
+  j["fleet"]["crane_id"] = "crane/01";  // a topic separator
+  EXPECT_NE(errorOf(j).find("server.fleet.crane_id: must be 1 to 64 of A-Z a-z 0-9 _ -"), std::string::npos) << errorOf(j);
+  j = shipped();
+  j["fleet"]["password_file"] = "no-such-password-file";
+  EXPECT_NE(errorOf(j).find("server.fleet.password_file: no such file"), std::string::npos) << errorOf(j);
+  j = shipped();
+  j["fleet"]["retain_events"] = true;
+  EXPECT_NE(errorOf(j).find("server.fleet.retain_events: unknown field"), std::string::npos) << errorOf(j);
+}
+
 TEST(ServerConfig, MissingFilesAndBadBackendAreNamed) {
   nlohmann::json j = shipped();
   j["backend"]["crane"] = "no_such_crane.json";
