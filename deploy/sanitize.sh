@@ -34,7 +34,7 @@ stage() { echo "deploy/sanitize.sh: $1 ($(( $(date +%s) - start )) s in)"; }
 fast_build=(-DCMAKE_UNITY_BUILD=ON -DCMAKE_UNITY_BUILD_BATCH_SIZE=16 "-DCMAKE_CXX_FLAGS_RELEASE=-O1 -DNDEBUG")
 
 # The targets the threaded tests need (api_process_test runs the binary).
-tsan_targets=(server_test can_test lidar_test machine_test api_test security_test craneassist)
+tsan_targets=(server_test can_test lidar_test machine_test api_test security_test fleet_test craneassist)
 
 configure_asan() {
   if ! command -v clang++ >/dev/null 2>&1; then

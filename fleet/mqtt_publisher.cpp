@@ -34,6 +34,7 @@ struct MqttPublisher::Session {
   bool connack = false;   // CONNACK with success
   bool refused = false;   // CONNACK with a refusal
   bool lost = false;      // on_disconnect
+  bool online_due = false;  // CONNACK received, the online message not yet published
   int offline_mid = -1;
   bool offline_acked = false;
   ~Session() {
@@ -188,6 +189,10 @@ bool MqttPublisher::serve() {
       break;
     }
     if (s.connack) {
+      if (s.online_due) {
+        s.online_due = false;
+        publishOnline(s);
+      }
       flush(s);
     } else if (monotonicNow() > give_up) {
       if (log_ && !outage_told_) log_(true, "fleet: no CONNACK from " + config_.host + ":" + std::to_string(config_.port) + " in time");
@@ -229,8 +234,9 @@ void MqttPublisher::onConnect(Session& s, int rc) {
     }
   }
   if (log_) log_(false, "fleet: connected to " + config_.host + ":" + std::to_string(config_.port) + " as " + config_.user());
-  publishOnline(s);
-  flush(s);
+  // Published by serve() once the callback has returned: publishing from inside a
+  // libmosquitto callback takes the handle's mutexes in another order than anywhere else.
+  s.online_due = true;
 }
 
 void MqttPublisher::publishOnline(Session& s) {

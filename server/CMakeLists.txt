@@ -37,7 +37,7 @@ install(TARGETS craneassist RUNTIME DESTINATION bin)
 
 add_executable(server_test test/server_config_test.cpp test/blackbox_test.cpp test/crane_backend_test.cpp test/crane_backend_lidar_test.cpp test/io_thread_test.cpp test/net_test.cpp
                            test/planner_worker_test.cpp test/authority_gate_test.cpp test/bench_targets_test.cpp test/foxglove_messages_test.cpp test/fleet_telemetry_test.cpp)
-target_link_libraries(server_test PRIVATE craneassist_server craneassist_bench GTest::gtest_main)
+target_link_libraries(server_test PRIVATE craneassist_server craneassist_bench craneassist_fleet_local GTest::gtest_main)
 target_compile_definitions(server_test PRIVATE CRANEASSIST_SOURCE_DIR="${CRANEASSIST_ROOT}")
 gtest_discover_tests(server_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS threaded ${CRANEASSIST_REALTIME_TEST_PROPERTIES})
 add_subdirectory(can)

@@ -51,8 +51,10 @@ Subscriber::Subscriber(SubscriberOptions options) : options_(std::move(options))
 }
 
 Subscriber::~Subscriber() {
+  // A disconnect ends the library's loop thread by itself; forcing it (pthread_cancel)
+  // could leave one of the handle's mutexes locked for mosquitto_destroy (TSan saw it).
   mosquitto_disconnect(m_);
-  mosquitto_loop_stop(m_, true);
+  mosquitto_loop_stop(m_, false);
   mosquitto_destroy(m_);
 }
 

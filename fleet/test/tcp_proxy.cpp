@@ -96,7 +96,9 @@ void TcpProxy::run() {
         }
       }
     }
-    for (std::size_t i = 0; i < pairs_.size(); ++i) {
+    // Only the pairs that were polled: one accepted just now has no entry in fds yet.
+    const std::size_t polled = (fds.size() - 1) / 2;
+    for (std::size_t i = 0; i < polled; ++i) {
       Pair& p = pairs_[i];
       for (int side = 0; side < 2; ++side) {
         const pollfd& f = fds[1 + 2 * i + side];

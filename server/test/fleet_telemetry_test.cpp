@@ -2,12 +2,18 @@
 // the units the README names, with nothing non-finite on the wire.
 #include "server/fleet_telemetry.hpp"
 
+#include <chrono>
 #include <cmath>
 #include <limits>
+#include <map>
+#include <thread>
 
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
+#include "fleet/local/broker.hpp"
+#include "fleet/local/subscriber.hpp"
+#include "server/clock.hpp"
 #include "server/control_loop.hpp"
 
 namespace craneassist::server {
@@ -101,6 +107,92 @@ TEST(FleetTelemetry, TheHealthPayloadSaysStartingBeforeTheFirstCycleAndCarriesTh
   EXPECT_EQ(j.at("fleet").at("events_lost"), 1);
   EXPECT_EQ(j.at("fleet").at("reconnects"), 2);
   EXPECT_DOUBLE_EQ(j.at("fleet").at("publisher_cpu_s").get<double>(), 0.125);
+}
+
+// The service's way, against a real mosquitto: the control thread's snapshots (their
+// events among them) and the network thread's events from two threads at once; every
+// event arrives once, numbered 1, 2, ... in the order it was handed over per thread; the
+// status is at about 1 Hz with the authority holder; a clean stop says shutdown.
+TEST(FleetTelemetry, TwoThreadsEventsAndTheStatusReachTheBrokerNumberedWithoutAGap) {
+  if (!fleet::local::mosquittoInstalled()) GTEST_SKIP() << fleet::local::kMosquitto << " is not installed";
+  fleet::local::TempDir dir;
+  fleet::local::Broker broker(dir.path());
+  ASSERT_TRUE(broker.start()) << broker.log();
+  fleet::local::Subscriber page({.port = broker.port(), .client_id = "", .clean_session = true, .username = {}, .password = {},
+                                 .ca_file = {}, .topics = {"craneassist/#"}, .qos = 1});
+  ASSERT_TRUE(page.waitConnected(5));
+  fleet::FleetConfig config;
+  config.enabled = true;
+  config.crane_id = "t1";
+  config.port = broker.port();
+  FleetTelemetry fleet(config, "9.9.9", "http://127.0.0.1:1/dashboard");
+  fleet.start();
+  fleet.authorityHolder("operator-1 'cab' (127.0.0.1)");
+  constexpr int kCycles = 25, kPerCycle = 2, kNetwork = 30;
+  std::thread control([&] {
+    for (int cycle = 0; cycle < kCycles; ++cycle) {
+      ControlSnapshot s = stoppedSnapshot();
+      s.status.state = "moving";
+      for (int k = 0; k < kPerCycle; ++k) {
+        protocol::Event e;
+        e.time = serviceTime();
+        e.kind = "state";
+        e.text = "control " + std::to_string(cycle * kPerCycle + k);
+        s.events.push_back(std::move(e));
+      }
+      fleet.snapshot(std::make_shared<const ControlSnapshot>(std::move(s)));
+      std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    }
+  });
+  std::thread network([&] {
+    for (int i = 0; i < kNetwork; ++i) {
+      protocol::Event e;
+      e.time = serviceTime();
+      e.kind = "connection";
+      e.text = "network " + std::to_string(i);
+      fleet.event(e);
+      std::this_thread::sleep_for(std::chrono::milliseconds(70));
+    }
+  });
+  control.join();
+  network.join();
+  const std::size_t total = kCycles * kPerCycle + kNetwork;
+  const auto events = [](const std::vector<fleet::local::Received>& all) {
+    std::vector<nlohmann::json> out;
+    for (const auto& r : all) {
+      if (r.topic == "craneassist/t1/events") out.push_back(r.payload);
+    }
+    return out;
+  };
+  ASSERT_TRUE(page.waitUntil([&](const auto& all) { return events(all).size() >= total; }, 10));
+  fleet.stop();
+  ASSERT_TRUE(page.waitUntil(
+      [](const auto& all) {
+        return std::any_of(all.begin(), all.end(), [](const auto& r) {
+          return r.topic == "craneassist/t1/online" && r.payload.value("reason", "") == "shutdown";
+        });
+      },
+      5));
+  const std::vector<fleet::local::Received> all = page.messages();
+  const std::vector<nlohmann::json> got = events(all);
+  ASSERT_EQ(got.size(), total);
+  std::map<std::string, int> next{{"control", 0}, {"network", 0}};
+  for (std::size_t i = 0; i < got.size(); ++i) {
+    EXPECT_EQ(got[i].at("seq"), i + 1);
+    EXPECT_EQ(got[i].at("run"), fleet.run());
+    const std::string text = got[i].at("text");
+    const std::string who = text.substr(0, text.find(' '));
+    EXPECT_EQ(std::stoi(text.substr(text.find(' ') + 1)), next[who]++) << "per thread in the order handed over";
+  }
+  int statuses = 0;
+  for (const auto& r : all) {
+    if (r.topic != "craneassist/t1/status") continue;
+    ++statuses;
+    EXPECT_EQ(r.payload.at("authority_holder"), "operator-1 'cab' (127.0.0.1)");
+  }
+  EXPECT_GE(statuses, 2);  // 2.5 s of cycles at status_hz 1
+  EXPECT_LE(statuses, 4);
+  EXPECT_EQ(fleet.stats().events_lost, 0u);
 }
 
 }  // namespace
