@@ -62,9 +62,8 @@ class FoxgloveLive {
   void deliver(Kind kind, double utc, std::string json);
 
   const FoxgloveConfig config_;
-  mutable std::mutex m_;  // everything below
+  mutable std::mutex m_;  // everything below up to sink_m_
   std::condition_variable cv_;
-  Sink sink_;
   bool want_clouds_ = false, want_slices_ = false;
   double last_cloud_ = -1e300, last_slice_ = -1e300;
   std::deque<std::pair<Kind, std::function<void()>>> jobs_;
@@ -72,6 +71,7 @@ class FoxgloveLive {
   FoxgloveLiveStats stats_;
   double encode_ms_total_ = 0;
   std::mutex sink_m_;  // held while the sink runs, so that setSink({}) waits for a delivery under way
+  Sink sink_;
   std::thread encoder_;  // last
 };
 
