@@ -117,6 +117,16 @@ nlohmann::ordered_json describeConfiguration(const Configuration& c) {
                                   {"shutdown_timeout", s.shutdown_timeout_s}}},
                  {"max_sessions", s.max_sessions}, {"planner_time_budget_s", s.planner_time_budget},
                  {"realtime_priority", s.realtime_priority}};
+  j["server"]["foxglove"] = {{"enabled", s.foxglove.enabled}, {"max_sessions", s.foxglove.max_sessions}};
+  // The fleet's broker and login, never its password.
+  j["server"]["fleet"] = {{"enabled", s.fleet.enabled}};
+  if (s.fleet.enabled) {
+    j["server"]["fleet"]["crane_id"] = s.fleet.crane_id;
+    j["server"]["fleet"]["broker"] = s.fleet.host + ":" + std::to_string(s.fleet.port);
+    j["server"]["fleet"]["user"] = s.fleet.user();
+    j["server"]["fleet"]["password_file"] = s.fleet.password_file.empty() ? json(nullptr) : json(s.fleet.password_file);
+    j["server"]["fleet"]["tls"] = s.fleet.tls.enabled;
+  }
   json mounts = json::array();
   for (const SensorMount& m : c.crane.lidar_mounts) {
     if (m.enabled) mounts.push_back(m.name);

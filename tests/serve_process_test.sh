@@ -153,7 +153,7 @@ config_check)
   code=$?
   [ "$code" -eq 0 ] || { cat "$out" >&2; fail "config check of the shipped server.json: exit $code, expected 0"; }
   for key in '"files"' 'config/mpc.json"' 'config/navigator.json"' 'config/perception.json"' 'config/crane.json"' '"control_hz": 10' \
-             '"step_s": 0.1' '"lidar_mounts_enabled"' '"start_q"'; do
+             '"step_s": 0.1' '"lidar_mounts_enabled"' '"start_q"' '"foxglove": {' '"fleet": {'; do
     grep -q "$key" "$out" || { cat "$out" >&2; fail "config check does not print $key"; }
   done
   # A field broken in a file that server.json names: exit 2, the file and the field named.
