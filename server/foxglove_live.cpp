@@ -14,8 +14,8 @@
 namespace craneassist::server {
 
 namespace {
-constexpr std::size_t kMaxJobs = 4;
-constexpr int kNice = 10;  // below the network, perception and control threads
+constexpr std::size_t kMaxLiveJobs = 4;
+constexpr int kLiveEncoderNice = 10;  // below the network, perception and control threads
 }  // namespace
 
 FoxgloveLive::FoxgloveLive(const FoxgloveConfig& config) : config_(config), encoder_([this] { loop(); }) {}
@@ -44,7 +44,7 @@ void FoxgloveLive::want(bool clouds, bool slices) {
 void FoxgloveLive::post(Kind kind, std::function<void()> job) {
   {
     std::lock_guard lock(m_);
-    if (jobs_.size() >= kMaxJobs) {
+    if (jobs_.size() >= kMaxLiveJobs) {
       ++stats_.dropped;
       return;
     }
@@ -88,7 +88,7 @@ void FoxgloveLive::deliver(Kind kind, double utc, std::string json) {
 }
 
 void FoxgloveLive::loop() {
-  ::setpriority(PRIO_PROCESS, static_cast<id_t>(::gettid()), kNice);
+  ::setpriority(PRIO_PROCESS, static_cast<id_t>(::gettid()), kLiveEncoderNice);
   std::unique_lock lock(m_);
   for (;;) {
     cv_.wait(lock, [&] { return stopping_ || !jobs_.empty(); });

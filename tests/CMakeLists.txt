@@ -271,7 +271,8 @@ set_tests_properties(bench.soak_check PROPERTIES RUN_SERIAL TRUE TIMEOUT 400 LAB
 # Skipped (77) where Node.js or tests/foxglove/node_modules is missing (deploy/test.sh runs
 # `npm ci` there).
 add_test(NAME foxglove.client_reads_every_channel
-         COMMAND sh -c "command -v node >/dev/null && test -d node_modules/@foxglove/ws-protocol || { echo 'node or tests/foxglove/node_modules missing (npm ci in tests/foxglove/): skipped'; exit 77; }; node foxglove_client_test.mjs --bin \"$0\""
-                 $<TARGET_FILE:craneassist>
+         COMMAND sh -c "command -v node >/dev/null && test -d node_modules/@foxglove/ws-protocol || { echo 'node or tests/foxglove/node_modules missing (npm ci in tests/foxglove/): skipped'; exit 77; }; node foxglove_client_test.mjs --bin \"$0\" $1"
+                 $<TARGET_FILE:craneassist> "$<$<BOOL:${CRANEASSIST_SANITIZE}>:--sanitized>"
          WORKING_DIRECTORY ${CRANEASSIST_ROOT}/tests/foxglove)
-set_tests_properties(foxglove.client_reads_every_channel PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 180 LABELS threaded)
+set_tests_properties(foxglove.client_reads_every_channel PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 900 LABELS threaded
+  FAIL_REGULAR_EXPRESSION "Sanitizer|runtime error:")

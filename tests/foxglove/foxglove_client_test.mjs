@@ -24,6 +24,10 @@ const REPO = path.resolve(HERE, '../..');
 const args = process.argv.slice(2);
 const argValue = (name) => { const i = args.indexOf(name); return i >= 0 ? args[i + 1] : undefined; };
 const BIN = path.resolve(argValue('--bin') || path.join(REPO, 'build/server/craneassist'));
+// --sanitized: the service is a sanitizer build, several times slower. Waits are longer,
+// and rates and delays are not judged (the sanitizer's reports are), only that they flow.
+const SANITIZED = args.includes('--sanitized');
+const PATIENCE = SANITIZED ? 6 : 1;
 const OPERATOR = 'cab-operator-token-change-me', VIEWER = 'remote-viewer-token-change-me';
 const TOPICS = ['/joint_states', '/tf', '/status', '/events', '/log', '/crane', '/horizon', '/reference', '/lidar/points', '/edf_slice'];
 const BODIES = ['column', 'boom', 'arm', 'telescope', 'cross', 'link', 'gripper'];
@@ -98,6 +102,7 @@ function foxgloveClient(url, headers = {}) {
 }
 
 async function waitUntil(fn, ms, what) {
+  ms *= PATIENCE;
   const end = Date.now() + ms;
   while (Date.now() < end) { if (fn()) return true; await sleep(50); }
   log(`(waited ${ms} ms for ${what})`);
@@ -173,8 +178,10 @@ async function main() {
     }
     await sleep(1500);  // a mapped yard before the goal
     op.goal();
-    const allIn = await waitUntil(() => TOPICS.every((t) => fox.got.has(t)), 20000, 'a message on every channel');
-    check(allIn, `a message on every channel (missing: ${TOPICS.filter((t) => !fox.got.has(t)).join(' ') || 'none'})`);
+    // Under a sanitizer a plan can take minutes: there /reference is not waited for.
+    const expected = SANITIZED ? TOPICS.filter((t) => t !== '/reference') : TOPICS;
+    const allIn = await waitUntil(() => expected.every((t) => fox.got.has(t)), 20000, 'a message on every channel');
+    check(allIn, `a message on every channel (missing: ${expected.filter((t) => !fox.got.has(t)).join(' ') || 'none'})`);
     for (const [topic, msgs] of fox.got) {
       const ch = [...fox.channels.values()].find((c) => c.topic === topic);
       const bad = msgs.filter((m) => !advertised.get(topic)(m.msg));
@@ -185,7 +192,7 @@ async function main() {
         check(wrong.length === 0, `${topic}: every message is a valid ${ch.schemaName} by @foxglove/schemas${wrong.length ? ' ' + JSON.stringify(v.errors).slice(0, 300) : ''}`);
       }
       const ts = msgs.map((m) => Number(m.timestamp) / 1e9);
-      check(ts.every((t) => Math.abs(t - Date.now() / 1000) < 60), `${topic}: timestamps are UTC now`);
+      check(ts.every((t) => Math.abs(t - Date.now() / 1000) < 60 * PATIENCE), `${topic}: timestamps are UTC now`);
     }
     // The content.
     const js = fox.got.get('/joint_states').at(-1).msg;
@@ -195,8 +202,12 @@ async function main() {
     check(BODIES.every((b) => children.includes(b)) && children.includes('column_avia_left'), `tf frames: ${children.join(', ')}`);
     const hz = fox.got.get('/horizon').at(-1).msg.entities[0];
     check(hz.id === 'horizon' && hz.lines.length >= 2, `horizon: ${hz.lines.length} line strips`);
-    const ref = fox.got.get('/reference').at(-1).msg.entities[0];
-    check(ref && ref.id === 'reference' && ref.lines[0].points.length >= 2, `reference: the plan's grapple path of ${ref?.lines[0].points.length} points`);
+    if (fox.got.has('/reference') || !SANITIZED) {
+      const ref = fox.got.get('/reference')?.at(-1).msg.entities[0];
+      check(ref && ref.id === 'reference' && ref.lines[0].points.length >= 2, `reference: the plan's grapple path of ${ref?.lines[0].points.length} points`);
+    } else {
+      log('(sanitized: no plan yet, /reference not judged)');
+    }
     const crane = fox.got.get('/crane').at(-1).msg.entities[0];
     check(crane.spheres.length >= 10, `crane: ${crane.spheres.length} collision spheres`);
     // The telescope frame's origin, composed from /tf, where the MPC's own skeleton puts the
@@ -214,13 +225,13 @@ async function main() {
     const cells = Buffer.from(grid.data, 'base64').length / grid.cell_stride;
     check(grid.column_count > 0 && cells % grid.column_count === 0, `edf slice: ${grid.column_count} x ${cells / grid.column_count} cells`);
     const log0 = fox.got.get('/log').map((m) => m.msg.message);
-    check(log0.some((m) => /plan|goal|state/i.test(m)), `log: ${log0.length} lines, e.g. "${log0.at(-1)}"`);
+    check(log0.length > 0 && (SANITIZED || log0.some((m) => /plan|goal|state/i.test(m))), `log: ${log0.length} lines, e.g. "${log0.at(-1)}"`);
     log(`received: ${[...fox.got].map(([t, m]) => `${t} ${m.length}`).join(', ')}`);
     await sleep(2000);
     for (const topic of ['/status', '/tf', '/joint_states', '/horizon']) {
       const ts = fox.got.get(topic).map((m) => Number(m.timestamp) / 1e9);
       const hz = (ts.length - 1) / (ts.at(-1) - ts[0]);
-      check(hz > 8 && hz < 12, `${topic} every control cycle: ${hz.toFixed(1)} Hz over ${ts.length} messages`);
+      check(SANITIZED ? hz > 0 : hz > 8 && hz < 12, `${topic} every control cycle: ${hz.toFixed(1)} Hz over ${ts.length} messages`);
     }
 
     // Read-only: publishing is refused with a status, and the connection stays.
@@ -239,7 +250,8 @@ async function main() {
     check((await upgradeStatus(`${base}?token=${VIEWER}`, sub)) === 503, 'a fourth Foxglove connection: 503 (max_sessions)');
     const health = await (await fetch(`http://127.0.0.1:${port}/health`, { headers: { Authorization: `Bearer ${OPERATOR}` } })).json();
     check(health.foxglove && health.foxglove.sessions === 3 && health.foxglove.cycle_cpu_us_max > 0, `health: ${JSON.stringify(health.foxglove)} (per control cycle, the network thread's encoding and hand-over for the Foxglove channels: cycle_us wall time, preemption included; cycle_cpu_us its CPU time)`);
-    check(op.acks.some((a) => a.id === 'g1' && !a.error), 'the operator kept command authority and its goal was acked');
+    // (Under a sanitizer the map may be too old for a goal: then an answer is all that is judged.)
+    check(op.acks.some((a) => a.id === 'g1' && (SANITIZED || !a.error)), `the operator kept command authority and its goal was acked (${JSON.stringify(op.acks.find((a) => a.id === 'g1')?.error ?? 'ok')})`);
 
     // A client that stops reading: latest-only messages wait, then the session is closed
     // (write_stall_s) while the others go on.
@@ -250,20 +262,25 @@ async function main() {
     const paused = Date.now();
     const detailed = async () => (await fetch(`http://127.0.0.1:${port}/health`, { headers: { Authorization: `Bearer ${OPERATOR}` } })).json();
     let h2 = await detailed();
-    while (h2.foxglove.sessions > 2 && Date.now() - paused < 40000) { await sleep(250); h2 = await detailed(); }
+    while (h2.foxglove.sessions > 2 && Date.now() - paused < 40000 * PATIENCE) { await sleep(250); h2 = await detailed(); }
     const closedAfter = (Date.now() - paused) / 1000;
-    check(h2.foxglove.sessions === 2 && h2.connections.closed_slow >= 1 && closedAfter < 35,
+    // (Under a sanitizer less data flows: the keep-alive's 20 s may close it before the write stall does.)
+    check(h2.foxglove.sessions === 2 && (SANITIZED || h2.connections.closed_slow >= 1) && closedAfter < 35 * PATIENCE,
           `a client that stopped reading was closed after ${closedAfter.toFixed(1)} s (the socket buffers fill, then write_stall_s 5; closed_slow ${h2.connections.closed_slow}; ${h2.foxglove.replaced} latest-only messages replaced meanwhile)`);
     const n0 = fox.got.get('/status').length;
-    await sleep(1000);
-    check(fox.got.get('/status').length - n0 >= 5, `the reading client went on (${fox.got.get('/status').length - n0} statuses in 1 s)`);
+    await sleep(1000 * PATIENCE);
+    check(fox.got.get('/status').length - n0 >= 5, `the reading client went on (${fox.got.get('/status').length - n0} statuses in ${PATIENCE} s)`);
     op.stop();
     fox.client.close();
     more[1].client.close();
   } finally {
     proc.kill('SIGTERM');
-    await new Promise((r) => proc.once('exit', r));
+    if (proc.exitCode === null && proc.signalCode === null) await new Promise((r) => proc.once('exit', r));
   }
+  // The service's own verdict: a clean exit after SIGTERM, and no sanitizer report in its log.
+  const serverLog = fs.readFileSync(path.join(dir, 'server.log'), 'utf8');
+  const report = /(ThreadSanitizer|AddressSanitizer|LeakSanitizer|runtime error:).*/.exec(serverLog);
+  check(proc.exitCode === 0 && !report, `the service exited with ${proc.exitCode ?? proc.signalCode} after SIGTERM${report ? `; its log: ${report[0]}` : ', nothing in its log from a sanitizer'}`);
   log(failures === 0 ? 'foxglove: all checks passed' : `foxglove: ${failures} checks failed (server log: ${dir}/server.log)`);
   process.exit(failures === 0 ? 0 : 1);
 }
